@@ -1,0 +1,3 @@
+from vo2rig.cli.main import main
+
+raise SystemExit(main())

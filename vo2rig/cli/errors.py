@@ -1,0 +1,17 @@
+"""Exit codes and the error type commands raise for user-facing failures."""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_FAILURE = 1  # the job ran and failed (e.g. the experiment faulted)
+EXIT_USAGE = 2  # bad config, model file or argument
+EXIT_DAEMON_DOWN = 3  # no daemon answers on the control socket
+EXIT_BUSY = 4  # an experiment is already running
+EXIT_UNKNOWN = 5  # unknown experiment or controller
+EXIT_FAULTED = 6  # the rig is faulted; `vo2rig reset` clears it
+
+
+class CliError(Exception):
+    def __init__(self, message: str, exit_code: int = EXIT_USAGE) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code

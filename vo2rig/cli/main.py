@@ -1,0 +1,52 @@
+"""The `vo2rig` command line: one module per command family, each with `register`.
+
+User errors (bad config, bad model file, bad arguments) print one line naming
+where and what, and exit with a distinct code; only bugs show a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from vo2rig.cli.errors import CliError
+from vo2rig.config.schema import ConfigError
+
+# Each module defines `register(subparsers)`, which adds its sub-commands and
+# sets `func(args) -> int` on them.
+COMMAND_MODULES = (
+    "vo2rig.cli.check_config",
+    "vo2rig.cli.plant",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vo2rig", description="Self-sensing deflection control of a VO2 microbender."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"vo2rig: {exc}", file=sys.stderr)
+        return 2
+    except CliError as exc:
+        print(f"vo2rig: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("vo2rig: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,236 @@
+"""Strict conversion of parsed YAML into frozen, typed dataclasses.
+
+Every config section is a frozen dataclass. `build(cls, data, source)` walks
+the type hints and rejects, with one message naming the file and key path:
+unknown keys, missing required keys, wrong types and out-of-range numbers,
+e.g. ``config/rig.yaml: plant.thermal.tau_s: expected a number > 0, got 'fast'``.
+
+Numeric bounds and choices live in field metadata (see `num`), so a section's
+definition is also its documentation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A user error in a config or model file; `str()` is the whole message."""
+
+    def __init__(self, source: str, path: str, message: str) -> None:
+        self.source = source
+        self.path = path
+        self.detail = message
+        where = f"{source}: {path}" if path else source
+        super().__init__(f"{where}: {message}")
+
+
+def num(
+    default: Any = dataclasses.MISSING,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    doc: str = "",
+) -> Any:
+    """A numeric field with bounds checked at load."""
+    meta = {"gt": gt, "ge": ge, "lt": lt, "le": le, "doc": doc}
+    if isinstance(default, list | dict):
+        return dataclasses.field(default_factory=lambda: default, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    if value is None:
+        return "nothing (null)"
+    return repr(value)
+
+
+def _bounds_text(meta: Mapping[str, Any]) -> str:
+    parts = []
+    for key, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+        if meta.get(key) is not None:
+            parts.append(f"{sym} {meta[key]:g}")
+    return " and ".join(parts)
+
+
+def _check_bounds(value: float, meta: Mapping[str, Any]) -> bool:
+    checks = (
+        ("gt", lambda b: value > b),
+        ("ge", lambda b: value >= b),
+        ("lt", lambda b: value < b),
+        ("le", lambda b: value <= b),
+    )
+    return all(meta.get(k) is None or ok(meta[k]) for k, ok in checks)
+
+
+class _Builder:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, path: str, message: str) -> typing.NoReturn:
+        raise ConfigError(self.source, path, message)
+
+    def value(self, tp: Any, data: Any, path: str, meta: Mapping[str, Any]) -> Any:
+        origin = get_origin(tp)
+        if dataclasses.is_dataclass(tp):
+            return self.dataclass(tp, data, path)
+        if origin in (Union, types.UnionType):
+            return self.union(tp, data, path, meta)
+        if origin is Literal:
+            choices = get_args(tp)
+            if data not in choices:
+                opts = ", ".join(repr(c) for c in choices)
+                self.fail(path, f"expected one of {opts}, got {_describe(data)}")
+            return data
+        if origin is tuple:
+            return self.tuple(tp, data, path, meta)
+        if origin is dict:
+            key_tp, val_tp = get_args(tp)
+            if not isinstance(data, Mapping):
+                self.fail(path, f"expected a mapping, got {_describe(data)}")
+            return types.MappingProxyType(
+                {
+                    self.value(key_tp, k, f"{path}.{k}", {}): self.value(
+                        val_tp, v, f"{path}.{k}", meta
+                    )
+                    for k, v in data.items()
+                }
+            )
+        if tp is bool:
+            if not isinstance(data, bool):
+                self.fail(path, f"expected true or false, got {_describe(data)}")
+            return data
+        if tp is int:
+            if isinstance(data, bool) or not isinstance(data, int):
+                self.fail(path, f"expected {self.number_text('an integer', meta)}, got "
+                          f"{_describe(data)}")
+            if not _check_bounds(data, meta):
+                self.fail(path, f"expected {self.number_text('an integer', meta)}, got {data}")
+            return data
+        if tp is float:
+            if isinstance(data, bool) or not isinstance(data, int | float):
+                self.fail(path, f"expected {self.number_text('a number', meta)}, got "
+                          f"{_describe(data)}")
+            value = float(data)
+            if not math.isfinite(value) or not _check_bounds(value, meta):
+                self.fail(path, f"expected {self.number_text('a number', meta)}, got {data}")
+            return value
+        if tp is str:
+            if not isinstance(data, str):
+                self.fail(path, f"expected a string, got {_describe(data)}")
+            return data
+        if tp is Any:
+            return data
+        raise TypeError(f"unsupported config type {tp!r} at {path}")
+
+    @staticmethod
+    def number_text(kind: str, meta: Mapping[str, Any]) -> str:
+        bounds = _bounds_text(meta)
+        return f"{kind} {bounds}" if bounds else kind
+
+    def union(self, tp: Any, data: Any, path: str, meta: Mapping[str, Any]) -> Any:
+        args = [a for a in get_args(tp) if a is not type(None)]
+        if data is None:
+            if len(args) < len(get_args(tp)):
+                return None
+            self.fail(path, "expected a value, got nothing (null)")
+        tagged = [a for a in args if dataclasses.is_dataclass(a) and _type_tag(a) is not None]
+        if tagged and len(tagged) == len(args):
+            # A tagged union of sections, chosen by their `type` key.
+            if not isinstance(data, Mapping):
+                self.fail(path, f"expected a mapping, got {_describe(data)}")
+            tags = {_type_tag(a): a for a in tagged}
+            tag = data.get("type")
+            if tag not in tags:
+                opts = ", ".join(repr(t) for t in tags)
+                self.fail(f"{path}.type", f"expected one of {opts}, got {_describe(tag)}")
+            return self.dataclass(tags[tag], data, path)
+        if len(args) == 1:
+            return self.value(args[0], data, path, meta)
+        errors = []
+        for arg in args:
+            try:
+                return self.value(arg, data, path, meta)
+            except ConfigError as exc:
+                errors.append(exc.detail)
+        self.fail(path, " or ".join(errors))
+
+    def tuple(self, tp: Any, data: Any, path: str, meta: Mapping[str, Any]) -> tuple[Any, ...]:
+        args = get_args(tp)
+        if not isinstance(data, list | tuple):
+            self.fail(path, f"expected a list, got {_describe(data)}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(
+                self.value(args[0], item, f"{path}[{i}]", meta) for i, item in enumerate(data)
+            )
+        if len(data) != len(args):
+            self.fail(path, f"expected a list of {len(args)} items, got {len(data)}")
+        return tuple(
+            self.value(a, item, f"{path}[{i}]", meta)
+            for i, (a, item) in enumerate(zip(args, data, strict=True))
+        )
+
+    def dataclass(self, cls: type[T], data: Any, path: str) -> T:
+        if not isinstance(data, Mapping):
+            self.fail(path or "(top level)", f"expected a mapping, got {_describe(data)}")
+        hints = get_type_hints(cls)
+        fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+        tag = _type_tag(cls)
+        prefix = f"{path}." if path else ""
+        for key in data:
+            if key not in fields and not (key == "type" and tag is not None):
+                known = ", ".join(sorted(fields))
+                self.fail(f"{prefix}{key}", f"unknown key (expected one of: {known})")
+        kwargs = {}
+        for name, f in fields.items():
+            sub = f"{prefix}{name}"
+            if name in data:
+                kwargs[name] = self.value(hints[name], data[name], sub, f.metadata)
+            elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                self.fail(sub, "missing required key")
+        try:
+            obj = cls(**kwargs)
+        except ValueError as exc:  # cross-field checks in __post_init__
+            self.fail(path or "(top level)", str(exc))
+        return obj
+
+
+def _type_tag(cls: Any) -> str | None:
+    return getattr(cls, "TYPE_TAG", None)
+
+
+def build(cls: type[T], data: Any, source: str, path: str = "") -> T:
+    """Convert parsed YAML `data` into `cls`, raising `ConfigError` on any mismatch."""
+    return _Builder(source).dataclass(cls, data, path)
+
+
+def to_plain(obj: Any) -> Any:
+    """The inverse of `build`: a frozen config object as plain YAML/JSON data."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out = {}
+        tag = _type_tag(type(obj))
+        if tag is not None:
+            out["type"] = tag
+        for f in dataclasses.fields(obj):
+            out[f.name] = to_plain(getattr(obj, f.name))
+        return out
+    if isinstance(obj, Mapping):
+        return {k: to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, tuple | list):
+        return [to_plain(v) for v in obj]
+    return obj
