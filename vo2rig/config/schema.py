@@ -192,6 +192,8 @@ class _Builder:
         fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
         tag = _type_tag(cls)
         prefix = f"{path}." if path else ""
+        if tag is not None and "type" in data and data["type"] != tag:
+            self.fail(f"{prefix}type", f"expected {tag!r}, got {_describe(data['type'])}")
         for key in data:
             if key not in fields and not (key == "type" and tag is not None):
                 known = ", ".join(sorted(fields))

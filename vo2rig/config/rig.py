@@ -1,0 +1,100 @@
+"""The rig config: one YAML file, turned into frozen, validated objects at load.
+
+Lookup order: `--config`, else `$VO2RIG_CONFIG`, else `./config/rig.yaml`, else
+`/etc/vo2rig/rig.yaml`. Relative paths inside the file (model and controller
+files, the runs directory) are resolved against the file's own directory.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from vo2rig.config.schema import ConfigError, build, num
+from vo2rig.drivers.sim import SimDriverConfig
+from vo2rig.plant.config import PlantConfig
+from vo2rig.sensing.channels import ChannelsConfig
+
+DEFAULT_LOCATIONS = (Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    period_s: float = num(0.125, gt=0, le=10)
+
+
+DriverConfig = SimDriverConfig
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    rig_id: str = "sim-rig"
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    driver: DriverConfig = field(default_factory=SimDriverConfig)
+    channels: ChannelsConfig = field(default_factory=ChannelsConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+
+    def __post_init__(self) -> None:
+        step = self.plant.thermal.internal_step_s
+        if step > self.loop.period_s / 8 + 1e-12:
+            raise ValueError(
+                f"plant.thermal.internal_step_s: expected at most loop.period_s / 8 = "
+                f"{self.loop.period_s / 8:g}, got {step:g}"
+            )
+
+
+@dataclass(frozen=True)
+class LoadedConfig:
+    """A validated rig config with where it came from (for records and relative paths)."""
+
+    rig: RigConfig
+    path: Path
+    text: str
+
+    def resolve(self, relative: str) -> Path:
+        p = Path(relative)
+        return p if p.is_absolute() else (self.path.parent / p)
+
+
+def find_config(explicit: str | os.PathLike[str] | None = None) -> Path:
+    if explicit:
+        return Path(explicit)
+    env = os.environ.get("VO2RIG_CONFIG")
+    if env:
+        return Path(env)
+    for candidate in DEFAULT_LOCATIONS:
+        if candidate.exists():
+            return candidate
+    raise ConfigError(
+        "vo2rig", "", "no config found: pass --config, set VO2RIG_CONFIG, or create "
+        "./config/rig.yaml or /etc/vo2rig/rig.yaml"
+    )
+
+
+def parse_yaml(path: Path) -> tuple[object, str]:
+    """Read and parse a YAML file, turning every failure into a ConfigError naming it."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(str(path), "", "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(str(path), "", f"cannot read: {exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(str(path), "", f"invalid YAML: {where}{problem}") from None
+    return data, text
+
+
+def load_config(explicit: str | os.PathLike[str] | None = None) -> LoadedConfig:
+    path = find_config(explicit)
+    data, text = parse_yaml(path)
+    if data is None:
+        data = {}
+    return LoadedConfig(rig=build(RigConfig, data, str(path)), path=path, text=text)

@@ -1,0 +1,74 @@
+"""The `sim` driver: the simulated rig behind the Driver interface, on an injected clock.
+
+Each read or write first advances the physics to the clock's present, so the
+same driver runs as fast as the CPU allows on a virtual clock and in real
+time on the wall clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vo2rig.clock import Clock
+from vo2rig.config.schema import num
+from vo2rig.drivers.base import DriverError, Health, RawSample
+from vo2rig.plant.config import PlantConfig
+from vo2rig.plant.rig import SimRig
+from vo2rig.sensing.channels import ChannelsConfig
+
+
+@dataclass(frozen=True)
+class SimDriverConfig:
+    TYPE_TAG = "sim"
+    seed: int | None = None  # None: plant.seed
+    start_C: float | None = num(None, ge=-20, le=120)  # None: the plant's initial temperature
+
+
+class SimDriver:
+    def __init__(
+        self,
+        cfg: SimDriverConfig,
+        plant: PlantConfig,
+        channels: ChannelsConfig,
+        clock: Clock,
+    ) -> None:
+        self.cfg = cfg
+        self.clock = clock
+        self.rig = SimRig(plant, channels, cfg.seed)
+        self._sample = RawSample()
+        self._open = False
+        self.reads = 0
+        self.writes = 0
+
+    def open(self) -> None:
+        self.rig.reset(self.clock.now(), self.cfg.start_C)
+        self._open = True
+
+    def _advance(self) -> None:
+        if not self._open:
+            raise DriverError("sim driver is not open")
+        self.rig.advance_to(self.clock.now())
+
+    def read(self) -> RawSample:
+        self._advance()
+        self.reads += 1
+        return self.rig.sample(self._sample)
+
+    def write(self, current_A: float) -> None:
+        self._advance()
+        self.writes += 1
+        self.rig.set_current(current_A)
+
+    def safe(self) -> None:
+        self.rig.set_current(0.0)
+
+    def close(self) -> None:
+        self.rig.set_current(0.0)
+        self._open = False
+
+    def health(self) -> Health:
+        return Health(
+            ok=self._open,
+            detail="simulated rig" if self._open else "closed",
+            counters={"reads": self.reads, "writes": self.writes},
+        )

@@ -1,0 +1,110 @@
+"""Parameters of the simulated rig (`plant:` in the rig config).
+
+Defaults are the rig model documented in the README: the paper's Peltier
+identification (Eq. 1, Table I) and a VO2 film whose transitions match Fig. 2-3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from vo2rig.config.schema import num
+
+
+@dataclass(frozen=True)
+class ThermalConfig:
+    """Peltier stage: static map, first-order lag, exact transport delay."""
+
+    ambient_C: float = num(25.0, ge=-20, le=60)
+    initial_C: float | None = None  # start temperature; None = ambient
+    tau_s: float = num(25.0, gt=0)
+    tau_uncertainty: float = num(0.2, ge=0, lt=1)
+    # tau = tau_s (1 + tau_uncertainty * delta); heating and cooling may differ.
+    delta_heating: float = num(0.0, ge=-1, le=1)
+    delta_cooling: float = num(0.0, ge=-1, le=1)
+    dead_time_s: float = num(0.375, ge=0, le=5)
+    internal_step_s: float = num(0.015625, gt=0, le=0.125)
+    # Static map for heating (negative current): T = ambient + gain |I| + offset tanh(|I|/knee).
+    # Table I fits T = 29.25 + 50.55 |I| for |I| >= 0.2 A; the tanh joins that line to ambient
+    # at zero current, so 50.55 C/A is the incremental gain about the transition.
+    heating_gain_C_per_A: float = num(50.55, gt=0)
+    heating_offset_C: float = num(4.25, ge=0)
+    heating_knee_A: float = num(0.05, gt=0)
+    # Positive current cools; the paper has no cooling data, so a weaker linear map is assumed.
+    cooling_gain_C_per_A: float = num(20.0, gt=0)
+    current_limit_A: float = num(1.2, gt=0, le=5)  # compliance of the current source
+
+
+@dataclass(frozen=True)
+class PreisachComponent:
+    """A Gaussian lump of relays: switch-up threshold alpha = c + r, switch-down beta = c - r."""
+
+    weight: float = num(1.0, gt=0)
+    center_C: float = num(65.5)
+    center_sd_C: float = num(3.0, gt=0)
+    half_width_C: float = num(2.5, ge=0)
+    half_width_sd_C: float = num(0.8, gt=0)
+
+
+def _structural() -> tuple[PreisachComponent, ...]:
+    return (PreisachComponent(),)
+
+
+def _electronic() -> tuple[PreisachComponent, ...]:
+    # The insulator-metal transition is coupled to the structural one but not congruent with
+    # it: a small share of the film switches electronically earlier, with a wider loop, which
+    # is what leaves residual deflection-resistance hysteresis at the onset (paper Sec. III).
+    return (
+        PreisachComponent(weight=0.94, center_C=65.4, center_sd_C=3.0, half_width_C=2.5),
+        PreisachComponent(weight=0.06, center_C=60.0, center_sd_C=2.0, half_width_C=4.5),
+    )
+
+
+@dataclass(frozen=True)
+class FilmConfig:
+    """The VO2-coated cantilever: deflection and film resistance with hysteresis."""
+
+    structural: tuple[PreisachComponent, ...] = field(default_factory=_structural)
+    electronic: tuple[PreisachComponent, ...] = field(default_factory=_electronic)
+    grid_step_C: float = num(0.2, gt=0, le=1)  # Everett table resolution
+    grid_min_C: float = num(0.0)
+    grid_max_C: float = num(130.0)
+    reference_C: float = num(20.0)  # deflection is 0 here, by definition (paper Sec. II-B)
+    full_C: float = num(85.0)  # deflection equals transition_deflection_um here
+    transition_deflection_um: float = num(70.0, gt=0)
+    insulating_slope_um_per_C: float = num(0.10)  # thermoelastic bending of the monoclinic film
+    metallic_slope_um_per_C: float = num(0.02)
+    # Precursor: a share of the film relaxes a few degrees before the main transition and
+    # bends the other way, which gives the small non-monotonic dip before the rise.
+    precursor_dip_um: float = num(6.0, ge=0)
+    precursor_lead_C: float = num(8.0, ge=0)
+    insulating_ohm_at_20C: float = num(250e3, gt=0)
+    activation_eV: float = num(0.08, ge=0)  # semiconducting insulating branch
+    metallic_ohm_at_85C: float = num(1.5e3, gt=0)
+    metallic_tempco_per_C: float = num(0.002)
+
+    def __post_init__(self) -> None:
+        if self.grid_max_C <= self.grid_min_C + 10 * self.grid_step_C:
+            raise ValueError("grid_max_C must exceed grid_min_C by at least ten grid steps")
+        if not self.grid_min_C < self.reference_C < self.full_C < self.grid_max_C:
+            raise ValueError("need grid_min_C < reference_C < full_C < grid_max_C")
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Sensor noise and quantisation, as standard deviations of the raw channel."""
+
+    film_V: float = num(50e-6, ge=0)
+    film_adc_bits: int = num(16, ge=8, le=32)
+    film_adc_full_scale_V: float = num(4.096, gt=0)
+    psd_um: float = num(0.1, ge=0)  # near the PSD's 0.2 um spot resolution
+    psd_adc_bits: int = num(16, ge=8, le=32)
+    rtd_ohm: float = num(0.005, ge=0)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    seed: int = num(1, ge=0)
+    thermal: ThermalConfig = field(default_factory=ThermalConfig)
+    film: FilmConfig = field(default_factory=FilmConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)

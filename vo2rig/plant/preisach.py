@@ -1,0 +1,137 @@
+"""A rate-independent Preisach hysteresis operator with a smooth output.
+
+Instead of a grid of relays (whose output moves in visible steps), the
+operator keeps the classical memory of alternating dominant extrema and
+evaluates the output through the Everett function E(a, b): the weight of all
+relays whose thresholds satisfy b <= beta <= alpha <= a. With 0/1 relays
+starting from negative saturation and memory [M1, m1, M2, m2, ...] the output
+is sum_k E(M_k, m_{k-1}) - E(M_k, m_k), with m_0 the lower bound of the
+input. E is tabulated once on a regular grid and interpolated bilinearly, so
+the output is continuous in the input while minor loops, return-point memory
+and wiping-out follow exactly from the memory rules.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from vo2rig.plant.config import PreisachComponent
+
+
+class EverettTable:
+    """E(a, b) tabulated on a square grid of thresholds, normalised to a total of 1."""
+
+    def __init__(
+        self, components: Sequence[PreisachComponent], lo: float, hi: float, step: float
+    ) -> None:
+        n_cells = int(math.ceil((hi - lo) / step))
+        self.lo = lo
+        self.step = step
+        self.n_nodes = n_cells + 1
+        centers = lo + (np.arange(n_cells) + 0.5) * step
+        alpha = centers[:, None]
+        beta = centers[None, :]
+        c = 0.5 * (alpha + beta)
+        r = 0.5 * (alpha - beta)
+        density = np.zeros((n_cells, n_cells))
+        for comp in components:
+            density += (
+                comp.weight
+                * np.exp(-0.5 * ((c - comp.center_C) / comp.center_sd_C) ** 2)
+                * np.exp(-0.5 * ((r - comp.half_width_C) / comp.half_width_sd_C) ** 2)
+                / (comp.center_sd_C * comp.half_width_sd_C)
+            )
+        mass = np.tril(density)  # only alpha >= beta relays exist
+        mass[np.diag_indices(n_cells)] *= 0.5  # diagonal cells are half inside the triangle
+        total = mass.sum()
+        if not total > 0:
+            raise ValueError("Preisach density has no weight inside the temperature grid")
+        mass /= total
+        # above[p, j] = sum_{q >= j} mass[p, q]; E[i, j] = sum_{p < i} above[p, j]
+        above = np.cumsum(mass[:, ::-1], axis=1)[:, ::-1]
+        table = np.zeros((self.n_nodes, self.n_nodes))
+        table[1:, :n_cells] = np.cumsum(above, axis=0)
+        self.table = table
+        self._rows = table.tolist()  # nested lists: scalar indexing without numpy overhead
+        self.hi = lo + n_cells * step
+
+    def __call__(self, a: float, b: float) -> float:
+        lo, step, last = self.lo, self.step, self.n_nodes - 1
+        fa = (a - lo) / step
+        fb = (b - lo) / step
+        fa = 0.0 if fa < 0.0 else (float(last) if fa > last else fa)
+        fb = 0.0 if fb < 0.0 else (float(last) if fb > last else fb)
+        i = int(fa)
+        j = int(fb)
+        if i >= last:
+            i = last - 1
+        if j >= last:
+            j = last - 1
+        wa = fa - i
+        wb = fb - j
+        r0 = self._rows[i]
+        r1 = self._rows[i + 1]
+        return (1.0 - wa) * ((1.0 - wb) * r0[j] + wb * r0[j + 1]) + wa * (
+            (1.0 - wb) * r1[j] + wb * r1[j + 1]
+        )
+
+
+class PreisachOperator:
+    """Hysteresis with memory of dominant extrema; output in [0, 1]."""
+
+    def __init__(self, table: EverettTable) -> None:
+        self.table = table
+        self.stack: list[float] = []
+        self.reset(table.lo)
+
+    def reset(self, u0: float) -> None:
+        """Start from negative saturation (every relay off), then rise to u0."""
+        self.stack = [self._clip(u0)]
+
+    def _clip(self, u: float) -> float:
+        return self.table.lo if u < self.table.lo else (self.table.hi if u > self.table.hi else u)
+
+    def update(self, u: float) -> None:
+        """Move the input to u, applying the wiping-out rule to the memory."""
+        u = self._clip(u)
+        st = self.stack
+        if len(st) % 2 == 1:  # last segment rises: st[-1] is the running maximum
+            if u >= st[-1]:
+                st[-1] = u
+                while len(st) >= 3 and u >= st[-3]:
+                    del st[-3:-1]
+            else:
+                st.append(u)
+                while len(st) >= 4 and u <= st[-3]:
+                    del st[-3:-1]
+        else:  # last segment falls: st[-1] is the running minimum
+            if u <= st[-1]:
+                st[-1] = u
+                while len(st) >= 4 and u <= st[-3]:
+                    del st[-3:-1]
+            else:
+                st.append(u)
+                while len(st) >= 3 and u >= st[-3]:
+                    del st[-3:-1]
+
+    def output(self, shift: float = 0.0) -> float:
+        """Fraction of switched relays; `shift` evaluates the operator on input + shift.
+
+        Shifting every memory point preserves their order, so the same memory
+        describes the operator P(u + shift) exactly.
+        """
+        table = self.table
+        st = self.stack
+        prev_min = table.lo + shift
+        total = 0.0
+        n = len(st)
+        for k in range(0, n, 2):
+            peak = st[k] + shift
+            total += table(peak, prev_min)
+            if k + 1 < n:
+                prev_min = st[k + 1] + shift
+                total -= table(peak, prev_min)
+        return total

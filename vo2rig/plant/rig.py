@@ -1,0 +1,113 @@
+"""The simulated rig: Peltier stage + VO2 film + sensor chain, on explicit time.
+
+`advance_to(t)` integrates the physics in whole internal steps up to time t;
+`sample(out)` fills a RawSample with what the board's ADCs would read: the
+divider voltage across the film, the PSD voltage and the RTD resistance, with
+seeded noise and ADC quantisation. Nothing here reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vo2rig.drivers.base import FLAG_ADC_OVERRANGE, RawSample
+from vo2rig.plant.config import PlantConfig
+from vo2rig.plant.film import VO2Film
+from vo2rig.plant.thermal import PeltierThermal
+from vo2rig.sensing.channels import (
+    ChannelsConfig,
+    divider_voltage,
+    psd_voltage,
+    rtd_resistance,
+)
+
+_NOISE_BLOCK = 4096
+
+
+class _Noise:
+    """Standard normal draws in blocks, so a sample costs an index, not a numpy call."""
+
+    def __init__(self, seed: int) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._buf: list[float] = []
+        self._i = 0
+
+    def __call__(self) -> float:
+        if self._i >= len(self._buf):
+            self._buf = self._rng.standard_normal(_NOISE_BLOCK).tolist()
+            self._i = 0
+        x = self._buf[self._i]
+        self._i += 1
+        return x
+
+
+def _quantise(value: float, full_scale: float, bits: int) -> tuple[float, bool]:
+    """Bipolar ADC: clip to +-full_scale and round to the LSB; True if clipped."""
+    lsb = 2.0 * full_scale / (1 << bits)
+    clipped = value >= full_scale or value <= -full_scale
+    value = max(-full_scale, min(full_scale - lsb, value))
+    return round(value / lsb) * lsb, clipped
+
+
+class SimRig:
+    def __init__(
+        self, plant: PlantConfig, channels: ChannelsConfig, seed: int | None = None
+    ) -> None:
+        self.plant = plant
+        self.channels = channels
+        self.thermal = PeltierThermal(plant.thermal)
+        self.film = VO2Film(plant.film, self.thermal.temperature_C)
+        self.noise = _Noise(plant.seed if seed is None else seed)
+        self.step_s = self.thermal.step_s
+        self.t_s = 0.0
+        self._steps = 0
+
+    def reset(self, t_s: float = 0.0, temperature_C: float | None = None) -> None:
+        cfg = self.plant.thermal
+        start = temperature_C if temperature_C is not None else (
+            cfg.ambient_C if cfg.initial_C is None else cfg.initial_C
+        )
+        self.thermal.reset(start)
+        self.film.reset(start)
+        self.t_s = t_s
+        self._steps = 0
+        self._t0 = t_s
+
+    def set_current(self, current_A: float) -> float:
+        return self.thermal.set_current(current_A)
+
+    def advance_to(self, t_s: float) -> None:
+        """Integrate whole internal steps up to t_s (time never runs backwards)."""
+        n = int(math.floor((t_s - self.t_s) / self.step_s + 1e-9))
+        thermal = self.thermal
+        film = self.film
+        for _ in range(n):
+            thermal.step()
+            film.set_temperature(thermal.temperature_C)
+        if n > 0:
+            self.t_s += n * self.step_s
+
+    @property
+    def temperature_C(self) -> float:
+        return self.thermal.temperature_C
+
+    def sample(self, out: RawSample) -> RawSample:
+        noise = self.noise
+        ncfg = self.plant.noise
+        ch = self.channels
+        flags = 0
+        v_film = divider_voltage(ch.divider, self.film.resistance_ohm) + ncfg.film_V * noise()
+        v_film, over = _quantise(v_film, ncfg.film_adc_full_scale_V, ncfg.film_adc_bits)
+        flags |= FLAG_ADC_OVERRANGE if over else 0
+        y = self.film.deflection_um + ncfg.psd_um * noise()
+        v_psd, over = _quantise(psd_voltage(ch.psd, y), ch.psd.saturation_V, ncfg.psd_adc_bits)
+        flags |= FLAG_ADC_OVERRANGE if over else 0
+        out.t_s = self.t_s
+        out.film_V = v_film
+        out.psd_V = v_psd
+        out.rtd_ohm = rtd_resistance(ch.rtd, self.thermal.temperature_C) + ncfg.rtd_ohm * noise()
+        out.current_A = self.thermal.current_A
+        out.flags = flags
+        return out
