@@ -207,8 +207,8 @@ class _Builder:
                 self.fail(sub, "missing required key")
         try:
             obj = cls(**kwargs)
-        except ValueError as exc:  # cross-field checks in __post_init__
-            self.fail(path or "(top level)", str(exc))
+        except ValueError as exc:  # cross-field checks in __post_init__ name their own keys
+            self.fail(path, str(exc))
         return obj
 
 

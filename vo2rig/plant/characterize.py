@@ -122,11 +122,11 @@ def current_step(rig: RigConfig, current_A: float, hold_s: float = 300.0) -> Ste
     t0 = float(np.mean(temps[:1]))
     steady = float(np.mean(temps[ts >= hold_s - 20.0]))
     rise = steady - t0
-    # Dead time: first sample clearly above the noise; tau: 63.2 % point minus dead time.
-    noise = 5 * 0.03
-    t_dead = float(ts[int(np.argmax(temps - t0 > max(noise, 0.002 * abs(rise))))])
+    # Smith's two-point method: tau and dead time from the 28.3 % and 63.2 % points.
+    t28 = _crossing(ts, temps, t0 + 0.283 * rise)
     t63 = _crossing(ts, temps, t0 + 0.632 * rise)
-    return StepResponse(current_A, ts, temps, steady, t63 - rig.plant.thermal.dead_time_s, t_dead)
+    tau = 1.5 * (t63 - t28)
+    return StepResponse(current_A, ts, temps, steady, tau, t63 - tau)
 
 
 def real_time_factor(rig: RigConfig, seconds: float = 1000.0) -> float:
