@@ -1,0 +1,327 @@
+"""One control cycle: read -> convert -> self-sense -> check -> reference -> law -> limit -> write.
+
+`ControlCycle.tick` is the whole tick path, the same on the wall clock (daemon,
+hardware) and on a virtual clock (simulation). It also owns the run state
+machine, because states change only at tick boundaries:
+
+    idle --start--> running --(program ends)--> idle       outcome "completed"
+                    running --stop--> stopping --(current ramped to 0)--> idle  "stopped"
+                    running --abort--> idle (zero current at once)            "aborted"
+    any --fault--> faulted (zero current at once, latched) --reset--> idle    "faulted"
+
+Requests from other threads (`submit`) are queued and applied at the start of
+the next tick, so the loop never shares mutable state under a lock.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from vo2rig.drivers.base import FLAG_WATCHDOG_TRIPPED, Driver, DriverError
+from vo2rig.loop import safety as sf
+from vo2rig.loop.safety import Fault, OutputLimiter, Safety, SampleView
+from vo2rig.sensing.channels import (
+    ChannelsConfig,
+    divider_resistance,
+    psd_deflection,
+    rtd_temperature,
+)
+
+IDLE, RUNNING, STOPPING, FAULTED = "idle", "running", "stopping", "faulted"
+
+# Per-tick flags in the record.
+FLAG_SENSING_INVALID = 1 << 0  # the estimator clamped this sample
+FLAG_CLAMPED = 1 << 1  # the output limiter changed the command
+FLAG_TRIPPED = 1 << 2  # a fault tripped on this tick
+FLAG_BOARD = 1 << 3  # the board reported a status flag (see RawSample.flags)
+
+
+class Law(Protocol):
+    name: str
+
+    def reset(self, u0_A: float = 0.0) -> None: ...
+
+    def step(self, error: float, measurement: float) -> float: ...
+
+    def applied(self, current_A: float) -> None: ...
+
+
+class Estimator(Protocol):
+    valid: bool
+    fault: str | None
+
+    def reset(self) -> None: ...
+
+    def update(self, resistance_ohm: float) -> float: ...
+
+
+class Program(Protocol):
+    """What an experiment asks of the loop: a mode, a reference and a disturbance in time."""
+
+    mode: str  # "deflection" (um), "temperature" (C) or "current" (A, open loop)
+    duration_s: float
+
+    def reference(self, t_s: float) -> float: ...
+
+    def disturbance(self, t_s: float) -> float: ...
+
+
+@dataclass
+class ActiveRun:
+    """A program bound to its law, feedforward and recorder for one run."""
+
+    program: Program
+    law: Law | None = None  # error -> current; None for open-loop current programs
+    feedforward: Callable[[float], float] | None = None  # reference -> steady current
+    record: Callable[[TickRecord], None] | None = None
+    finish: Callable[[str, Fault | None], None] | None = None
+    name: str = ""
+    t_start_s: float = 0.0
+    outcome: str | None = None
+    fault: Fault | None = None
+
+
+class TickRecord:
+    """Everything one tick saw and did; one object reused every tick."""
+
+    __slots__ = ("k", "t_s", "reference", "deflection_self_um", "deflection_actual_um",
+                 "resistance_ohm", "temperature_C", "controller_A", "noise_A", "current_A",
+                 "lateness_s", "compute_s", "flags", "state")
+
+    def __init__(self) -> None:
+        self.k = 0
+        self.t_s = self.reference = 0.0
+        self.deflection_self_um = self.deflection_actual_um = 0.0
+        self.resistance_ohm = self.temperature_C = 0.0
+        self.controller_A = self.noise_A = self.current_A = 0.0
+        self.lateness_s = self.compute_s = 0.0
+        self.flags = 0
+        self.state = IDLE
+
+
+@dataclass
+class Request:
+    kind: str  # "start" | "stop" | "abort" | "reset"
+    run: ActiveRun | None = None
+    done: threading.Event = field(default_factory=threading.Event)
+    error: str | None = None
+
+
+class ControlCycle:
+    def __init__(
+        self,
+        driver: Driver,
+        channels: ChannelsConfig,
+        estimator: Estimator,
+        safety: Safety,
+        limiter: OutputLimiter,
+        log: Callable[..., None] | None = None,
+    ) -> None:
+        self.driver = driver
+        self.ch = channels
+        self.estimator = estimator
+        self.safety = safety
+        self.limiter = limiter
+        self.log = log or (lambda event, **kw: None)
+        self.state = IDLE
+        self.fault: Fault | None = None
+        self.run: ActiveRun | None = None
+        self.sample = SampleView()
+        self.rec = TickRecord()
+        self.listeners: list[Callable[[TickRecord], None]] = []
+        self._requests: collections.deque[Request] = collections.deque()
+
+    # -- requests from any thread ------------------------------------------------------------
+
+    def submit(self, request: Request) -> Request:
+        self._requests.append(request)
+        return request
+
+    def _apply(self, req: Request, t_s: float) -> None:
+        if req.kind == "start":
+            if self.state == FAULTED:
+                req.error = f"rig faulted: {self.fault.message if self.fault else ''}"
+            elif self.state != IDLE:
+                req.error = f"an experiment is already {self.state}"
+            else:
+                assert req.run is not None
+                self._begin(req.run, t_s)
+        elif req.kind == "stop":
+            if self.state == RUNNING:
+                self._set_state(STOPPING, "stop requested")
+            elif self.state != STOPPING:
+                req.error = f"nothing to stop (state {self.state})"
+        elif req.kind == "abort":
+            if self.state in (RUNNING, STOPPING):
+                self.driver.safe()
+                self.limiter.reset(0.0)
+                self._end("aborted", None)
+            else:
+                req.error = f"nothing to abort (state {self.state})"
+        elif req.kind == "reset":
+            if self.state == FAULTED:
+                self.fault = None
+                self.safety.reset()
+                self.estimator.reset()
+                self._set_state(IDLE, "fault reset")
+            else:
+                req.error = f"not faulted (state {self.state})"
+        else:
+            req.error = f"unknown request {req.kind!r}"
+        req.done.set()
+
+    # -- state changes -----------------------------------------------------------------------
+
+    def _set_state(self, state: str, reason: str) -> None:
+        if state != self.state:
+            self.log("state", old=self.state, new=state, reason=reason)
+            self.state = state
+
+    def _begin(self, run: ActiveRun, t_s: float) -> None:
+        run.t_start_s = t_s
+        self.run = run
+        if run.law is not None:
+            # Bumpless: the law's first output continues the current being applied now.
+            ff = run.feedforward(run.program.reference(0.0)) if run.feedforward else 0.0
+            run.law.reset(self.limiter.last - ff)
+        self._set_state(RUNNING, f"start {run.name}")
+
+    def _end(self, outcome: str, fault: Fault | None) -> None:
+        run = self.run
+        self.run = None
+        if run is not None:
+            run.outcome, run.fault = outcome, fault
+            self.log("run_end", run=run.name, outcome=outcome,
+                     fault=fault.as_dict() if fault else None)
+            if run.finish is not None:
+                run.finish(outcome, fault)
+        self._set_state(FAULTED if fault else IDLE, outcome)
+
+    def trip(self, fault: Fault) -> None:
+        """The safe state: zero current now, end the run as faulted, latch."""
+        self.driver.safe()
+        self.limiter.reset(0.0)
+        if self.state == FAULTED:
+            return
+        self.fault = fault
+        self.log("fault", code=fault.code, message=fault.message)
+        if self.run is not None:
+            self._end("faulted", fault)
+        else:
+            self._set_state(FAULTED, fault.code)
+
+    # -- the tick ----------------------------------------------------------------------------
+
+    def tick(self, k: int, t_s: float, lateness_s: float) -> TickRecord:
+        started = time.perf_counter()
+        while self._requests:
+            self._apply(self._requests.popleft(), t_s)
+        rec = self.rec
+        rec.k, rec.t_s, rec.lateness_s, rec.flags = k, t_s, lateness_s, 0
+        s = self.sample
+
+        # 1. read the driver
+        try:
+            raw = self.driver.read()
+        except DriverError as exc:
+            return self._tripped(rec, Fault(sf.DRIVER, f"driver read failed: {exc}"), started)
+
+        # 2. raw channels -> engineering units
+        s.t_s = t_s
+        s.film_V, s.psd_V, s.rtd_ohm = raw.film_V, raw.psd_V, raw.rtd_ohm
+        s.resistance_ohm = divider_resistance(self.ch.divider, raw.film_V)
+        s.temperature_C = rtd_temperature(self.ch.rtd, raw.rtd_ohm)
+        s.deflection_actual_um = psd_deflection(self.ch.psd, raw.psd_V)
+
+        # 3. self-sensed deflection
+        s.deflection_self_um = self.estimator.update(s.resistance_ohm)
+        rec.resistance_ohm, rec.temperature_C = s.resistance_ohm, s.temperature_C
+        rec.deflection_actual_um, rec.deflection_self_um = (s.deflection_actual_um,
+                                                            s.deflection_self_um)
+        if not self.estimator.valid:
+            rec.flags |= FLAG_SENSING_INVALID
+        if raw.flags:
+            rec.flags |= FLAG_BOARD
+
+        # 4. safety on what was measured (live in every state)
+        fault = self.safety.check(s)
+        if fault is None and self.estimator.fault is not None:
+            fault = Fault(sf.SENSING, self.estimator.fault)
+        if fault is None and raw.flags & FLAG_WATCHDOG_TRIPPED and self.state != FAULTED:
+            fault = Fault(sf.BOARD_WATCHDOG, "the board's communication watchdog zeroed the "
+                                             "current")
+        if fault is not None:
+            return self._tripped(rec, fault, started)
+
+        # 5. reference and control law (or zero current when not running)
+        run = self.run
+        command = noise = ff = 0.0
+        rec.reference = math.nan
+        if self.state == RUNNING and run is not None:
+            t_run = t_s - run.t_start_s
+            if t_run >= run.program.duration_s:
+                self._end("completed", None)
+                run = None
+            else:
+                r = run.program.reference(t_run)
+                rec.reference = r
+                ff = run.feedforward(r) if run.feedforward is not None else 0.0
+                command = ff
+                if run.law is not None:
+                    mode = run.program.mode
+                    y = s.deflection_self_um if mode == "deflection" else s.temperature_C
+                    command += run.law.step(r - y, y)
+                else:
+                    command += r
+                # 6. actuation disturbance (noise-injection experiments)
+                noise = run.program.disturbance(t_run)
+        if self.state == FAULTED:
+            self.driver.safe()
+            return self._finish(rec, 0.0, 0.0, 0.0, started)
+
+        # 7. limits: current bound and slew rate (stopping ramps to zero at the slew limit)
+        applied = self.limiter.apply(command + noise)
+        if applied != command + noise:
+            rec.flags |= FLAG_CLAMPED
+        if run is not None and run.law is not None and self.state == RUNNING:
+            run.law.applied(applied - noise - ff)  # the law's own share, for anti-windup
+
+        # 8. write
+        try:
+            self.driver.write(applied)
+        except DriverError as exc:
+            return self._tripped(rec, Fault(sf.DRIVER, f"driver write failed: {exc}"), started)
+        self._finish(rec, command, noise, applied, started)
+        if self.state == STOPPING and applied == 0.0:
+            self._end("stopped", None)  # after recording: the run's last row is the zero
+        return rec
+
+    def _tripped(self, rec: TickRecord, fault: Fault, started: float) -> TickRecord:
+        run = self.run
+        self.trip(fault)
+        rec.flags |= FLAG_TRIPPED
+        if run is not None and run.record is not None:
+            # the faulting tick belongs to the run's record: it is why the run ended
+            rec.controller_A = rec.noise_A = rec.current_A = 0.0
+            rec.state = FAULTED
+            rec.compute_s = time.perf_counter() - started
+            run.record(rec)
+        return self._finish(rec, 0.0, 0.0, 0.0, started, record=False)
+
+    def _finish(self, rec: TickRecord, command: float, noise: float, applied: float,
+                started: float, record: bool = True) -> TickRecord:
+        rec.controller_A, rec.noise_A, rec.current_A = command, noise, applied
+        rec.state = self.state
+        rec.compute_s = time.perf_counter() - started
+        run = self.run
+        if record and run is not None and run.record is not None:
+            run.record(rec)
+        for listener in self.listeners:
+            listener(rec)
+        return rec

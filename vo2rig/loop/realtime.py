@@ -1,0 +1,38 @@
+"""Optional real-time measures for the loop thread, each applied only when permitted.
+
+Without the privilege (no CAP_SYS_NICE, RLIMIT_MEMLOCK too small) the loop
+runs normally; what could not be applied is reported once.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import os
+
+from vo2rig.loop.scheduler import SchedulerConfig
+
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+
+
+def apply_realtime(cfg: SchedulerConfig) -> dict[str, str]:
+    """Apply what the config asks for to the calling thread; returns what happened."""
+    report: dict[str, str] = {}
+    if cfg.realtime_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
+            report["sched_fifo"] = f"priority {cfg.realtime_priority}"
+        except (PermissionError, OSError, AttributeError) as exc:
+            report["sched_fifo"] = f"not applied: {exc}"
+    if cfg.lock_memory:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
+            report["mlockall"] = "locked"
+        else:
+            report["mlockall"] = f"not applied: {os.strerror(ctypes.get_errno())}"
+    if cfg.freeze_gc:
+        gc.collect()
+        gc.freeze()  # start-up objects leave the collector's view: no long full collections
+        report["gc"] = "frozen after start-up"
+    return report

@@ -1,0 +1,232 @@
+"""The safety layer: named limits on every sample, and the output limiter.
+
+Each check is a small object with a name, a test and a message. `Safety.check`
+runs them all on the converted sample and returns the first fault, which the
+cycle turns into the safe state (zero current) in the same tick and latches
+until an explicit reset. The output limiter clamps the current and its slew
+rate; clamping is normal operation near the limits, so it is counted, not a
+fault.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vo2rig.config.schema import num
+
+# Fault codes: stable strings for records, status and exit messages.
+OVER_TEMPERATURE = "over_temperature"
+UNDER_TEMPERATURE = "under_temperature"
+DEFLECTION_RANGE = "deflection_out_of_range"
+SENSOR_NAN = "sensor_nan"
+FILM_OPEN = "film_open_circuit"
+FILM_SHORT = "film_short_circuit"
+PSD_SATURATED = "psd_saturated"
+SENSOR_STUCK = "sensor_stuck"
+DRIVER = "driver_error"
+SENSING = "sensing_fault"
+SCHEDULER = "scheduler_overrun"
+BOARD_WATCHDOG = "board_watchdog"
+EXCEPTION = "exception"
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    temperature_max_C: float = num(90.0, le=150)
+    temperature_min_C: float = num(5.0, ge=-40)
+    deflection_min_um: float = num(-10.0)
+    deflection_max_um: float = num(80.0)
+    current_limit_A: float = num(1.0, gt=0)
+    slew_limit_A_per_s: float = num(2.0, gt=0)
+    film_open_ohm: float = num(2.0e6, gt=0)  # above: the film or its wiring is open
+    film_short_ohm: float = num(100.0, ge=0)  # below: shorted
+    psd_saturation_V: float = num(9.9, gt=0)
+    stuck_s: float = num(5.0, gt=0)  # a raw channel bit-identical this long is dead
+
+    def __post_init__(self) -> None:
+        if self.temperature_min_C >= self.temperature_max_C:
+            raise ValueError("safety.temperature_min_C must be below temperature_max_C")
+        if self.deflection_min_um >= self.deflection_max_um:
+            raise ValueError("safety.deflection_min_um must be below deflection_max_um")
+        if self.film_short_ohm >= self.film_open_ohm:
+            raise ValueError("safety.film_short_ohm must be below film_open_ohm")
+
+
+@dataclass(frozen=True)
+class Fault:
+    code: str
+    message: str
+
+    def as_dict(self) -> dict[str, str]:
+        return {"code": self.code, "message": self.message}
+
+
+class Check:
+    """One named limit. `test` returns a message when the limit is violated, else None."""
+
+    name = "check"
+
+    def test(self, s: SampleView) -> str | None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class SampleView:
+    """The converted sample the checks look at (filled in place each tick)."""
+
+    __slots__ = ("t_s", "film_V", "psd_V", "rtd_ohm", "resistance_ohm", "temperature_C",
+                 "deflection_actual_um", "deflection_self_um")
+
+    def __init__(self) -> None:
+        self.t_s = 0.0
+        self.film_V = self.psd_V = self.rtd_ohm = 0.0
+        self.resistance_ohm = self.temperature_C = 0.0
+        self.deflection_actual_um = self.deflection_self_um = 0.0
+
+
+class NotANumber(Check):
+    name = SENSOR_NAN
+
+    def test(self, s: SampleView) -> str | None:
+        for label, value in (("film voltage", s.film_V), ("PSD voltage", s.psd_V),
+                             ("RTD resistance", s.rtd_ohm), ("RTD temperature", s.temperature_C)):
+            if math.isnan(value):
+                return f"{label} is NaN"
+        return None
+
+
+class TemperatureLimits(Check):
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.lo, self.hi = cfg.temperature_min_C, cfg.temperature_max_C
+        self.name = OVER_TEMPERATURE
+
+    def test(self, s: SampleView) -> str | None:
+        t = s.temperature_C
+        if t > self.hi:
+            self.name = OVER_TEMPERATURE
+            return f"RTD temperature {t:.2f} C above the limit {self.hi:g} C"
+        if t < self.lo:
+            self.name = UNDER_TEMPERATURE
+            return f"RTD temperature {t:.2f} C below the limit {self.lo:g} C"
+        return None
+
+
+class FilmCircuit(Check):
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.open_ohm, self.short_ohm = cfg.film_open_ohm, cfg.film_short_ohm
+        self.name = FILM_OPEN
+
+    def test(self, s: SampleView) -> str | None:
+        r = s.resistance_ohm
+        if r > self.open_ohm:
+            self.name = FILM_OPEN
+            return f"film resistance {r:.4g} ohm: open circuit (limit {self.open_ohm:g} ohm)"
+        if r < self.short_ohm:
+            self.name = FILM_SHORT
+            return f"film resistance {r:.4g} ohm: short circuit (limit {self.short_ohm:g} ohm)"
+        return None
+
+
+class PsdSaturation(Check):
+    name = PSD_SATURATED
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.limit = cfg.psd_saturation_V
+
+    def test(self, s: SampleView) -> str | None:
+        if abs(s.psd_V) >= self.limit:
+            return f"PSD voltage {s.psd_V:.3f} V at saturation (limit +-{self.limit:g} V)"
+        return None
+
+
+class DeflectionRange(Check):
+    name = DEFLECTION_RANGE
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.lo, self.hi = cfg.deflection_min_um, cfg.deflection_max_um
+
+    def test(self, s: SampleView) -> str | None:
+        for label, y in (("PSD", s.deflection_actual_um), ("self-sensed", s.deflection_self_um)):
+            if not self.lo <= y <= self.hi:
+                return (f"{label} deflection {y:.2f} um outside "
+                        f"[{self.lo:g}, {self.hi:g}] um")
+        return None
+
+
+class Stuck(Check):
+    """A raw channel that repeats bit for bit for `stuck_s`: a frozen ADC or a dead link."""
+
+    name = SENSOR_STUCK
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.stuck_s = cfg.stuck_s
+        self.reset()
+
+    def reset(self) -> None:
+        self._last = [math.nan, math.nan, math.nan]
+        self._since = [0.0, 0.0, 0.0]
+
+    def test(self, s: SampleView) -> str | None:
+        values = (s.film_V, s.psd_V, s.rtd_ohm)
+        for i, v in enumerate(values):
+            if v != self._last[i]:
+                self._last[i] = v
+                self._since[i] = s.t_s
+            elif s.t_s - self._since[i] >= self.stuck_s:
+                label = ("film voltage", "PSD voltage", "RTD resistance")[i]
+                return f"{label} stuck at {v:.6g} for {s.t_s - self._since[i]:.1f} s"
+        return None
+
+
+class Safety:
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.cfg = cfg
+        self.stuck = Stuck(cfg)
+        # NaN first: every later check compares numbers
+        self.checks: tuple[Check, ...] = (
+            NotANumber(),
+            TemperatureLimits(cfg),
+            FilmCircuit(cfg),
+            PsdSaturation(cfg),
+            DeflectionRange(cfg),
+            self.stuck,
+        )
+
+    def reset(self) -> None:
+        self.stuck.reset()
+
+    def check(self, s: SampleView) -> Fault | None:
+        for c in self.checks:
+            msg = c.test(s)
+            if msg is not None:
+                return Fault(c.name, msg)
+        return None
+
+
+class OutputLimiter:
+    """Clamp the current to +-limit and its change to slew * dt per tick; count clamps."""
+
+    def __init__(self, cfg: SafetyConfig, period_s: float) -> None:
+        self.limit = cfg.current_limit_A
+        self.max_step = cfg.slew_limit_A_per_s * period_s
+        self.last = 0.0
+        self.clamps = 0
+
+    def reset(self, last_A: float = 0.0) -> None:
+        self.last = last_A
+
+    def apply(self, current_A: float) -> float:
+        u = current_A
+        lo, hi = self.last - self.max_step, self.last + self.max_step
+        if u > hi:
+            u = hi
+        elif u < lo:
+            u = lo
+        if u > self.limit:
+            u = self.limit
+        elif u < -self.limit:
+            u = -self.limit
+        if u != current_A:
+            self.clamps += 1
+        self.last = u
+        return u
