@@ -1,0 +1,71 @@
+"""Metrics of a run, on the actual (PSD) deflection as in the paper.
+
+e(t) = reference - actual deflection over the ticks the program ran:
+- rmse_um = sqrt(mean(e^2))
+- max_error_um = max |e|
+- steady_state_error_um (steps only) = mean over setpoints of |mean(e) over the last
+  `settle_s` of each step|
+- effort_sd_ma = 1000 * std(controller output), the controller's own effort (without the
+  injected noise), as the paper's "control effort SD"
+- self_sensing_rmse_um = sqrt(mean((self-sensed - actual)^2))
+- spectrum: one-sided FFT amplitude of e (Fig. 12), |FFT(e)| * 2 / N
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def tracking_error(reference: np.ndarray, actual: np.ndarray) -> np.ndarray:
+    return reference - actual
+
+
+def rmse(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(e)))) if len(e) else float("nan")
+
+
+def max_abs(e: np.ndarray) -> float:
+    return float(np.max(np.abs(e))) if len(e) else float("nan")
+
+
+def steady_state_error(t_s: np.ndarray, e: np.ndarray, hold_s: float, n_steps: int,
+                       settle_s: float) -> float:
+    errs = []
+    for i in range(n_steps):
+        end = (i + 1) * hold_s
+        mask = (t_s >= end - settle_s) & (t_s < end)
+        if mask.any():
+            errs.append(abs(float(np.mean(e[mask]))))
+    return float(np.mean(errs)) if errs else float("nan")
+
+
+def effort_sd_ma(controller_A: np.ndarray) -> float:
+    return float(np.std(controller_A) * 1e3) if len(controller_A) else float("nan")
+
+
+def spectrum(e: np.ndarray, period_s: float) -> tuple[np.ndarray, np.ndarray]:
+    n = len(e)
+    amp = np.abs(np.fft.rfft(e)) * 2.0 / max(n, 1)
+    freq = np.fft.rfftfreq(n, period_s)
+    return freq, amp
+
+
+def run_metrics(t_s: np.ndarray, reference: np.ndarray, actual: np.ndarray,
+                self_sensed: np.ndarray, controller_A: np.ndarray,
+                step: tuple[float, Sequence[float], float] | None = None,
+                ) -> dict[str, float | None]:
+    """All scalar metrics; `step` = (hold_s, setpoints, settle_s) for step experiments."""
+    e = tracking_error(reference, actual)
+    out: dict[str, float | None] = {
+        "rmse_um": rmse(e),
+        "max_error_um": max_abs(e),
+        "steady_state_error_um": None,
+        "effort_sd_ma": effort_sd_ma(controller_A),
+        "self_sensing_rmse_um": rmse(self_sensed - actual),
+    }
+    if step is not None:
+        hold, setpoints, settle = step
+        out["steady_state_error_um"] = steady_state_error(t_s, e, hold, len(setpoints), settle)
+    return out

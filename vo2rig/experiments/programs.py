@@ -1,0 +1,139 @@
+"""Reference programs: what each experiment asks of the loop at time t.
+
+Each program is a plain object with `mode`, `duration_s`, `reference(t)` and
+`disturbance(t)`; anything random (the actuation noise) is drawn once, seeded,
+when the program is built, so a tick costs an index.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class StepProgram:
+    """Setpoints held in turn, starting from the idle state."""
+
+    setpoints_um: Sequence[float]
+    hold_s: float
+    mode: str = "deflection"
+
+    @property
+    def duration_s(self) -> float:
+        return self.hold_s * len(self.setpoints_um)
+
+    def reference(self, t_s: float) -> float:
+        i = min(int(t_s // self.hold_s), len(self.setpoints_um) - 1)
+        return float(self.setpoints_um[max(i, 0)])
+
+    def disturbance(self, t_s: float) -> float:
+        return 0.0
+
+
+def multisine_amplitudes(frequencies_Hz: Sequence[float], peak_um: float) -> list[float]:
+    """Equal amplitudes scaled so the sum's largest excursion over one slowest period is peak."""
+    period = 1.0 / min(frequencies_Hz)
+    t = np.linspace(0.0, period, 200_001)
+    total = sum(np.sin(2 * np.pi * f * t) for f in frequencies_Hz)
+    scale = peak_um / float(np.max(np.abs(total)))
+    return [scale] * len(frequencies_Hz)
+
+
+@dataclass
+class MultisineProgram:
+    """offset + sum_i a_i sin(2 pi f_i t), with optional white actuation noise on the effort."""
+
+    frequencies_Hz: Sequence[float]
+    peak_amplitude_um: float
+    offset_um: float
+    duration_s: float
+    period_s: float = 0.125
+    noise_max_A: float = 0.0
+    noise_seed: int = 0
+    mode: str = "deflection"
+    amplitudes_um: list[float] = field(init=False)
+    _noise: list[float] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.amplitudes_um = multisine_amplitudes(self.frequencies_Hz, self.peak_amplitude_um)
+        self._omegas = [2 * math.pi * f for f in self.frequencies_Hz]
+        n = int(math.ceil(self.duration_s / self.period_s)) + 2
+        if self.noise_max_A > 0:
+            # White noise, one independent draw per tick: at 8 Hz sampling the "8 Hz band
+            # limit" of the paper is the tick rate itself. Uniform, so |noise| <= max.
+            rng = np.random.default_rng(self.noise_seed)
+            self._noise = rng.uniform(-self.noise_max_A, self.noise_max_A, n).tolist()
+        else:
+            self._noise = []
+
+    def reference(self, t_s: float) -> float:
+        y = self.offset_um
+        for a, w in zip(self.amplitudes_um, self._omegas, strict=True):
+            y += a * math.sin(w * t_s)
+        return y
+
+    def disturbance(self, t_s: float) -> float:
+        if not self._noise:
+            return 0.0
+        k = int(round(t_s / self.period_s))
+        return self._noise[min(k, len(self._noise) - 1)]
+
+
+@dataclass
+class PiecewiseProgram:
+    """Linear ramps and holds through (time, value) knots; a temperature or current program."""
+
+    knots: Sequence[tuple[float, float]]
+    mode: str = "temperature"
+
+    def __post_init__(self) -> None:
+        self._t = [float(k[0]) for k in self.knots]
+        self._v = [float(k[1]) for k in self.knots]
+        if any(b < a for a, b in zip(self._t, self._t[1:], strict=False)):
+            raise ValueError("program knots must be in time order")
+
+    @property
+    def duration_s(self) -> float:
+        return self._t[-1]
+
+    def reference(self, t_s: float) -> float:
+        ts, vs = self._t, self._v
+        if t_s <= ts[0]:
+            return vs[0]
+        for i in range(1, len(ts)):
+            if t_s < ts[i]:
+                span = ts[i] - ts[i - 1]
+                w = (t_s - ts[i - 1]) / span if span > 0 else 1.0
+                return vs[i - 1] + w * (vs[i] - vs[i - 1])
+        return vs[-1]
+
+    def disturbance(self, t_s: float) -> float:
+        return 0.0
+
+
+def sweep_knots(start_C: float, peak_C: float, rate_C_per_s: float, hold_s: float,
+                settle_s: float) -> list[tuple[float, float]]:
+    """settle at start, ramp up, hold at the peak, ramp down, hold: one major loop."""
+    ramp = abs(peak_C - start_C) / rate_C_per_s
+    t1 = settle_s
+    t2 = t1 + ramp
+    t3 = t2 + hold_s
+    t4 = t3 + ramp
+    return [(0.0, start_C), (t1, start_C), (t2, peak_C), (t3, peak_C), (t4, start_C),
+            (t4 + hold_s, start_C)]
+
+
+def current_steps_knots(currents_A: Sequence[float], hold_s: float,
+                        rest_s: float) -> list[tuple[float, float]]:
+    """Steps from 0 A to each current and back, each held `hold_s`, resting `rest_s` between."""
+    knots: list[tuple[float, float]] = [(0.0, 0.0)]
+    t = rest_s
+    for i in currents_A:
+        knots += [(t, 0.0), (t, i), (t + hold_s, i), (t + hold_s, 0.0)]
+        t += hold_s + rest_s
+    knots.append((t, 0.0))
+    return knots

@@ -1,0 +1,68 @@
+"""Reading a run record back: samples as numpy arrays plus the metadata."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vo2rig.config.schema import ConfigError
+
+
+@dataclass(frozen=True)
+class RunData:
+    path: Path
+    samples: dict[str, np.ndarray]
+    meta: dict[str, Any]
+    metrics: dict[str, Any] | None
+    truncated_rows: int  # rows dropped because the writer died mid-line
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        return self.samples[column]
+
+    def __len__(self) -> int:
+        first = next(iter(self.samples.values()), np.zeros(0))
+        return len(first)
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(str(path), "", f"unreadable run metadata: {exc}") from None
+
+
+def load_run(run_dir: str | Path) -> RunData:
+    """Load a run directory; a truncated last line (a crash mid-write) is dropped."""
+    run_dir = Path(run_dir)
+    samples_path = run_dir / "samples.csv"
+    try:
+        text = samples_path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(str(samples_path), "", "no samples.csv: not a run directory") from None
+    lines = text.split("\n")
+    header = lines[0].split(",")
+    body = [ln for ln in lines[1:] if ln]
+    truncated = 0
+    if body and (not text.endswith("\n") or len(body[-1].split(",")) != len(header)):
+        body.pop()
+        truncated = 1
+    rows = [ln.split(",") for ln in body]
+    bad = [i for i, r in enumerate(rows) if len(r) != len(header)]
+    if bad:
+        raise ConfigError(str(samples_path), f"line {bad[0] + 2}",
+                          f"expected {len(header)} fields, got {len(rows[bad[0]])}")
+    table = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    samples = {name: table[:, i] for i, name in enumerate(header)}
+    return RunData(
+        path=run_dir,
+        samples=samples,
+        meta=_read_json(run_dir / "meta.json") or {},
+        metrics=_read_json(run_dir / "metrics.json"),
+        truncated_rows=truncated,
+    )
