@@ -14,9 +14,14 @@ from pathlib import Path
 import yaml
 
 from vo2rig.config.schema import ConfigError, build, num
+from vo2rig.control.config import ControlConfig
 from vo2rig.drivers.sim import SimDriverConfig
+from vo2rig.experiments.controllers import TemperatureControlConfig
+from vo2rig.loop.safety import SafetyConfig
+from vo2rig.loop.scheduler import SchedulerConfig
 from vo2rig.plant.config import PlantConfig
 from vo2rig.sensing.channels import ChannelsConfig
+from vo2rig.sensing.config import SensingConfig
 
 DEFAULT_LOCATIONS = (Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
 
@@ -24,6 +29,20 @@ DEFAULT_LOCATIONS = (Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
 @dataclass(frozen=True)
 class LoopConfig:
     period_s: float = num(0.125, gt=0, le=10)
+    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
+
+
+@dataclass(frozen=True)
+class RecordingConfig:
+    # None: --runs-dir, else $STATE_DIRECTORY/runs (systemd), else ./runs
+    runs_dir: str | None = None
+    fsync_interval_s: float = num(1.0, gt=0, le=1.0)
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    # None: --socket, else $RUNTIME_DIRECTORY/control.sock (systemd), else ./run/control.sock
+    socket_path: str | None = None
 
 
 DriverConfig = SimDriverConfig
@@ -36,6 +55,13 @@ class RigConfig:
     driver: DriverConfig = field(default_factory=SimDriverConfig)
     channels: ChannelsConfig = field(default_factory=ChannelsConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    temperature_control: TemperatureControlConfig = field(
+        default_factory=TemperatureControlConfig)
 
     def __post_init__(self) -> None:
         step = self.plant.thermal.internal_step_s

@@ -77,8 +77,7 @@ class ActiveRun:
     """A program bound to its law, feedforward and recorder for one run."""
 
     program: Program
-    law: Law | None = None  # error -> current; None for open-loop current programs
-    feedforward: Callable[[float], float] | None = None  # reference -> steady current
+    law: Law | None = None  # error -> current (any feedforward inside); None: open loop
     record: Callable[[TickRecord], None] | None = None
     finish: Callable[[str, Fault | None], None] | None = None
     name: str = ""
@@ -188,8 +187,7 @@ class ControlCycle:
         self.run = run
         if run.law is not None:
             # Bumpless: the law's first output continues the current being applied now.
-            ff = run.feedforward(run.program.reference(0.0)) if run.feedforward else 0.0
-            run.law.reset(self.limiter.last - ff)
+            run.law.reset(self.limiter.last)
         self._set_state(RUNNING, f"start {run.name}")
 
     def _end(self, outcome: str, fault: Fault | None) -> None:
@@ -261,7 +259,7 @@ class ControlCycle:
 
         # 5. reference and control law (or zero current when not running)
         run = self.run
-        command = noise = ff = 0.0
+        command = noise = 0.0
         rec.reference = math.nan
         if self.state == RUNNING and run is not None:
             t_run = t_s - run.t_start_s
@@ -271,14 +269,12 @@ class ControlCycle:
             else:
                 r = run.program.reference(t_run)
                 rec.reference = r
-                ff = run.feedforward(r) if run.feedforward is not None else 0.0
-                command = ff
                 if run.law is not None:
                     mode = run.program.mode
                     y = s.deflection_self_um if mode == "deflection" else s.temperature_C
-                    command += run.law.step(r - y, y)
+                    command = run.law.step(r - y, y)
                 else:
-                    command += r
+                    command = r  # open loop: the program is the current
                 # 6. actuation disturbance (noise-injection experiments)
                 noise = run.program.disturbance(t_run)
         if self.state == FAULTED:
@@ -290,7 +286,7 @@ class ControlCycle:
         if applied != command + noise:
             rec.flags |= FLAG_CLAMPED
         if run is not None and run.law is not None and self.state == RUNNING:
-            run.law.applied(applied - noise - ff)  # the law's own share, for anti-windup
+            run.law.applied(applied - noise)  # what the law actually got, for anti-windup
 
         # 8. write
         try:

@@ -142,13 +142,18 @@ class PsdSaturation(Check):
 class DeflectionRange(Check):
     name = DEFLECTION_RANGE
 
-    def __init__(self, cfg: SafetyConfig) -> None:
+    def __init__(self, cfg: SafetyConfig, self_sensing: bool) -> None:
         self.lo, self.hi = cfg.deflection_min_um, cfg.deflection_max_um
+        self.self_sensing = self_sensing  # without a model there is no self-sensed value
 
     def test(self, s: SampleView) -> str | None:
-        for label, y in (("PSD", s.deflection_actual_um), ("self-sensed", s.deflection_self_um)):
+        if not self.lo <= s.deflection_actual_um <= self.hi:
+            return (f"PSD deflection {s.deflection_actual_um:.2f} um outside "
+                    f"[{self.lo:g}, {self.hi:g}] um")
+        if self.self_sensing:
+            y = s.deflection_self_um
             if not self.lo <= y <= self.hi:
-                return (f"{label} deflection {y:.2f} um outside "
+                return (f"self-sensed deflection {y:.2f} um outside "
                         f"[{self.lo:g}, {self.hi:g}] um")
         return None
 
@@ -179,7 +184,7 @@ class Stuck(Check):
 
 
 class Safety:
-    def __init__(self, cfg: SafetyConfig) -> None:
+    def __init__(self, cfg: SafetyConfig, self_sensing: bool = True) -> None:
         self.cfg = cfg
         self.stuck = Stuck(cfg)
         # NaN first: every later check compares numbers
@@ -188,7 +193,7 @@ class Safety:
             TemperatureLimits(cfg),
             FilmCircuit(cfg),
             PsdSaturation(cfg),
-            DeflectionRange(cfg),
+            DeflectionRange(cfg, self_sensing),
             self.stuck,
         )
 

@@ -1,0 +1,12 @@
+kind: multisine
+description: >
+  Sum of sines at 0.001, 0.005 and 0.01 Hz, 20 um peak about 35 um, one period of the slowest
+  component (paper Sec. V-B, Table III).
+controllers: [pid, hinf-paper, hinf, hinf-integral]
+default_controller: hinf
+params:
+  frequencies_Hz: [0.001, 0.005, 0.01]
+  peak_amplitude_um: 20.0
+  offset_um: 35.0
+  duration_s: 1000.0
+  noise_max_A: 0.0

@@ -1,0 +1,51 @@
+"""`vo2rig simulate`: one experiment on the simulated rig, faster than real time."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
+from vo2rig.config.rig import load_config
+from vo2rig.experiments.definitions import parse_overrides
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="run an experiment on the simulated rig (virtual clock)")
+    p.add_argument("experiment", help="name of config/experiments/NAME.yaml")
+    p.add_argument("--controller")
+    p.add_argument("--seed", type=int, help="seed of the rig's noise and the program's noise")
+    p.add_argument("--delta", type=float, help="time-constant uncertainty delta in [-1, 1]")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", help="runs directory (default: the config's, else ./runs)")
+    p.add_argument("--config", help="rig config file")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vo2rig.experiments.controllers import UnknownController
+    from vo2rig.experiments.simulate import simulate
+
+    if args.delta is not None and not -1.0 <= args.delta <= 1.0:
+        raise CliError(f"--delta: expected a number in [-1, 1], got {args.delta}")
+    loaded = load_config(args.config)
+    try:
+        result = simulate(loaded, args.experiment, args.controller, seed=args.seed,
+                          delta=args.delta, overrides=parse_overrides(args.set),
+                          runs_dir=args.out)
+    except UnknownController as exc:
+        raise CliError(str(exc), EXIT_UNKNOWN) from None
+    s = result.summary()
+    if args.json:
+        print(json.dumps(s))
+    else:
+        m = s["metrics"]
+        print(f"{s['experiment']} with {s['controller']}: {s['outcome']} after {s['ticks']} "
+              f"ticks ({s['duration_s']:.0f} s simulated) -> {s['run_dir']}")
+        for k, v in m.items():
+            if v is not None:
+                print(f"  {k:24s} {v:10.3f}")
+        if s["fault"]:
+            print(f"  fault: {s['fault']['code']}: {s['fault']['message']}")
+    return 0 if s["outcome"] == "completed" else EXIT_FAILURE

@@ -1,0 +1,275 @@
+"""`vo2rig daemon`: the 8 Hz loop in its own thread, the control socket, systemd integration.
+
+Threads: the loop thread runs `LoopRunner.run` for the daemon's whole life
+(idle = zero current with the interlocks live); the control thread serves the
+socket; the main thread handles signals, sd_notify (READY, STATUS and
+WATCHDOG, the latter only while ticks advance) and shutdown. Other threads
+only queue requests to the loop; they never touch the driver.
+
+Shutdown (SIGTERM, SIGINT): stop the experiment (ramp to zero within the slew
+limit, finalise the record), end the loop, leave the driver safe, exit 0. A
+crash of the loop thread: safe state, the fault recorded, exit 1 so systemd
+restarts the service.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from vo2rig.clock import WallClock
+from vo2rig.config.rig import LoadedConfig
+from vo2rig.config.schema import ConfigError
+from vo2rig.daemon import protocol
+from vo2rig.daemon.notify import Notifier, watchdog_interval_s
+from vo2rig.daemon.server import ControlServer
+from vo2rig.experiments.controllers import UnknownController
+from vo2rig.experiments.session import Bench, PreparedRun
+from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
+from vo2rig.loop.realtime import apply_realtime
+
+_REQUEST_TIMEOUT_S = 5.0
+_STOP_TIMEOUT_S = 30.0
+_READY_TICKS = 3
+
+
+def resolve_socket(loaded: LoadedConfig | None, explicit: str | None) -> Path:
+    """--socket, else the config, else $RUNTIME_DIRECTORY/control.sock, else ./run/control.sock."""
+    if explicit:
+        return Path(explicit)
+    if loaded is not None and loaded.rig.daemon.socket_path:
+        return loaded.resolve(loaded.rig.daemon.socket_path)
+    runtime = os.environ.get("RUNTIME_DIRECTORY")
+    if runtime:
+        return Path(runtime.split(":")[0]) / "control.sock"
+    return Path("run") / "control.sock"
+
+
+def _num(x: float) -> float | None:
+    return None if x != x or math.isinf(x) else x  # JSON has no NaN
+
+
+class Daemon:
+    def __init__(self, loaded: LoadedConfig, socket_path: Path, runs_dir: str | None,
+                 log: Any) -> None:
+        self.log = log
+        self.bench = Bench(loaded, WallClock(), runs_dir=runs_dir, log=log)
+        self.cycle = self.bench.cycle
+        self.runner = self.bench.runner
+        self.socket_path = socket_path
+        self.notifier = Notifier()
+        self.server: ControlServer | None = None
+        self.loop_error: BaseException | None = None
+        self.shutdown = threading.Event()
+        self.last_run_dir: str | None = None
+        self._loop_thread: threading.Thread | None = None
+
+    # -- life cycle --------------------------------------------------------------------------
+
+    def run(self) -> int:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda signum, frame: self.shutdown.set())
+        self.bench.open()
+        try:
+            self.server = ControlServer(self.socket_path, self.handle, self.log)
+            self.cycle.listeners.append(self._publish)
+            self._loop_thread = threading.Thread(target=self._loop, name="vo2rig-loop")
+            self._loop_thread.start()
+            if not self._wait_ticks(_READY_TICKS, timeout_s=10.0):
+                raise RuntimeError("the loop did not start ticking")
+            self.server.start()
+            self.log("ready", socket=str(self.socket_path), runs_dir=str(self.bench.runs_dir))
+            self.notifier.ready(self._status_line())
+            self._supervise()
+        finally:
+            code = self._shutdown()
+        return code
+
+    def _loop(self) -> None:
+        report = apply_realtime(self.bench.rig.loop.scheduler)
+        self.log("realtime" if any("not applied" in v for v in report.values()) else
+                 "loop_start", **report)
+        try:
+            self.runner.run()
+        except BaseException as exc:  # the runner has already made the driver safe
+            self.loop_error = exc
+            self.log("loop_crashed", error=f"{type(exc).__name__}: {exc}")
+            self.shutdown.set()
+
+    def _wait_ticks(self, n: int, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while self.runner.ticks < n:
+            if time.monotonic() > deadline or self.loop_error is not None:
+                return False
+            time.sleep(0.01)
+        return True
+
+    def _supervise(self) -> None:
+        interval = watchdog_interval_s()
+        last_tick, last_ping, last_status = -1, 0.0, ""
+        while not self.shutdown.wait(min(0.1, interval or 0.1)):
+            now = time.monotonic()
+            status = self._status_line()
+            if status != last_status:
+                self.notifier.status(status)
+                last_status = status
+            # WATCHDOG=1 only while ticks advance: a hung loop gets the service restarted,
+            # and the board's own watchdog zeroes the current meanwhile.
+            tick = self.runner.alive_tick
+            if interval is not None and tick != last_tick and now - last_ping >= interval:
+                self.notifier.watchdog()
+                last_tick, last_ping = tick, now
+
+    def _shutdown(self) -> int:
+        self.notifier.stopping()
+        if self.cycle.state in (RUNNING, STOPPING) and self.loop_error is None:
+            self.log("shutdown_stop", state=self.cycle.state)
+            req = self.cycle.submit(Request("stop"))
+            req.done.wait(_REQUEST_TIMEOUT_S)
+            deadline = time.monotonic() + _STOP_TIMEOUT_S
+            while self.cycle.state in (RUNNING, STOPPING) and time.monotonic() < deadline:
+                time.sleep(0.02)
+        self.runner.shutdown.set()
+        if self._loop_thread is not None:
+            self._loop_thread.join(timeout=5.0)
+        self.bench.close()
+        if self.server is not None:
+            self.server.close()
+        self.notifier.close()
+        self.log("exit", error=repr(self.loop_error) if self.loop_error else None)
+        return 1 if self.loop_error is not None else 0
+
+    # -- live samples ------------------------------------------------------------------------
+
+    def _publish(self, rec: TickRecord) -> None:
+        server = self.server
+        if server is None or not server.has_subscribers:
+            return
+        server.publish(protocol.encode({
+            "t_s": round(rec.t_s, 3), "reference": _num(rec.reference),
+            "deflection_self_um": _num(rec.deflection_self_um),
+            "deflection_actual_um": _num(rec.deflection_actual_um),
+            "temperature_C": _num(rec.temperature_C), "current_A": rec.current_A,
+            "state": rec.state,
+        }))
+
+    # -- requests (control thread) -----------------------------------------------------------
+
+    def handle(self, req: dict[str, Any], uid: int) -> bytes:
+        cmd = req["cmd"]
+        if cmd == "status":
+            return protocol.ok(**self.status())
+        if cmd == "runs":
+            return protocol.ok(runs=list_runs(self.bench.runs_dir, req.get("limit")))
+        self.log("command", cmd=cmd, uid=uid, args={k: v for k, v in req.items() if k != "cmd"})
+        if cmd == "start":
+            return self._start(req)
+        request = self.cycle.submit(Request(cmd))
+        if not request.done.wait(_REQUEST_TIMEOUT_S):
+            return protocol.error("internal", "the loop did not answer")
+        if request.error:
+            code = "not_running" if cmd in ("stop", "abort") else "bad_request"
+            return protocol.error(code, request.error)
+        return protocol.ok(state=self.cycle.state)
+
+    def _start(self, req: dict[str, Any]) -> bytes:
+        if self.cycle.state == FAULTED:
+            fault = self.cycle.fault
+            return protocol.error("faulted", f"rig faulted: {fault.code}: {fault.message}"
+                                  if fault else "rig faulted")
+        if self.cycle.state != IDLE:
+            return protocol.error("busy", f"an experiment is already {self.cycle.state}")
+        try:
+            prepared = self.bench.prepare(req["experiment"], req.get("controller"),
+                                          req.get("set") or None, req.get("seed"))
+        except UnknownController as exc:
+            return protocol.error("unknown_controller", str(exc))
+        except ConfigError as exc:
+            code = ("unknown_experiment" if "unknown experiment" in str(exc)
+                    else "invalid_parameter")
+            return protocol.error(code, str(exc))
+        request = self.cycle.submit(Request("start", prepared.run))
+        if not request.done.wait(_REQUEST_TIMEOUT_S) or request.error:
+            prepared.writer.close()
+            _discard(prepared)
+            return protocol.error("busy", request.error or "the loop did not answer")
+        self.bench.current = prepared
+        self.last_run_dir = str(prepared.run_dir)
+        return protocol.ok(state=self.cycle.state, run_dir=str(prepared.run_dir),
+                           experiment=prepared.experiment.name,
+                           controller=prepared.binding.name)
+
+    def status(self) -> dict[str, Any]:
+        cycle = self.cycle
+        rec = cycle.rec
+        prepared: PreparedRun | None = self.bench.current
+        run = cycle.run
+        elapsed = progress = None
+        if run is not None:
+            elapsed = max(0.0, rec.t_s - run.t_start_s)
+            progress = min(1.0, elapsed / run.program.duration_s)
+        stats = self.runner.scheduler.stats.summary()
+        fault = cycle.fault
+        return {
+            "state": cycle.state,
+            "experiment": prepared.experiment.name if prepared and run else None,
+            "controller": prepared.binding.name if prepared and run else None,
+            "run_dir": str(prepared.run_dir) if prepared and run else self.last_run_dir,
+            "elapsed_s": elapsed,
+            "progress": progress,
+            "last": {
+                "t_s": rec.t_s, "reference_um": _num(rec.reference),
+                "deflection_self_um": _num(rec.deflection_self_um),
+                "deflection_actual_um": _num(rec.deflection_actual_um),
+                "temperature_C": _num(rec.temperature_C),
+                "resistance_ohm": _num(rec.resistance_ohm), "current_A": rec.current_A,
+            },
+            "loop": {"lateness_p99_ms": stats["lateness_p99_ms"],
+                     "compute_p99_ms": stats["compute_p99_ms"],
+                     "overruns": stats["overruns"], "ticks": stats["ticks"],
+                     "clamps": cycle.limiter.clamps},
+            "fault": fault.as_dict() if fault else None,
+            "driver": self.bench.driver.health().counters,
+        }
+
+    def _status_line(self) -> str:
+        s = self.cycle.state
+        if s == FAULTED and self.cycle.fault:
+            return f"faulted: {self.cycle.fault.code}"
+        if s in (RUNNING, STOPPING) and self.cycle.run is not None:
+            return f"{s}: {self.cycle.run.name}"
+        return s
+
+
+def _discard(prepared: PreparedRun) -> None:
+    for p in sorted(prepared.run_dir.iterdir()):
+        p.unlink()
+    prepared.run_dir.rmdir()
+
+
+def list_runs(runs_dir: Path, limit: int | None = None) -> list[dict[str, Any]]:
+    out = []
+    if not runs_dir.exists():
+        return out
+    for d in sorted((p for p in runs_dir.iterdir() if p.is_dir()), reverse=True):
+        meta_path = d / "meta.json"
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (OSError, json.JSONDecodeError):
+            meta = {}
+        out.append({
+            "run_dir": str(d), "run_id": d.name,
+            "experiment": (meta.get("experiment") or {}).get("name"),
+            "controller": (meta.get("controller") or {}).get("name"),
+            "started": meta.get("started"), "ended": meta.get("ended"),
+            "outcome": meta.get("outcome"), "fault": meta.get("fault"),
+        })
+        if limit is not None and len(out) >= limit:
+            break
+    return out

@@ -1,0 +1,59 @@
+"""Running one experiment on the simulated rig on the virtual clock (`vo2rig simulate`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from vo2rig.clock import VirtualClock
+from vo2rig.config.rig import LoadedConfig
+from vo2rig.config.schema import ConfigError
+from vo2rig.drivers.sim import SimDriverConfig
+from vo2rig.experiments.session import Bench, PreparedRun
+from vo2rig.loop.cycle import Request
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    prepared: PreparedRun
+    ticks: int
+    seed: int | None
+    delta: float | None
+
+    def summary(self) -> dict[str, Any]:
+        p = self.prepared
+        m = p.metrics or {}
+        return {
+            "experiment": p.experiment.name,
+            "controller": p.binding.name,
+            "seed": self.seed,
+            "delta": self.delta,
+            "ticks": self.ticks,
+            "duration_s": p.run.program.duration_s,
+            "outcome": p.run.outcome,
+            "fault": p.run.fault.as_dict() if p.run.fault else None,
+            "run_dir": str(p.run_dir),
+            "metrics": {k: m.get(k) for k in ("rmse_um", "max_error_um", "steady_state_error_um",
+                                               "effort_sd_ma", "self_sensing_rmse_um")},
+        }
+
+
+def simulate(loaded: LoadedConfig, experiment: str, controller: str | None = None, *,
+             seed: int | None = None, delta: float | None = None,
+             overrides: dict[str, Any] | None = None, runs_dir: str | None = None,
+             log: Any = None) -> SimulationResult:
+    if not isinstance(loaded.rig.driver, SimDriverConfig):
+        raise ConfigError(str(loaded.path), "driver.type",
+                          "simulate runs on the simulated rig: expected 'sim'")
+    bench = Bench(loaded, VirtualClock(), runs_dir=runs_dir, sim_seed=seed, delta=delta,
+                  log=log)
+    prepared = bench.prepare(experiment, controller, overrides, seed)
+    bench.open()
+    try:
+        bench.cycle.submit(Request("start", prepared.run))
+        bench.runner.run(until=lambda c: prepared.done)
+    finally:
+        bench.close()
+        if not prepared.done:  # the loop raised: the cycle ended the run as faulted already
+            prepared.writer.close()
+    return SimulationResult(prepared, prepared.writer.rows, seed, delta)
