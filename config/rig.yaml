@@ -57,3 +57,28 @@ plant:                       # the simulated rig's physics (README: "The simulat
     psd_um: 0.1
     psd_adc_bits: 16
     rtd_ohm: 0.005
+
+safety:                      # any trip: zero current at once, run ends "faulted", latched
+  temperature_max_C: 92.0    # 1.2 A holds ~90 C; the paper's cycle peaks at 85 C
+  temperature_min_C: 5.0
+  deflection_min_um: -10.0
+  deflection_max_um: 80.0
+  current_limit_A: 1.2
+  slew_limit_A_per_s: 2.0
+  film_open_ohm: 2000000.0
+  film_short_ohm: 100.0
+  psd_saturation_V: 9.9
+  stuck_s: 5.0
+
+sensing:
+  model_file: models/self_sensing.yaml   # written by `vo2rig calibrate`, relative to this file
+  model: preisach                        # preisach (hysteresis-aware) | polynomial (the paper's)
+
+recording:
+  runs_dir: null             # null: --runs-dir, else $STATE_DIRECTORY/runs, else ./runs
+
+control:
+  controller: hinf-paper
+  controllers_dir: controllers           # synthesised controllers (vo2rig design), relative here
+  feedforward:
+    enabled: true            # u = u_ff(r) + K(e): the operating point from the calibration

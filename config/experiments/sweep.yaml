@@ -6,7 +6,7 @@ controllers: [temperature-pid]
 default_controller: temperature-pid
 params:
   start_C: 20.0
-  peak_C: 85.0
+  turning_points_C: [85.0]
   rate_C_per_s: 0.05
   hold_s: 60.0
   settle_s: 120.0

@@ -48,12 +48,14 @@ def test_multisine_noise_is_bounded_seeded_and_white() -> None:
 
 
 def test_piecewise_ramps_and_holds() -> None:
-    p = PiecewiseProgram(sweep_knots(20.0, 85.0, 0.1, 100.0, 50.0))
+    p = PiecewiseProgram(sweep_knots(20.0, [85.0], 0.1, 100.0, 50.0))
     assert p.reference(0.0) == 20.0
     assert p.reference(50.0) == 20.0
     assert p.reference(50.0 + 325.0) == pytest.approx(52.5)
     assert p.reference(50.0 + 650.0 + 50.0) == 85.0
     assert p.duration_s == 50 + 650 + 100 + 650 + 100
+    minor = PiecewiseProgram(sweep_knots(20.0, [70.0, 55.0], 1.0, 0.0, 0.0))
+    assert [minor.reference(t) for t in (0.0, 50.0, 65.0, 100.0)] == [20.0, 70.0, 55.0, 20.0]
 
 
 def test_current_steps() -> None:

@@ -19,6 +19,7 @@ from vo2rig.config.schema import ConfigError
 COMMAND_MODULES = (
     "vo2rig.cli.check_config",
     "vo2rig.cli.plant",
+    "vo2rig.cli.calibrate",
     "vo2rig.cli.simulate",
     "vo2rig.cli.daemon",
 )

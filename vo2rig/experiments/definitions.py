@@ -26,6 +26,11 @@ class StepParams:
     setpoints_um: tuple[float, ...] = (20.0, 40.0, 55.0)
     hold_s: float = num(15.0, gt=0)
     settle_s: float = num(5.0, gt=0)  # the steady-state error is the mean over the last settle_s
+    # From idle (ambient, zero current) the film needs ~25 s at full current just to reach the
+    # transition, longer than a 15 s step; so the run first holds `initial_um` for
+    # `initial_s` (recorded, not scored), and the steps start from that operating point.
+    initial_um: float = num(10.0)
+    initial_s: float = num(120.0, ge=0)
 
     def __post_init__(self) -> None:
         if not self.setpoints_um:
@@ -50,11 +55,17 @@ class MultisineParams:
 
 @dataclass(frozen=True)
 class SweepParams:
+    """Temperature ramps from start through each turning point and back to start."""
+
     start_C: float = num(20.0, ge=0, le=100)
-    peak_C: float = num(85.0, ge=0, le=100)
+    turning_points_C: tuple[float, ...] = (85.0,)  # (85,) is the major loop
     rate_C_per_s: float = num(0.05, gt=0, le=5)
     hold_s: float = num(60.0, ge=0)
     settle_s: float = num(120.0, ge=0)
+
+    def __post_init__(self) -> None:
+        if not self.turning_points_C or not all(0 <= t <= 100 for t in self.turning_points_C):
+            raise ValueError("params.turning_points_C: expected temperatures in [0, 100] C")
 
 
 @dataclass(frozen=True)

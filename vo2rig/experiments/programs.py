@@ -16,19 +16,28 @@ import numpy as np
 
 @dataclass
 class StepProgram:
-    """Setpoints held in turn, starting from the idle state."""
+    """An unscored hold at `initial_um` for `initial_s`, then setpoints held in turn."""
 
     setpoints_um: Sequence[float]
     hold_s: float
+    initial_um: float = 0.0
+    initial_s: float = 0.0
     mode: str = "deflection"
 
     @property
     def duration_s(self) -> float:
-        return self.hold_s * len(self.setpoints_um)
+        return self.initial_s + self.hold_s * len(self.setpoints_um)
+
+    @property
+    def scored_from_s(self) -> float:
+        return self.initial_s
 
     def reference(self, t_s: float) -> float:
-        i = min(int(t_s // self.hold_s), len(self.setpoints_um) - 1)
-        return float(self.setpoints_um[max(i, 0)])
+        t = t_s - self.initial_s
+        if t < 0.0:
+            return self.initial_um
+        i = min(int(t // self.hold_s), len(self.setpoints_um) - 1)
+        return float(self.setpoints_um[i])
 
     def disturbance(self, t_s: float) -> float:
         return 0.0
@@ -115,16 +124,18 @@ class PiecewiseProgram:
         return 0.0
 
 
-def sweep_knots(start_C: float, peak_C: float, rate_C_per_s: float, hold_s: float,
-                settle_s: float) -> list[tuple[float, float]]:
-    """settle at start, ramp up, hold at the peak, ramp down, hold: one major loop."""
-    ramp = abs(peak_C - start_C) / rate_C_per_s
-    t1 = settle_s
-    t2 = t1 + ramp
-    t3 = t2 + hold_s
-    t4 = t3 + ramp
-    return [(0.0, start_C), (t1, start_C), (t2, peak_C), (t3, peak_C), (t4, start_C),
-            (t4 + hold_s, start_C)]
+def sweep_knots(start_C: float, turning_points_C: Sequence[float], rate_C_per_s: float,
+                hold_s: float, settle_s: float) -> list[tuple[float, float]]:
+    """Settle at start, ramp through each turning point (holding there), ramp back, hold."""
+    knots = [(0.0, start_C), (settle_s, start_C)]
+    t, here = settle_s, start_C
+    for target in (*turning_points_C, start_C):
+        t += abs(target - here) / rate_C_per_s
+        knots.append((t, target))
+        t += hold_s
+        knots.append((t, target))
+        here = target
+    return knots
 
 
 def current_steps_knots(currents_A: Sequence[float], hold_s: float,

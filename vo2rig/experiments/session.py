@@ -112,13 +112,15 @@ class PreparedRun:
 class Bench:
     def __init__(self, loaded: LoadedConfig, clock: Clock, *, driver: Driver | None = None,
                  runs_dir: str | None = None, log: Callable[..., None] | None = None,
-                 sim_seed: int | None = None, delta: float | None = None) -> None:
+                 sim_seed: int | None = None, delta: float | None = None,
+                 self_sensing: bool = True) -> None:
         self.loaded = loaded
         self.rig = loaded.rig
         self.clock = clock
         self.log = log or (lambda event, **kw: None)
         self.runs_dir = resolve_runs_dir(loaded, runs_dir)
-        self.models = self._load_models()
+        # Without self-sensing (calibration) the loop runs on the PSD and RTD alone.
+        self.models = self._load_models() if self_sensing else None
         self.estimator: Estimator = (
             SelfSensingEstimator(self.models, self.rig.sensing) if self.models else NoEstimator()
         )
@@ -201,14 +203,15 @@ class Bench:
         p = exp.params
         period = self.rig.loop.period_s
         if exp.kind == "step":
-            return StepProgram(p.setpoints_um, p.hold_s), (p.hold_s, p.setpoints_um, p.settle_s)
+            program = StepProgram(p.setpoints_um, p.hold_s, p.initial_um, p.initial_s)
+            return program, (p.hold_s, p.setpoints_um, p.settle_s)
         if exp.kind == "multisine":
             return MultisineProgram(p.frequencies_Hz, p.peak_amplitude_um, p.offset_um,
                                     p.duration_s, period, p.noise_max_A,
                                     p.noise_seed if seed is None else seed), None
         if exp.kind == "sweep":
-            return PiecewiseProgram(sweep_knots(p.start_C, p.peak_C, p.rate_C_per_s, p.hold_s,
-                                                p.settle_s), mode="temperature"), None
+            return PiecewiseProgram(sweep_knots(p.start_C, p.turning_points_C, p.rate_C_per_s,
+                                                p.hold_s, p.settle_s), mode="temperature"), None
         return PiecewiseProgram(current_steps_knots(p.currents_A, p.hold_s, p.rest_s),
                                 mode="current"), None
 
@@ -228,11 +231,17 @@ class Bench:
         try:
             data = load_run(writer.run_dir)
             n = len(data)
-            if n and prepared.run.program.mode == "deflection":
-                prepared.metrics = run_metrics(data["t_s"] - data["t_s"][0], data["reference"],
-                                               data["deflection_actual_um"],
-                                               data["deflection_self_um"],
-                                               data["controller_A"], prepared.step_info)
+            program = prepared.run.program
+            if n and program.mode == "deflection":
+                # metrics over the scored part: from the program's scored_from_s to its end
+                t = data["t_s"] - prepared.run.t_start_s
+                t0 = getattr(program, "scored_from_s", 0.0)
+                keep = (t >= t0 - 1e-9) & (t < program.duration_s)
+                prepared.metrics = run_metrics(
+                    t[keep] - t0, data["reference"][keep], data["deflection_actual_um"][keep],
+                    data["deflection_self_um"][keep], data["controller_A"][keep],
+                    prepared.step_info)
+                prepared.metrics["scored_from_s"] = t0
             else:
                 prepared.metrics = {}
             prepared.metrics["ticks"] = n

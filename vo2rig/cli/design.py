@@ -1,0 +1,116 @@
+"""`vo2rig design --controller NAME [--json] [--plot FILE] [--config F]`.
+
+Builds (for `hinf`/`hinf-integral`: synthesises and saves under
+`control.controllers_dir`) one controller and reports its robustness figures,
+its difference equations at the loop period and the sampled closed loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
+from vo2rig.control.config import CONTROLLER_NAMES, load_control_config
+
+DEFAULT_CONFIG = "config/rig.yaml"
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "design",
+        help="synthesise/analyse a controller (robustness figures, discrete form)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--controller", required=True, metavar="NAME",
+                   help=f"one of: {', '.join(CONTROLLER_NAMES)}")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE", help="write Bode/singular-value plots (PNG, PDF...)")
+    p.add_argument("--config", metavar="F", default=DEFAULT_CONFIG,
+                   help=f"rig config whose `control:` section is used (default {DEFAULT_CONFIG}; "
+                        "defaults if it has none)")
+    p.add_argument("--controllers-dir", metavar="DIR", default=None,
+                   help="where saved controllers live (default: control.controllers_dir)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vo2rig.control.design import design
+    from vo2rig.control.synthesis import SynthesisError
+
+    name = args.controller
+    if name not in CONTROLLER_NAMES:
+        raise CliError(
+            f"unknown controller {name!r} (expected one of: {', '.join(CONTROLLER_NAMES)})",
+            EXIT_UNKNOWN,
+        )
+    cfg = load_control_config(args.config, missing_ok=args.config == DEFAULT_CONFIG)
+    try:
+        res = design(name, cfg, controllers_dir=args.controllers_dir)
+    except SynthesisError as exc:
+        raise CliError(f"design {name}: {exc}", EXIT_FAILURE) from None
+    if args.plot:
+        from vo2rig.control.plots import write_design_plot
+
+        try:
+            write_design_plot(args.plot, name, cfg, res.continuous, res.discrete, res.analysis,
+                              res.gamma)
+        except OSError as exc:
+            raise CliError(f"cannot write plot {args.plot}: {exc.strerror}", EXIT_FAILURE) from None
+        res.report["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(res.report, allow_nan=False))
+    else:
+        print(format_summary(res.report))
+    return 0
+
+
+def _f(v: Any, fmt: str = ".4g", unit: str = "") -> str:
+    return "n/a" if v is None else f"{v:{fmt}}{unit}"
+
+
+def format_summary(r: dict[str, Any]) -> str:
+    d = r["discrete"]
+    ss = r["steady_state"]
+    w = r["worst_delta"]
+    paper = r.get("paper", {})
+
+    def vs(key: str) -> str:
+        return f"   (paper {paper[key]})" if key in paper else ""
+
+    lines = [
+        f"controller {r['controller']}",
+        f"  gamma                      {_f(r['gamma'])}{vs('gamma') if r['gamma'] else ''}",
+        f"  ||M11||_inf (rob. stab.)   {_f(r['m11_hinf'])}{vs('m11_hinf')}",
+        f"  mu peak (rob. perf.)       {_f(r['mu_peak'])}{vs('mu_peak')}",
+        f"  nominal performance        {_f(r['nominal_performance'])}",
+        f"  gain / phase margin        {_f(r['gain_margin_db'], '.1f', ' dB')} / "
+        f"{_f(r['phase_margin_deg'], '.1f', ' deg')}  (continuous, Pade dead time)",
+        f"  sampled loop margins       {_f(d['gain_margin_db'], '.1f', ' dB')} / "
+        f"{_f(d['phase_margin_deg'], '.1f', ' deg')}  (exact dead time)",
+        f"  discrete controller        {d['method']}, {d['sample_time_s']:g} s, order "
+        f"{d['order']}, max |pole| {d['max_pole_abs']:.4f}",
+        f"  closed loop max |pole|     {r['closed_loop_max_pole_abs']:.4f} nominal, "
+        f"{r['closed_loop_max_pole_abs_worst_delta']:.4f} worst delta "
+        f"(at {w['closed_loop_max_pole_abs_at_delta']:+g})",
+        f"  worst over delta           perf {_f(w['performance'])}, GM "
+        f"{_f(w['gain_margin_db'], '.1f', ' dB')}, PM {_f(w['phase_margin_deg'], '.1f', ' deg')}",
+    ]
+    if ss["integrating"]:
+        lines.append("  steady state               integral action: zero error on the linear plant")
+    else:
+        lines.append(
+            f"  steady state               DC gain {ss['dc_gain_A_per_um']:.4g} A/um; "
+            f"{100 * ss['error_fraction_of_reference_step']:.1f} % of a step left; holding "
+            f"{ss['hold_current_A']:g} A without feedforward costs "
+            f"{abs(ss['hold_error_um_without_feedforward']):.1f} um"
+        )
+    lines.append(f"  num (z)                    {d['num']}")
+    lines.append(f"  den (z)                    {d['den']}")
+    if r.get("saved_to"):
+        lines.append(f"  saved                      {r['saved_to']}")
+    if r.get("plot"):
+        lines.append(f"  plot                       {r['plot']}")
+    return "\n".join(lines)
