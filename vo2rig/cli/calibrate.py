@@ -5,9 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from vo2rig.config.rig import load_config
-from vo2rig.experiments.definitions import parse_overrides
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="self-sensing calibration on the configured driver")
@@ -23,7 +20,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vo2rig.config.rig import load_config
     from vo2rig.experiments.calibrate import calibrate
+    from vo2rig.experiments.definitions import parse_overrides
     from vo2rig.sensing.calibration import plot
 
     loaded = load_config(args.config)

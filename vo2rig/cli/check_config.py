@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from vo2rig.config.rig import load_config
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check-config", help="validate the rig config")
@@ -14,6 +12,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vo2rig.config.rig import load_config
     loaded = load_config(args.config)
     print(f"{loaded.path}: ok (rig {loaded.rig.rig_id}, driver {type(loaded.rig.driver).TYPE_TAG})")
     return 0

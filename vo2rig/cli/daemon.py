@@ -8,11 +8,9 @@ import json
 import sys
 from typing import Any
 
-from vo2rig.config.rig import load_config
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon.client import Client
-from vo2rig.daemon.service import resolve_socket
-from vo2rig.experiments.definitions import parse_overrides
+from vo2rig.daemon.paths import resolve_socket
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -54,6 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _client(args: argparse.Namespace) -> Client:
     loaded = None
     if not args.socket:
+        from vo2rig.config.rig import load_config
+
         try:
             loaded = load_config(args.config)
         except ConfigError:  # the socket may still be found from the environment
@@ -62,6 +62,7 @@ def _client(args: argparse.Namespace) -> Client:
 
 
 def run_daemon(args: argparse.Namespace) -> int:
+    from vo2rig.config.rig import load_config
     from vo2rig.daemon.service import Daemon
     from vo2rig.logs import event_logger
 
@@ -72,6 +73,8 @@ def run_daemon(args: argparse.Namespace) -> int:
 
 
 def cmd_start(args: argparse.Namespace) -> int:
+    from vo2rig.experiments.definitions import parse_overrides
+
     overrides = parse_overrides(args.set)
     reply = _client(args).request("start", experiment=args.experiment,
                                   controller=args.controller, set=overrides or None,

@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 from vo2rig.cli.errors import CliError
-from vo2rig.config.rig import load_config
 
 PAPER_TABLE1 = {-0.2: 39.7, -0.4: 49.2, -0.6: 59.1, -0.8: 70.1}
 
@@ -23,6 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_characterize(args: argparse.Namespace) -> int:
+    from vo2rig.config.rig import load_config
     from vo2rig.plant.characterize import characterize
 
     rig = load_config(args.config).rig

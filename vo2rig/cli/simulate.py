@@ -6,8 +6,6 @@ import argparse
 import json
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
-from vo2rig.config.rig import load_config
-from vo2rig.experiments.definitions import parse_overrides
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vo2rig.config.rig import load_config
     from vo2rig.experiments.controllers import UnknownController
+    from vo2rig.experiments.definitions import parse_overrides
     from vo2rig.experiments.simulate import simulate
 
     if args.delta is not None and not -1.0 <= args.delta <= 1.0:

@@ -207,8 +207,13 @@ class _Builder:
                 self.fail(sub, "missing required key")
         try:
             obj = cls(**kwargs)
-        except ValueError as exc:  # cross-field checks in __post_init__ name their own keys
-            self.fail(path, str(exc))
+        except ValueError as exc:
+            # Cross-field checks in __post_init__ say "key: problem" (the key may be dotted,
+            # relative to this section); the builder puts the section's path in front.
+            head, sep, rest = str(exc).partition(": ")
+            if sep and head.split(".")[0].split("[")[0] in fields:
+                self.fail(f"{prefix}{head}", rest)
+            self.fail(path or "(top level)", str(exc))
         return obj
 
 

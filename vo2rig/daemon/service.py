@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import threading
 import time
@@ -37,18 +36,6 @@ from vo2rig.loop.realtime import apply_realtime
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
 _READY_TICKS = 3
-
-
-def resolve_socket(loaded: LoadedConfig | None, explicit: str | None) -> Path:
-    """--socket, else the config, else $RUNTIME_DIRECTORY/control.sock, else ./run/control.sock."""
-    if explicit:
-        return Path(explicit)
-    if loaded is not None and loaded.rig.daemon.socket_path:
-        return loaded.resolve(loaded.rig.daemon.socket_path)
-    runtime = os.environ.get("RUNTIME_DIRECTORY")
-    if runtime:
-        return Path(runtime.split(":")[0]) / "control.sock"
-    return Path("run") / "control.sock"
 
 
 def _num(x: float) -> float | None:

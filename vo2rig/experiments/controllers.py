@@ -12,10 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from vo2rig.config.schema import num
 from vo2rig.control.factory import make_law
 from vo2rig.control.feedforward import PeltierMap
-from vo2rig.control.laws import Limits, PidLaw
+from vo2rig.experiments.temperature import TemperatureLaw
 
 if TYPE_CHECKING:
     from vo2rig.experiments.session import Bench
@@ -26,58 +25,11 @@ class UnknownController(ValueError):
     pass
 
 
-@dataclass(frozen=True)
-class TemperatureControlConfig:
-    """PID on the RTD temperature (A/C, A/(C s), A s/C); the plant sign is applied inside."""
-
-    kp: float = num(0.1, ge=0)
-    ki: float = num(0.004, ge=0)
-    kd: float = num(0.0, ge=0)
-    derivative_filter_s: float = num(1.0, gt=0)
-    feedforward: bool = True  # add the inverse static Peltier map's current for the reference
-
-
 @dataclass
 class Binding:
     name: str
     law: Law | None
     describe: dict[str, Any]
-
-
-class TemperatureLaw:
-    """u = u_ff(T_ref) + PID(T_ref - T), bumpless from the current at start."""
-
-    def __init__(self, cfg: TemperatureControlConfig, peltier: PeltierMap | None,
-                 dt_s: float) -> None:
-        self.name = "temperature-pid"
-        self.cfg = cfg
-        self.peltier = peltier
-        self.pid = PidLaw(self.name, cfg.kp, cfg.ki, cfg.kd, dt_s,
-                          derivative_filter_s=cfg.derivative_filter_s,
-                          derivative_on_measurement=True, limits=Limits())
-        self._u0: float | None = 0.0
-        self._ff = 0.0
-
-    def reset(self, u0_A: float = 0.0) -> None:
-        self._u0 = u0_A
-
-    def step(self, error: float, measurement: float) -> float:
-        ref = error + measurement
-        self._ff = float(self.peltier.current(ref)) if self.peltier is not None else 0.0
-        if self._u0 is not None:
-            self.pid.reset(self._u0 - self._ff)
-            self._u0 = None
-        return self._ff + self.pid.step(error, measurement)
-
-    def applied(self, current_A: float) -> None:
-        self.pid.applied(current_A - self._ff)
-
-    def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "mode": "temperature", "kp": self.cfg.kp,
-                "ki": self.cfg.ki, "kd": self.cfg.kd,
-                "derivative_filter_s": self.cfg.derivative_filter_s,
-                "feedforward": "inverse static Peltier map" if self.peltier else None,
-                "pid": self.pid.describe()}
 
 
 def bind_controller(name: str, bench: Bench, mode: str) -> Binding:

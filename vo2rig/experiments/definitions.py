@@ -34,9 +34,9 @@ class StepParams:
 
     def __post_init__(self) -> None:
         if not self.setpoints_um:
-            raise ValueError("params.setpoints_um: expected at least one setpoint")
+            raise ValueError("setpoints_um: expected at least one setpoint")
         if self.settle_s > self.hold_s:
-            raise ValueError("params.settle_s: expected at most params.hold_s")
+            raise ValueError("settle_s: expected at most hold_s")
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class MultisineParams:
 
     def __post_init__(self) -> None:
         if not self.frequencies_Hz or min(self.frequencies_Hz) <= 0:
-            raise ValueError("params.frequencies_Hz: expected positive frequencies")
+            raise ValueError("frequencies_Hz: expected positive frequencies")
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ class SweepParams:
 
     def __post_init__(self) -> None:
         if not self.turning_points_C or not all(0 <= t <= 100 for t in self.turning_points_C):
-            raise ValueError("params.turning_points_C: expected temperatures in [0, 100] C")
+            raise ValueError("turning_points_C: expected temperatures in [0, 100] C")
 
 
 @dataclass(frozen=True)

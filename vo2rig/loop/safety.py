@@ -46,11 +46,11 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         if self.temperature_min_C >= self.temperature_max_C:
-            raise ValueError("safety.temperature_min_C must be below temperature_max_C")
+            raise ValueError("temperature_min_C: expected below temperature_max_C")
         if self.deflection_min_um >= self.deflection_max_um:
-            raise ValueError("safety.deflection_min_um must be below deflection_max_um")
+            raise ValueError("deflection_min_um: expected below deflection_max_um")
         if self.film_short_ohm >= self.film_open_ohm:
-            raise ValueError("safety.film_short_ohm must be below film_open_ohm")
+            raise ValueError("film_short_ohm: expected below film_open_ohm")
 
 
 @dataclass(frozen=True)

@@ -85,9 +85,9 @@ class FilmConfig:
 
     def __post_init__(self) -> None:
         if self.grid_max_C <= self.grid_min_C + 10 * self.grid_step_C:
-            raise ValueError("grid_max_C must exceed grid_min_C by at least ten grid steps")
+            raise ValueError("grid_max_C: expected at least ten grid steps above grid_min_C")
         if not self.grid_min_C < self.reference_C < self.full_C < self.grid_max_C:
-            raise ValueError("need grid_min_C < reference_C < full_C < grid_max_C")
+            raise ValueError("reference_C: expected grid_min_C < reference_C < full_C < grid_max_C")
 
 
 @dataclass(frozen=True)
