@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from vo2rig.cli.errors import EXIT_FAILURE, CliError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="self-sensing calibration on the configured driver")
@@ -23,11 +25,15 @@ def run(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.calibrate import calibrate
     from vo2rig.experiments.definitions import parse_overrides
+    from vo2rig.sensing.branches import CalibrationError
     from vo2rig.sensing.calibration import plot
 
     loaded = load_config(args.config)
-    cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir,
-                    overrides=parse_overrides(args.set), minor_loops=not args.no_minor_loops)
+    try:
+        cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir,
+                        overrides=parse_overrides(args.set), minor_loops=not args.no_minor_loops)
+    except CalibrationError as exc:
+        raise CliError(f"calibration failed: {exc}", EXIT_FAILURE) from None
     summary = {**cal.result.summary(), "model_path": str(cal.model_path),
                "major_loop_run": str(cal.major_run),
                "minor_loop_run": str(cal.minor_run) if cal.minor_run else None}

@@ -1,0 +1,453 @@
+"""Self-sensing calibration: from a heating-cooling recording to both models.
+
+`fit_all` is what `vo2rig calibrate` calls. From the recording of a quasi-static
+cycle (20 -> 85 -> 20 C) it
+
+1. splits the heating and cooling branches and averages each on a common
+   grid of x = log10 R (`vo2rig.sensing.branches`);
+2. fits the paper's model (Sec. III, Fig. 3): a 9th-degree polynomial d = p(x)
+   to the average of the two branches, with numpy's domain-scaled fit, and
+   records how the same fit does with x = R instead (over two decades it is
+   far worse: the transition is squeezed into the lowest few percent of R);
+3. fits the hysteresis-aware model (`vo2rig.sensing.hysteresis`);
+4. runs both models, exactly as the online estimator does (clamped, stateful),
+   over the recording and over an optional minor-loop recording that was not
+   used for fitting, and reports the errors side by side.
+
+How errors are measured: the estimate minus the PSD deflection, sample by
+sample, then a centred moving average of `error_smoothing_s` (default 1 s),
+so that the PSD's white noise (~0.1 um) does not pass for model error; the
+raw maxima are reported too. "Heating"/"cooling" are the samples where the
+temperature program rises/falls; the mid range is where the (smoothed)
+measured deflection lies in `mid_range_um`; `within_2um_fraction` is the
+share of the calibrated log10 R range whose bins hold no error above 2 um.
+The Fig. 3b analogue is, per branch and resistance bin, the error of largest
+magnitude.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.polynomial import Polynomial
+
+from vo2rig.sensing.branches import (
+    BinnedBranch,
+    CalibrationError,
+    Recording,
+    bin_branch,
+    direction_segments,
+    grid_edges,
+    moving_average,
+    split_branches,
+    window_samples,
+)
+from vo2rig.sensing.config import SensingConfig
+from vo2rig.sensing.estimator import make_evaluator
+from vo2rig.sensing.hysteresis import fit_preisach
+from vo2rig.sensing.model_file import (
+    FORMAT,
+    FORMAT_VERSION,
+    INPUT,
+    Feedforward,
+    FitStatistics,
+    PolynomialModel,
+    PreisachModel,
+    SensingModels,
+)
+from vo2rig.sensing.models import PolynomialEvaluator, PreisachEvaluator
+
+__all__ = [
+    "CalibrationError",
+    "CalibrationResult",
+    "ErrorFigures",
+    "Recording",
+    "evaluate_model",
+    "fit_all",
+    "fit_polynomial",
+    "plot",
+]
+
+HYSTERESIS_KIND = "preisach"
+
+
+@dataclass(frozen=True)
+class ErrorFigures:
+    """Errors of one model along one recording (um)."""
+
+    max_um: float
+    max_heating_um: float
+    max_cooling_um: float
+    mid_range_max_um: float  # NaN if the recording never enters the mid range
+    within_2um_fraction: float
+    rms_um: float
+    max_raw_um: float
+    estimate_um: np.ndarray  # the model's output, sample by sample
+    error_um: np.ndarray  # smoothed estimate - measured
+    heating: np.ndarray  # bool per sample: the temperature program rises
+    curve_heating_um: np.ndarray  # per grid bin, signed error of largest magnitude (NaN: empty)
+    curve_cooling_um: np.ndarray
+
+    def statistics(self, **extra: float | None) -> FitStatistics:
+        mid = self.mid_range_max_um
+        return FitStatistics(
+            max_error_um=self.max_um,
+            max_error_heating_um=self.max_heating_um,
+            max_error_cooling_um=self.max_cooling_um,
+            mid_range_max_error_um=mid if math.isfinite(mid) else self.max_um,
+            within_2um_fraction=self.within_2um_fraction,
+            rms_error_um=self.rms_um,
+            **extra,
+        )
+
+
+def _heating_mask(temperature_C: np.ndarray, smooth: int) -> np.ndarray:
+    mask = np.zeros(len(temperature_C), dtype=bool)
+    for start, stop, direction in direction_segments(temperature_C, smooth):
+        mask[start:stop] = direction > 0
+    return mask
+
+
+def _max_abs(v: np.ndarray) -> float:
+    return float(np.max(np.abs(v))) if len(v) else math.nan
+
+
+def _binned_extreme(x: np.ndarray, e: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Per bin, the value of e with the largest magnitude (NaN for empty bins)."""
+    nb = len(edges) - 1
+    out = np.full(nb, np.nan)
+    inside = (x >= edges[0]) & (x <= edges[-1])
+    idx = np.clip(np.searchsorted(edges, x[inside], side="right") - 1, 0, nb - 1)
+    ev = e[inside]
+    order = np.lexsort((np.abs(ev), idx))  # by bin, then |e| ascending: last per bin wins
+    out[idx[order]] = ev[order]
+    return out
+
+
+def run_model(evaluator: PolynomialEvaluator | PreisachEvaluator, x: np.ndarray) -> np.ndarray:
+    """The evaluator's output along x, from a reset, exactly as the estimator runs it."""
+    evaluator.reset()
+    update = evaluator.update
+    return np.fromiter((update(v) for v in x.tolist()), dtype=float, count=len(x))
+
+
+def evaluate_model(
+    evaluator: PolynomialEvaluator | PreisachEvaluator,
+    rec: Recording,
+    edges: np.ndarray,
+    config: SensingConfig,
+) -> ErrorFigures:
+    n = window_samples(rec, config.error_smoothing_s) if config.error_smoothing_s > 0 else 1
+    x = rec.log10_r
+    est = run_model(evaluator, x)
+    raw = est - rec.deflection_um
+    err = moving_average(raw, n)
+    heating = _heating_mask(rec.temperature_C, max(n, 15))
+    d_s = moving_average(rec.deflection_um, n)
+    lo, hi = config.mid_range_um
+    mid = (d_s >= lo) & (d_s <= hi)
+    x_s = moving_average(x, n)
+    both = _binned_extreme(x_s, err, edges)
+    filled = np.isfinite(both)
+    within = float(np.mean(np.abs(both[filled]) <= 2.0)) if filled.any() else 0.0
+    return ErrorFigures(
+        max_um=_max_abs(err),
+        max_heating_um=_max_abs(err[heating]) if heating.any() else 0.0,
+        max_cooling_um=_max_abs(err[~heating]) if (~heating).any() else 0.0,
+        mid_range_max_um=_max_abs(err[mid]),
+        within_2um_fraction=within,
+        rms_um=float(np.sqrt(np.mean(err**2))),
+        max_raw_um=_max_abs(raw),
+        estimate_um=est,
+        error_um=err,
+        heating=heating,
+        curve_heating_um=_binned_extreme(x_s[heating], err[heating], edges),
+        curve_cooling_um=_binned_extreme(x_s[~heating], err[~heating], edges),
+    )
+
+
+def fit_polynomial(x: np.ndarray, y: np.ndarray, degree: int,
+                   domain: tuple[float, float] | None = None) -> Polynomial:
+    """numpy's least-squares fit in the scaled basis (window [-1, 1]): well conditioned."""
+    return Polynomial.fit(x, y, degree, domain=list(domain) if domain else None)
+
+
+def _monotone_feedforward(temperature_C: np.ndarray, deflection_um: np.ndarray
+                          ) -> Feedforward:
+    """The branch-average curve made strictly increasing in both columns.
+
+    The small dip before the rise makes deflection non-monotone in
+    temperature; the running maximum keeps the rising envelope, which is what
+    a deflection -> temperature lookup can use.
+    """
+    order = np.argsort(temperature_C, kind="stable")
+    t = temperature_C[order]
+    d = np.maximum.accumulate(deflection_um[order])
+    keep = np.concatenate(([True], np.diff(d) > 1e-9)) & np.concatenate(([True], np.diff(t) > 0))
+    t, d = t[keep], d[keep]
+    # drop any remaining ties in temperature introduced by the filtering
+    strict = np.concatenate(([True], (np.diff(t) > 0) & (np.diff(d) > 0)))
+    return Feedforward(tuple(float(v) for v in d[strict]), tuple(float(v) for v in t[strict]))
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    models: SensingModels
+    config: SensingConfig
+    recording: Recording
+    minor_loop: Recording | None
+    dropped_samples: int
+    edges: np.ndarray  # common log10 R grid
+    centres: np.ndarray
+    heating: BinnedBranch
+    cooling: BinnedBranch
+    average_um: np.ndarray
+    polynomial: Polynomial
+    input_comparison: dict[str, float]  # max error vs the binned branches, per input variable
+    polynomial_major: ErrorFigures
+    hysteresis_major: ErrorFigures
+    polynomial_minor: ErrorFigures | None
+    hysteresis_minor: ErrorFigures | None
+
+    def summary(self) -> dict[str, Any]:
+        """One flat JSON-ready dict: the figures `vo2rig calibrate --json` prints."""
+
+        def num(v: float | None, digits: int = 4) -> float | None:
+            return None if v is None or not math.isfinite(v) else round(float(v), digits)
+
+        p, h = self.polynomial_major, self.hysteresis_major
+        pm, hm = self.polynomial_minor, self.hysteresis_minor
+        out: dict[str, Any] = {
+            "degree": self.models.polynomial.degree,
+            "input": INPUT,
+            "max_error_um": num(p.max_um),
+            "max_error_heating_um": num(p.max_heating_um),
+            "max_error_cooling_um": num(p.max_cooling_um),
+            "mid_range_max_error_um": num(p.mid_range_max_um),
+            "within_2um_fraction": num(p.within_2um_fraction),
+            "rms_error_um": num(p.rms_um),
+            "max_error_raw_um": num(p.max_raw_um),
+            "input_comparison_max_error_um": {
+                k: num(v) for k, v in self.input_comparison.items()
+            },
+            "hysteresis_model": HYSTERESIS_KIND,
+            "hysteresis_model_relays": len(self.models.hysteresis.relay_low),
+            "hysteresis_model_max_error_um": num(h.max_um),
+            "hysteresis_model_max_error_heating_um": num(h.max_heating_um),
+            "hysteresis_model_max_error_cooling_um": num(h.max_cooling_um),
+            "hysteresis_model_mid_range_max_error_um": num(h.mid_range_max_um),
+            "hysteresis_model_within_2um_fraction": num(h.within_2um_fraction),
+            "hysteresis_model_rms_error_um": num(h.rms_um),
+            "hysteresis_model_max_error_raw_um": num(h.max_raw_um),
+            "hysteresis_model_minor_loop_max_error_um": num(hm.max_um) if hm else None,
+            "polynomial_minor_loop_max_error_um": num(pm.max_um) if pm else None,
+            "hysteresis_model_minor_loop_max_error_raw_um": num(hm.max_raw_um) if hm else None,
+            "polynomial_minor_loop_max_error_raw_um": num(pm.max_raw_um) if pm else None,
+            "improvement_major_loop": num(p.max_um / h.max_um, 2) if h.max_um > 0 else None,
+            "improvement_minor_loop": (
+                num(pm.max_um / hm.max_um, 2) if pm and hm and hm.max_um > 0 else None
+            ),
+            "valid_resistance_ohm": [num(v, 1) for v in self.models.valid_resistance_ohm],
+            "deflection_range_um": [num(v, 3) for v in self.models.deflection_range_um],
+            "error_smoothing_s": self.config.error_smoothing_s,
+            "samples": len(self.recording),
+            "dropped_samples": self.dropped_samples,
+            "minor_loop_samples": len(self.minor_loop) if self.minor_loop is not None else None,
+            "recording": self.models.recording,
+            "rig_id": self.models.rig_id,
+        }
+        return out
+
+
+def fit_all(
+    recording: Any,
+    minor_loop_recording: Any | None = None,
+    *,
+    config: SensingConfig | None = None,
+    rig_id: str = "unknown",
+    recording_id: str | None = None,
+    created: str | None = None,
+) -> CalibrationResult:
+    """Fit both models on a heating-cooling recording and compare them (module doc).
+
+    `recording` / `minor_loop_recording`: a `Recording`, a mapping or any
+    object with arrays `t_s`, `temperature_C`, `resistance_ohm`,
+    `deflection_um`. Rows with NaNs or R <= 0 are dropped and counted.
+    Raises `CalibrationError` if the recording is not a usable cycle.
+    """
+    cfg = config or SensingConfig()
+    rec, dropped = Recording.from_any(recording).valid()
+    heat, cool = split_branches(rec.temperature_C)
+    n_s = window_samples(rec, cfg.error_smoothing_s) if cfg.error_smoothing_s > 0 else 1
+    x = rec.log10_r
+    # The calibrated range: where both branches have data, from each branch smoothed on its
+    # own (so that noise spikes do not widen it and the top of the cycle is not shared).
+    xs_h = moving_average(x[heat], n_s)
+    xs_c = moving_average(x[cool], n_s)
+    x_lo = max(float(xs_h.min()), float(xs_c.min()))
+    x_hi = min(float(xs_h.max()), float(xs_c.max()))
+    edges = grid_edges(x_lo, x_hi, cfg.fit_bins)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    hb = bin_branch(x[heat], rec.deflection_um[heat], rec.temperature_C[heat], edges)
+    cb = bin_branch(x[cool], rec.deflection_um[cool], rec.temperature_C[cool], edges)
+    avg = 0.5 * (hb.deflection_um + cb.deflection_um)
+
+    poly = fit_polynomial(centres, avg, cfg.fit_degree, (x_lo, x_hi))
+    poly_r = fit_polynomial(10.0**centres, avg, cfg.fit_degree)
+
+    def grid_error(values: np.ndarray) -> float:
+        return float(max(np.max(np.abs(values - hb.deflection_um)),
+                         np.max(np.abs(values - cb.deflection_um))))
+
+    comparison = {"log10_R": grid_error(poly(centres)), "R": grid_error(poly_r(10.0**centres))}
+
+    # The calibrated deflection range: what the (smoothed) PSD saw, and the branch curves.
+    d_s = moving_average(rec.deflection_um, n_s)
+    d_range = (float(min(d_s.min(), hb.deflection_um.min(), cb.deflection_um.min())),
+               float(max(d_s.max(), hb.deflection_um.max(), cb.deflection_um.max())))
+    pre = fit_preisach(centres, hb.deflection_um, cb.deflection_um, x, rec.deflection_um,
+                       smooth_samples=n_s, min_width=cfg.deadband_decades)
+    r_range = (float(10.0**x_lo), float(10.0**x_hi))
+
+    def models_with(poly_stats: FitStatistics, hyst_stats: FitStatistics) -> SensingModels:
+        return SensingModels(
+            format=FORMAT,
+            format_version=FORMAT_VERSION,
+            rig_id=rig_id,
+            created=created or datetime.now(UTC).isoformat(timespec="seconds"),
+            recording=recording_id or rec.source or "unknown",
+            valid_resistance_ohm=r_range,
+            deflection_range_um=d_range,
+            polynomial=PolynomialModel(
+                kind="polynomial", input=INPUT, degree=cfg.fit_degree,
+                domain=(x_lo, x_hi), coefficients=tuple(float(c) for c in poly.coef),
+                statistics=poly_stats,
+            ),
+            hysteresis=PreisachModel(
+                kind="preisach", input=INPUT, grid_start=pre.grid_start,
+                grid_step=pre.grid_step, table_um=tuple(float(v) for v in pre.table_um),
+                relay_low=tuple(float(v) for v in pre.relay_low),
+                relay_high=tuple(float(v) for v in pre.relay_high),
+                relay_weight_um=tuple(float(v) for v in pre.relay_weight_um),
+                statistics=hyst_stats,
+            ),
+            feedforward=_monotone_feedforward(
+                0.5 * (hb.temperature_C + cb.temperature_C), avg
+            ),
+        )
+
+    # Evaluate through the very evaluators the estimator builds from the model file.
+    placeholder = FitStatistics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    draft = models_with(placeholder, placeholder)
+    poly_ev = make_evaluator(draft, "polynomial")
+    hyst_ev = make_evaluator(draft, "preisach", cfg.deadband_decades)
+    p_major = evaluate_model(poly_ev, rec, edges, cfg)
+    h_major = evaluate_model(hyst_ev, rec, edges, cfg)
+    minor = None
+    p_minor = h_minor = None
+    if minor_loop_recording is not None:
+        minor, _ = Recording.from_any(minor_loop_recording).valid()
+        p_minor = evaluate_model(poly_ev, minor, edges, cfg)
+        h_minor = evaluate_model(hyst_ev, minor, edges, cfg)
+    models = models_with(
+        p_major.statistics(
+            minor_loop_max_error_um=p_minor.max_um if p_minor else None,
+            linear_r_input_max_error_um=comparison["R"],
+        ),
+        h_major.statistics(minor_loop_max_error_um=h_minor.max_um if h_minor else None),
+    )
+    return CalibrationResult(
+        models=models, config=cfg, recording=rec, minor_loop=minor, dropped_samples=dropped,
+        edges=edges, centres=centres, heating=hb, cooling=cb, average_um=avg,
+        polynomial=poly, input_comparison=comparison, polynomial_major=p_major,
+        hysteresis_major=h_major, polynomial_minor=p_minor, hysteresis_minor=h_minor,
+    )
+
+
+def plot(result: CalibrationResult, path: str | Path) -> Path:
+    """Write the Fig. 3 analogue as a PNG: deflection vs R, and error vs R (and minor loops)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rec = result.recording
+    r = rec.resistance_ohm
+    r_grid = 10.0**result.centres
+    has_minor = result.minor_loop is not None
+    fig, axes = plt.subplots(2, 2 if has_minor else 1, figsize=(12 if has_minor else 7, 8),
+                             squeeze=False)
+    ax = axes[0][0]
+    heat = result.polynomial_major.heating
+    ax.plot(r[heat], rec.deflection_um[heat], ".", ms=1, color="tab:red", alpha=0.3,
+            label="heating (PSD)")
+    ax.plot(r[~heat], rec.deflection_um[~heat], ".", ms=1, color="tab:blue", alpha=0.3,
+            label="cooling (PSD)")
+    ax.plot(r_grid, result.polynomial(result.centres), "k-", lw=1.5,
+            label=f"polynomial, degree {result.models.polynomial.degree}, in log10 R")
+    ax.plot(r, result.hysteresis_major.estimate_um, "-", lw=0.8, color="tab:green",
+            label="Preisach model (along the recording)")
+    ax.set_xscale("log")
+    ax.set_xlabel("film resistance (ohm)")
+    ax.set_ylabel("deflection (um)")
+    ax.set_title("(a) deflection vs resistance, major loop")
+    ax.legend(fontsize=8)
+
+    ax = axes[1][0]
+    pm, hm = result.polynomial_major, result.hysteresis_major
+    ax.plot(r_grid, pm.curve_heating_um, "-", color="tab:red", label="polynomial vs heating")
+    ax.plot(r_grid, pm.curve_cooling_um, "-", color="tab:blue", label="polynomial vs cooling")
+    ax.plot(r_grid, hm.curve_heating_um, "--", color="tab:red", label="Preisach vs heating")
+    ax.plot(r_grid, hm.curve_cooling_um, "--", color="tab:blue", label="Preisach vs cooling")
+    for level in (-2.0, 2.0):
+        ax.axhline(level, color="0.6", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_xlabel("film resistance (ohm)")
+    ax.set_ylabel("model error (um)")
+    ax.set_title(f"(b) error vs resistance: max {pm.max_um:.2f} um polynomial, "
+                 f"{hm.max_um:.2f} um Preisach", fontsize=10)
+    ax.legend(fontsize=8)
+
+    if has_minor:
+        mrec = result.minor_loop
+        assert mrec is not None and result.polynomial_minor and result.hysteresis_minor
+        pn, hn = result.polynomial_minor, result.hysteresis_minor
+        ax = axes[0][1]
+        # Against the branch average, so the few-um loops the models must follow are visible.
+        n = window_samples(mrec, result.config.error_smoothing_s)
+        x = mrec.log10_r
+        avg = np.interp(x, result.centres, result.average_um)
+        ax.plot(mrec.resistance_ohm, moving_average(mrec.deflection_um, n) - avg, "-",
+                color="0.5", lw=1.5, label="PSD deflection (1 s mean)")
+        ax.plot(mrec.resistance_ohm, pn.estimate_um - avg, "-", lw=0.8, color="k",
+                label="polynomial")
+        ax.plot(mrec.resistance_ohm, moving_average(hn.estimate_um, n) - avg, "-", lw=0.8,
+                color="tab:green", label="Preisach model")
+        ax.set_xscale("log")
+        ax.set_xlabel("film resistance (ohm)")
+        ax.set_ylabel("deflection - branch average (um)")
+        ax.set_title("(c) minor loops (not used for fitting)")
+        ax.legend(fontsize=8)
+        ax = axes[1][1]
+        ax.plot(mrec.t_s, pn.error_um, "-", color="k", lw=0.8,
+                label=f"polynomial, max {pn.max_um:.2f} um")
+        ax.plot(mrec.t_s, hn.error_um, "-", color="tab:green", lw=0.8,
+                label=f"Preisach, max {hn.max_um:.2f} um")
+        ax2 = ax.twinx()
+        ax2.plot(mrec.t_s, mrec.temperature_C, "-", color="tab:orange", lw=0.6, alpha=0.6)
+        ax2.set_ylabel("temperature (C)", color="tab:orange")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("model error (um)")
+        ax.set_title("(d) minor-loop error over time")
+        ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

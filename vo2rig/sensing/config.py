@@ -1,0 +1,47 @@
+"""Self-sensing settings (`sensing:` in the rig config).
+
+The model file itself is produced by `vo2rig calibrate`; this section says
+which file and which of its two models the loop uses, how the online
+estimator treats samples outside the calibrated range, and how the
+calibration fit is done.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from vo2rig.config.schema import num
+
+ModelChoice = Literal["polynomial", "preisach"]
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    # Path of the model YAML; a relative path is resolved against the rig config's directory.
+    model_file: str = "models/self_sensing.yaml"
+    # Which model of the file the loop uses: the paper's 9th-degree polynomial, or the
+    # Preisach (hysteresis-aware) model that also follows the residual hysteresis.
+    model: ModelChoice = "preisach"
+    # Samples whose log10 R lies further than this outside the calibrated range are invalid
+    # (the estimate is clamped at the range end either way: nothing is extrapolated).
+    range_margin_decades: float = num(0.05, ge=0, le=1)
+    # Consecutive invalid samples (NaN, R <= 0, outside range + margin) before a sensing fault.
+    max_invalid_samples: int = num(8, ge=1, le=10000)
+    # Relays of the hysteresis model narrower than this (in log10 R) are widened to it, so
+    # that resistance noise cannot make them chatter. 0.002 decades is ~0.5 % in R.
+    deadband_decades: float = num(0.002, ge=0, le=0.1)
+    # Calibration fit: polynomial degree (the paper's 9), and the common log10 R grid the
+    # heating and cooling branches are averaged on.
+    fit_degree: int = num(9, ge=1, le=15)
+    fit_bins: int = num(200, ge=20, le=5000)
+    # Deflection band of the "mid range" error figure (paper Fig. 3b: < 2 um over most of it).
+    mid_range_um: tuple[float, float] = (5.0, 65.0)
+    # Error figures are computed on a centred moving average of this length, so that the PSD's
+    # white noise does not masquerade as model error; raw maxima are reported as well.
+    error_smoothing_s: float = num(1.0, ge=0, le=60)
+
+    def __post_init__(self) -> None:
+        lo, hi = self.mid_range_um
+        if not lo < hi:
+            raise ValueError(f"mid_range_um: expected low < high, got [{lo:g}, {hi:g}]")

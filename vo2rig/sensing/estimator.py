@@ -1,0 +1,136 @@
+"""The online self-sensing estimator: film resistance in, deflection estimate out.
+
+Called once per 8 Hz tick with the film resistance. It never extrapolates:
+a 9th-degree polynomial outside its data runs off within a fraction of a
+decade, and the hysteresis model's table simply ends. So a sample is
+
+- valid: log10 R within the calibrated range widened by
+  `range_margin_decades`; the model sees x clamped to the calibrated range;
+- invalid, clamped: outside that (or R = +inf); the estimate is the model at
+  the nearer end of the range;
+- invalid, held: NaN or R <= 0; the previous estimate is held and the
+  hysteresis model's memory is left untouched.
+
+After `max_invalid_samples` consecutive invalid samples `fault` is set to a
+message naming the resistance and the range, and stays set (latched) until
+`reset()`: the loop's safety layer turns it into the safe state, and a
+sensor that recovers by itself must not silently re-arm the loop.
+
+`update` allocates nothing beyond Python floats; the fault message is
+formatted once, when the fault is raised.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+from vo2rig.sensing.config import ModelChoice, SensingConfig
+from vo2rig.sensing.model_file import SensingModels
+from vo2rig.sensing.models import PolynomialEvaluator, PreisachEvaluator
+
+_INF = math.inf
+
+
+def make_evaluator(
+    models: SensingModels, choice: ModelChoice, deadband_decades: float = 0.0
+) -> PolynomialEvaluator | PreisachEvaluator:
+    """The runtime evaluator of one of the file's models."""
+    if choice == "polynomial":
+        p = models.polynomial
+        return PolynomialEvaluator(p.coefficients, p.domain, models.deflection_range_um)
+    h = models.hysteresis
+    low, high = list(h.relay_low), list(h.relay_high)
+    for i, (a, b) in enumerate(zip(low, high, strict=True)):
+        if b - a < deadband_decades:
+            mid = 0.5 * (a + b)
+            low[i], high[i] = mid - 0.5 * deadband_decades, mid + 0.5 * deadband_decades
+    return PreisachEvaluator(h.grid_start, h.grid_step, h.table_um, low, high,
+                             h.relay_weight_um, models.deflection_range_um)
+
+
+class Estimator:
+    """Deflection from resistance, with validity flags and a latched sensing fault."""
+
+    def __init__(
+        self,
+        models: SensingModels,
+        config: SensingConfig | None = None,
+        model: ModelChoice | None = None,
+    ) -> None:
+        cfg = config or SensingConfig()
+        self.models = models
+        self.config = cfg
+        self.model: ModelChoice = model or cfg.model
+        self._ev = make_evaluator(models, self.model, cfg.deadband_decades)
+        self.r_lo_ohm, self.r_hi_ohm = models.valid_resistance_ohm
+        self.x_lo, self.x_hi = models.log10_range
+        self._in_lo = self.x_lo - cfg.range_margin_decades
+        self._in_hi = self.x_hi + cfg.range_margin_decades
+        self._max_invalid = cfg.max_invalid_samples
+        # What to report before the first valid sample: the cold end (the rig starts cold).
+        cold = make_evaluator(models, self.model)
+        self._cold_um = cold.update(self.x_hi)
+        self.valid = False
+        self.fault: str | None = None
+        self.invalid_count = 0
+        self.estimate_um = self._cold_um
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history and clear a latched fault."""
+        self._ev.reset()
+        self.valid = False
+        self.fault = None
+        self.invalid_count = 0
+        self.estimate_um = self._cold_um
+
+    def update(self, resistance_ohm: float) -> float:
+        r = resistance_ohm
+        if r > 0.0 and r < _INF:
+            x = math.log10(r)
+            if self._in_lo <= x <= self._in_hi:
+                self.valid = True
+                self.invalid_count = 0
+                self.estimate_um = self._ev.update(x)
+                return self.estimate_um
+            self.estimate_um = self._ev.update(x)  # clamped to the range end by the model
+        elif r == _INF:
+            self.estimate_um = self._ev.update(self.x_hi)
+        # else NaN or non-positive: hold the previous estimate and the model's memory.
+        self.valid = False
+        self.invalid_count += 1
+        if self.invalid_count >= self._max_invalid and self.fault is None:
+            self.fault = self._fault_message(r)
+        return self.estimate_um
+
+    def _fault_message(self, r: float) -> str:
+        n = self.invalid_count
+        if r > 0.0:
+            return (f"self-sensing: resistance {r:.3g} ohm outside calibrated range "
+                    f"{self.r_lo_ohm:.3g}..{self.r_hi_ohm:.3g} ohm for {n} samples")
+        return (f"self-sensing: resistance {r:.3g} ohm is not a positive number "
+                f"for {n} samples")
+
+    def feedforward_curve(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Branch-average (deflection_um, temperature_C), both increasing, or None."""
+        return self.models.feedforward_arrays()
+
+    def temperature_for(self, deflection_um: float) -> float:
+        """Temperature on the branch-average curve for a deflection (clamped to its ends).
+
+        Linear interpolation by bisection on the stored tuples: cheap enough for the tick.
+        """
+        ff = self.models.feedforward
+        if ff is None:
+            raise ValueError("the model file has no feedforward curve")
+        ds, ts = ff.deflection_um, ff.temperature_C
+        if not deflection_um > ds[0]:  # also catches NaN: the cold end is the safe answer
+            return ts[0]
+        if deflection_um >= ds[-1]:
+            return ts[-1]
+        i = bisect.bisect_right(ds, deflection_um)
+        w = (deflection_um - ds[i - 1]) / (ds[i] - ds[i - 1])
+        return ts[i - 1] + w * (ts[i] - ts[i - 1])

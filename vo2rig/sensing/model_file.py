@@ -1,0 +1,257 @@
+"""The self-sensing model file: both models of one calibration in one YAML file.
+
+`vo2rig calibrate` writes it and the rig config names it (`sensing.model_file`).
+It holds the paper's polynomial and the hysteresis-aware model, each with its
+kind, input variable, parameters and fit statistics, plus what they share:
+the valid resistance range, the deflection range, the branch-average curve
+for the feedforward, the rig id, the date and the recording they came from.
+
+Loading is strict, like the rig config: a corrupted file, a different format
+version, unknown or missing keys, wrong types, NaNs, a coefficient count that
+does not match the degree, or inconsistent ranges are each rejected with one
+`ConfigError` naming the file and the key path. Writing is atomic (a
+temporary file in the same directory, fsynced, then renamed over the target),
+so a crash mid-write never leaves a half-written model for the loop to load.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+
+from vo2rig.config.schema import ConfigError, build, num, to_plain
+
+FORMAT = "vo2rig-self-sensing-models"
+FORMAT_VERSION = 1
+INPUT = "log10_R"  # x = log10(R / ohm)
+
+_HEADER = (
+    "# vo2rig self-sensing models: the paper's polynomial and a hysteresis-aware model,\n"
+    "# fitted by `vo2rig calibrate`. Checked in full when loaded; edit with care.\n"
+)
+
+
+@dataclass(frozen=True)
+class FitStatistics:
+    """Errors of a model against the recording it was fitted on (um; see calibration)."""
+
+    max_error_um: float = num(ge=0)
+    max_error_heating_um: float = num(ge=0)
+    max_error_cooling_um: float = num(ge=0)
+    mid_range_max_error_um: float = num(ge=0)
+    within_2um_fraction: float = num(ge=0, le=1)
+    rms_error_um: float = num(ge=0)
+    minor_loop_max_error_um: float | None = None  # on minor loops not used for the fit
+    # Polynomial only: the same fit with x = R instead of log10 R, for the record.
+    linear_r_input_max_error_um: float | None = None
+
+
+@dataclass(frozen=True)
+class PolynomialModel:
+    """d = p(x) in numpy's scaled basis: t = (2 x - (lo + hi)) / (hi - lo), d = sum c_k t^k."""
+
+    kind: Literal["polynomial"]
+    input: Literal["log10_R"]
+    degree: int = num(ge=1, le=30)
+    domain: tuple[float, float] = num()
+    coefficients: tuple[float, ...] = num()
+    statistics: FitStatistics = num()
+
+
+@dataclass(frozen=True)
+class PreisachModel:
+    """d = r(x) + sum_k w_k s_k: a table on a uniform grid plus relays on x."""
+
+    kind: Literal["preisach"]
+    input: Literal["log10_R"]
+    grid_start: float = num()
+    grid_step: float = num(gt=0)
+    table_um: tuple[float, ...] = num()
+    relay_low: tuple[float, ...] = num()
+    relay_high: tuple[float, ...] = num()
+    relay_weight_um: tuple[float, ...] = num()
+    statistics: FitStatistics = num()
+
+    @property
+    def grid_end(self) -> float:
+        return self.grid_start + (len(self.table_um) - 1) * self.grid_step
+
+
+@dataclass(frozen=True)
+class Feedforward:
+    """The branch-average curve, both columns strictly increasing: deflection -> temperature."""
+
+    deflection_um: tuple[float, ...]
+    temperature_C: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class SensingModels:
+    format: Literal["vo2rig-self-sensing-models"]
+    format_version: int
+    rig_id: str
+    created: str  # ISO 8601, UTC
+    recording: str  # run id or path of the calibration recording
+    valid_resistance_ohm: tuple[float, float]
+    deflection_range_um: tuple[float, float]
+    polynomial: PolynomialModel
+    hysteresis: PreisachModel
+    feedforward: Feedforward | None = None
+
+    @property
+    def log10_range(self) -> tuple[float, float]:
+        lo, hi = self.valid_resistance_ohm
+        return math.log10(lo), math.log10(hi)
+
+    def feedforward_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(deflection_um, temperature_C) as arrays, for np.interp, or None if absent."""
+        if self.feedforward is None:
+            return None
+        return (np.asarray(self.feedforward.deflection_um, dtype=float),
+                np.asarray(self.feedforward.temperature_C, dtype=float))
+
+
+def _fail(source: str, path: str, message: str) -> None:
+    raise ConfigError(source, path, message)
+
+
+def _increasing(values: tuple[float, ...]) -> bool:
+    return all(b > a for a, b in zip(values, values[1:], strict=False))
+
+
+def check_models(m: SensingModels, source: str) -> None:
+    """Cross-field checks the per-key schema cannot express."""
+    lo, hi = m.valid_resistance_ohm
+    if not 0 < lo < hi:
+        _fail(source, "valid_resistance_ohm",
+              f"expected 0 < low < high, got [{lo:g}, {hi:g}]")
+    x_lo, x_hi = m.log10_range
+    d_lo, d_hi = m.deflection_range_um
+    if not d_lo < d_hi:
+        _fail(source, "deflection_range_um", f"expected low < high, got [{d_lo:g}, {d_hi:g}]")
+    tol = 1e-6 * max(1.0, x_hi - x_lo)
+
+    p = m.polynomial
+    if len(p.coefficients) != p.degree + 1:
+        _fail(source, "polynomial.coefficients",
+              f"expected {p.degree + 1} coefficients for degree {p.degree}, "
+              f"got {len(p.coefficients)}")
+    a, b = p.domain
+    if abs(a - x_lo) > tol or abs(b - x_hi) > tol:
+        _fail(source, "polynomial.domain",
+              f"expected the log10 of valid_resistance_ohm, [{x_lo:.6g}, {x_hi:.6g}], "
+              f"got [{a:.6g}, {b:.6g}]")
+
+    h = m.hysteresis
+    if len(h.table_um) < 2:
+        _fail(source, "hysteresis.table_um",
+              f"expected at least 2 values, got {len(h.table_um)}")
+    if h.grid_start < x_lo - tol or h.grid_end > x_hi + tol:
+        _fail(source, "hysteresis.grid_start",
+              f"expected the table grid [{h.grid_start:.6g}, {h.grid_end:.6g}] to lie within "
+              f"the valid range [{x_lo:.6g}, {x_hi:.6g}] (log10 ohm)")
+    n = len(h.relay_low)
+    for key in ("relay_high", "relay_weight_um"):
+        if len(getattr(h, key)) != n:
+            _fail(source, f"hysteresis.{key}",
+                  f"expected {n} values (as many as relay_low), got {len(getattr(h, key))}")
+    for i, (rl, rh) in enumerate(zip(h.relay_low, h.relay_high, strict=True)):
+        if not rl <= rh:
+            _fail(source, f"hysteresis.relay_high[{i}]",
+                  f"expected >= relay_low[{i}] = {rl:.6g}, got {rh:.6g}")
+
+    f = m.feedforward
+    if f is not None:
+        if len(f.deflection_um) != len(f.temperature_C) or len(f.deflection_um) < 2:
+            _fail(source, "feedforward",
+                  f"expected two lists of equal length >= 2, got {len(f.deflection_um)} "
+                  f"deflections and {len(f.temperature_C)} temperatures")
+        for key in ("deflection_um", "temperature_C"):
+            if not _increasing(getattr(f, key)):
+                _fail(source, f"feedforward.{key}", "expected strictly increasing values")
+
+
+def models_from_data(data: Any, source: str) -> SensingModels:
+    """Validate parsed YAML as a model file (version first, then keys, then consistency)."""
+    if not isinstance(data, dict):
+        what = "an empty file" if data is None else f"a {type(data).__name__}"
+        _fail(source, "(top level)", f"expected a mapping, got {what}")
+    if data.get("format") != FORMAT:
+        got = data.get("format")
+        _fail(source, "format",
+              f"expected {FORMAT!r} (a vo2rig self-sensing model file), got "
+              f"{'nothing' if got is None else repr(got)}")
+    version = data.get("format_version")
+    if isinstance(version, bool) or version != FORMAT_VERSION:
+        _fail(source, "format_version",
+              f"expected {FORMAT_VERSION} (the version this vo2rig reads), got "
+              f"{'nothing' if version is None else repr(version)}")
+    models = build(SensingModels, data, source)
+    check_models(models, source)
+    return models
+
+
+def load_models(path: str | os.PathLike[str]) -> SensingModels:
+    """Read and validate a model file; every problem is a ConfigError naming file and key."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(source, "", "model file not found (run `vo2rig calibrate`)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(source, "", f"cannot read: {exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(source, "", f"invalid YAML: {where}{problem}") from None
+    return models_from_data(data, source)
+
+
+def models_to_data(models: SensingModels) -> dict[str, Any]:
+    return to_plain(models)
+
+
+def _fsync_dir(directory: Path) -> None:
+    """Make the rename durable where the platform allows it (best effort)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def save_models(path: str | os.PathLike[str], models: SensingModels) -> Path:
+    """Validate, then write atomically; returns the path written."""
+    target = Path(path)
+    check_models(models, str(target))
+    text = _HEADER + yaml.safe_dump(
+        models_to_data(models), sort_keys=False, default_flow_style=None, width=100
+    )
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+        _fsync_dir(target.parent)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
