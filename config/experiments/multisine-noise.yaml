@@ -11,3 +11,4 @@ params:
   duration_s: 1000.0
   noise_max_A: 0.01
   noise_seed: 1
+  initial_s: 120.0   # unscored hold at the offset before the sines start

@@ -10,3 +10,4 @@ params:
   offset_um: 35.0
   duration_s: 1000.0
   noise_max_A: 0.0
+  initial_s: 120.0   # unscored hold at the offset before the sines start

@@ -27,6 +27,7 @@ def test_step_program_values() -> None:
 
 def test_multisine_exact_values_and_peak() -> None:
     p = MultisineProgram([0.001, 0.005, 0.01], 20.0, 35.0, 1000.0)
+    assert p.duration_s == 1000.0 and p.scored_from_s == 0.0
     a = p.amplitudes_um[0]
     t = 123.4
     expected = 35.0 + a * sum(math.sin(2 * math.pi * f * t) for f in (0.001, 0.005, 0.01))
@@ -35,6 +36,14 @@ def test_multisine_exact_values_and_peak() -> None:
     ts = np.arange(0, 1000, 0.125)
     ys = np.array([p.reference(t) for t in ts])
     assert np.max(np.abs(ys - 35.0)) == pytest.approx(20.0, abs=0.01)
+
+
+def test_multisine_initial_hold_then_sines() -> None:
+    p = MultisineProgram([0.01], 20.0, 35.0, 100.0, noise_max_A=0.01, initial_s=30.0)
+    assert p.duration_s == 130.0 and p.scored_from_s == 30.0
+    assert p.reference(0.0) == p.reference(29.9) == 35.0
+    assert p.disturbance(10.0) == 0.0  # no noise during the hold
+    assert p.reference(30.0 + 25.0) == pytest.approx(55.0)  # sin(pi/2) at a quarter period
 
 
 def test_multisine_noise_is_bounded_seeded_and_white() -> None:

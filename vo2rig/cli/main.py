@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.plant",
     "vo2rig.cli.calibrate",
     "vo2rig.cli.simulate",
+    "vo2rig.cli.reproduce",
     "vo2rig.cli.daemon",
 )
 

@@ -47,6 +47,9 @@ class MultisineParams:
     duration_s: float = num(1000.0, gt=0)
     noise_max_A: float = num(0.0, ge=0, le=0.2)  # white actuation noise added to the effort
     noise_seed: int = num(0, ge=0)
+    # Unscored hold at the reference's starting value (the offset) before the sines start,
+    # so the figures measure tracking, not the climb from ambient.
+    initial_s: float = num(120.0, ge=0)
 
     def __post_init__(self) -> None:
         if not self.frequencies_Hz or min(self.frequencies_Hz) <= 0:

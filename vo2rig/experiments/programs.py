@@ -59,10 +59,11 @@ class MultisineProgram:
     frequencies_Hz: Sequence[float]
     peak_amplitude_um: float
     offset_um: float
-    duration_s: float
+    sines_s: float  # how long the sines run, after the initial hold
     period_s: float = 0.125
     noise_max_A: float = 0.0
     noise_seed: int = 0
+    initial_s: float = 0.0  # hold the offset this long first (not scored, no noise)
     mode: str = "deflection"
     amplitudes_um: list[float] = field(init=False)
     _noise: list[float] = field(init=False, repr=False)
@@ -70,7 +71,7 @@ class MultisineProgram:
     def __post_init__(self) -> None:
         self.amplitudes_um = multisine_amplitudes(self.frequencies_Hz, self.peak_amplitude_um)
         self._omegas = [2 * math.pi * f for f in self.frequencies_Hz]
-        n = int(math.ceil(self.duration_s / self.period_s)) + 2
+        n = int(math.ceil(self.sines_s / self.period_s)) + 2
         if self.noise_max_A > 0:
             # White noise, one independent draw per tick: at 8 Hz sampling the "8 Hz band
             # limit" of the paper is the tick rate itself. Uniform, so |noise| <= max.
@@ -79,16 +80,28 @@ class MultisineProgram:
         else:
             self._noise = []
 
+    @property
+    def duration_s(self) -> float:
+        return self.initial_s + self.sines_s
+
+    @property
+    def scored_from_s(self) -> float:
+        return self.initial_s
+
     def reference(self, t_s: float) -> float:
+        t = t_s - self.initial_s
         y = self.offset_um
+        if t <= 0.0:
+            return y
         for a, w in zip(self.amplitudes_um, self._omegas, strict=True):
-            y += a * math.sin(w * t_s)
+            y += a * math.sin(w * t)
         return y
 
     def disturbance(self, t_s: float) -> float:
-        if not self._noise:
+        t = t_s - self.initial_s
+        if not self._noise or t < 0.0:
             return 0.0
-        k = int(round(t_s / self.period_s))
+        k = int(round(t / self.period_s))
         return self._noise[min(k, len(self._noise) - 1)]
 
 

@@ -208,7 +208,8 @@ class Bench:
         if exp.kind == "multisine":
             return MultisineProgram(p.frequencies_Hz, p.peak_amplitude_um, p.offset_um,
                                     p.duration_s, period, p.noise_max_A,
-                                    p.noise_seed if seed is None else seed), None
+                                    p.noise_seed if seed is None else seed,
+                                    initial_s=p.initial_s), None
         if exp.kind == "sweep":
             return PiecewiseProgram(sweep_knots(p.start_C, p.turning_points_C, p.rate_C_per_s,
                                                 p.hold_s, p.settle_s), mode="temperature"), None

@@ -1,0 +1,62 @@
+"""`vo2rig reproduce` (Tables II-IV side by side) and `vo2rig report` (figures from runs)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from vo2rig.cli.errors import CliError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("reproduce", help="step, multisine, multisine-noise x 4 controllers")
+    p.add_argument("--config", help="rig config file")
+    p.add_argument("--out", default="out/reproduce", help="directory for runs, table, figures")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--quick", action="store_true", help="shortened experiments (for tests)")
+    p.add_argument("--no-feedforward-comparison", action="store_true",
+                   help="skip the second table with the feedforward switched off")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run_reproduce)
+    r = sub.add_parser("report", help="figures from run records, overlaid")
+    r.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    r.add_argument("--out", default="out/report.png", metavar="FILE.png")
+    r.set_defaults(func=run_report)
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    from vo2rig.config.rig import load_config
+    from vo2rig.experiments.reproduce import markdown_table, reproduce, write_outputs
+
+    loaded = load_config(args.config)
+    out = Path(args.out)
+    result = reproduce(loaded, out, quick=args.quick, seed=args.seed,
+                       feedforward_off_too=not args.no_feedforward_comparison,
+                       reference_yaml=loaded.path.parent / "paper-results.yaml")
+    files = write_outputs(result, out)
+    result["files"] = files
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(markdown_table(result, "on"))
+    if not args.no_feedforward_comparison:
+        print(markdown_table(result, "off"))
+    for name, path in files.items():
+        print(f"{name}: {path}")
+    return 0
+
+
+def run_report(args: argparse.Namespace) -> int:
+    from vo2rig.experiments.report import report_figure
+    from vo2rig.recording import load_run
+
+    dirs = [Path(d) for d in args.run_dirs]
+    for d in dirs:
+        load_run(d)  # a bad directory is a one-line ConfigError, before any plotting
+    try:
+        path = report_figure(dirs, Path(args.out))
+    except ImportError as exc:
+        raise CliError("report needs matplotlib: pip install 'vo2rig[plot]'") from exc
+    print(f"report: {path}")
+    return 0

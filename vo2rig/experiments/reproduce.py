@@ -1,0 +1,156 @@
+"""`vo2rig reproduce`: the paper's three experiments x four controllers, beside Tables II-IV.
+
+Every run goes through `simulate` (the daemon's loop on the virtual clock), so
+each row has a run record behind it. The paper's numbers are hardware
+results; ours come from the simulated rig, whose physics is set from the
+paper's Fig. 2-3 and Table I only, never from Tables II-IV.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from vo2rig.config.rig import LoadedConfig, RigConfig
+from vo2rig.experiments.simulate import simulate
+
+EXPERIMENTS = ("step", "multisine", "multisine-noise")
+CONTROLLERS = ("pid", "hinf-paper", "hinf", "hinf-integral")
+# Which metrics each of the paper's tables reports.
+TABLE_METRICS = {
+    "step": ("rmse_um", "steady_state_error_um"),
+    "multisine": ("max_error_um", "rmse_um", "effort_sd_ma"),
+    "multisine-noise": ("max_error_um", "rmse_um", "effort_sd_ma"),
+}
+PAPER_KEYS = {"step": "step", "multisine": "multisine", "multisine-noise": "multisine_noise"}
+PAPER_METRIC = {"effort_sd_ma": "effort_sd_mA"}
+QUICK = {  # shortened experiments for tests: same shapes, a fraction of the time
+    "step": {"hold_s": 5.0, "initial_s": 20.0, "settle_s": 2.0},
+    "multisine": {"duration_s": 100.0, "initial_s": 30.0},
+    "multisine-noise": {"duration_s": 100.0, "initial_s": 30.0},
+}
+
+
+def paper_results(reference_yaml: Path | None) -> dict[str, Any]:
+    if reference_yaml is None or not reference_yaml.exists():
+        return {}
+    return (yaml.safe_load(reference_yaml.read_text()) or {}).get("results", {})
+
+
+def _with_feedforward(loaded: LoadedConfig, enabled: bool) -> LoadedConfig:
+    rig: RigConfig = loaded.rig
+    ff = dataclasses.replace(rig.control.feedforward, enabled=enabled)
+    control = dataclasses.replace(rig.control, feedforward=ff)
+    return dataclasses.replace(loaded, rig=dataclasses.replace(rig, control=control))
+
+
+def reproduce(loaded: LoadedConfig, out: Path, *, quick: bool = False, seed: int = 1,
+              feedforward_off_too: bool = True, reference_yaml: Path | None = None,
+              ) -> dict[str, Any]:
+    runs_dir = out / "runs"
+    variants = [("on", True)] + ([("off", False)] if feedforward_off_too else [])
+    rows = []
+    for ff_label, ff in variants:
+        cfg = _with_feedforward(loaded, ff)
+        for exp in EXPERIMENTS:
+            for ctrl in CONTROLLERS:
+                res = simulate(cfg, exp, ctrl, seed=seed, runs_dir=str(runs_dir),
+                               overrides=QUICK[exp] if quick else None)
+                s = res.summary()
+                rows.append({"experiment": exp, "controller": ctrl, "feedforward": ff_label,
+                             "outcome": s["outcome"], "run_dir": s["run_dir"],
+                             "ticks": s["ticks"], **s["metrics"]})
+    paper = paper_results(reference_yaml)
+    return {"quick": quick, "seed": seed, "rows": rows, "paper": paper,
+            "improvement_vs_pid_percent": improvements(rows)}
+
+
+def improvements(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """(PID - controller) / PID * 100 for each table metric: positive means better than PID."""
+    out = []
+    index = {(r["experiment"], r["controller"], r["feedforward"]): r for r in rows}
+    for (exp, ctrl, ff), r in index.items():
+        pid = index.get((exp, "pid", ff))
+        if ctrl == "pid" or pid is None:
+            continue
+        entry: dict[str, Any] = {"experiment": exp, "controller": ctrl, "feedforward": ff}
+        for m in TABLE_METRICS[exp]:
+            a, b = pid.get(m), r.get(m)
+            entry[m] = None if a in (None, 0) or b is None else 100.0 * (a - b) / a
+        out.append(entry)
+    return out
+
+
+def paper_improvements(paper: dict[str, Any]) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    for exp, key in PAPER_KEYS.items():
+        table = paper.get(key) or {}
+        pid, hinf = table.get("PID"), table.get("Hinf")
+        if not pid or not hinf:
+            continue
+        out[exp] = {m: 100.0 * (pid[k] - hinf[k]) / pid[k]
+                    for m in TABLE_METRICS[exp]
+                    if (k := PAPER_METRIC.get(m, m)) in pid and k in hinf}
+    return out
+
+
+def _f(x: float | None, spec: str = ".2f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def markdown_table(result: dict[str, Any], feedforward: str = "on") -> str:
+    paper = result["paper"]
+    paper_imp = paper_improvements(paper)
+    imp = {(e["experiment"], e["controller"]): e for e in result["improvement_vs_pid_percent"]
+           if e["feedforward"] == feedforward}
+    lines = []
+    for exp in EXPERIMENTS:
+        metrics = TABLE_METRICS[exp]
+        head = " | ".join(metrics)
+        lines.append(f"**{exp}** (feedforward {feedforward})\n")
+        lines.append(f"| controller | {head} | vs PID (%) |")
+        lines.append("|---" * (len(metrics) + 2) + "|")
+        table = paper.get(PAPER_KEYS[exp]) or {}
+        for label, key in (("paper PID", "PID"), ("paper robust (Eq. 11)", "Hinf")):
+            if key in table:
+                vals = " | ".join(_f(table[key].get(PAPER_METRIC.get(m, m))) for m in metrics)
+                extra = ""
+                if key == "Hinf" and exp in paper_imp:
+                    extra = ", ".join(f"{_f(v, '+.0f')}" for v in paper_imp[exp].values())
+                lines.append(f"| {label} | {vals} | {extra} |")
+        for r in result["rows"]:
+            if r["experiment"] != exp or r["feedforward"] != feedforward:
+                continue
+            vals = " | ".join(_f(r.get(m)) for m in metrics)
+            e = imp.get((exp, r["controller"]))
+            extra = ", ".join(_f(e[m], "+.0f") for m in metrics) if e else ""
+            outcome = "" if r["outcome"] == "completed" else f" ({r['outcome']})"
+            lines.append(f"| sim {r['controller']}{outcome} | {vals} | {extra} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_outputs(result: dict[str, Any], out: Path) -> dict[str, str]:
+    from vo2rig.experiments.report import report_figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.json").write_text(json.dumps(result, indent=2))
+    md = markdown_table(result, "on")
+    if any(r["feedforward"] == "off" for r in result["rows"]):
+        md += "\n" + markdown_table(result, "off")
+    (out / "table.md").write_text(md)
+    files = {"table_json": str(out / "table.json"), "table_md": str(out / "table.md")}
+    for exp in EXPERIMENTS:
+        dirs = [Path(r["run_dir"]) for r in result["rows"]
+                if r["experiment"] == exp and r["feedforward"] == "on"]
+        png = out / f"{exp}.png"
+        try:
+            report_figure(dirs, png, title=f"{exp}: simulated rig, feedforward on")
+            files[exp] = str(png)
+        except ImportError:
+            files[exp] = "matplotlib not installed: no figure"
+    return files
