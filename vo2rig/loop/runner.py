@@ -37,18 +37,20 @@ class LoopRunner:
 
     def run(self, until: Callable[[ControlCycle], bool] | None = None,
             max_ticks: int | None = None) -> None:
-        """Tick until `until(cycle)` is true, `max_ticks` ran, or `shutdown` is set."""
+        """Tick until `until(cycle)` is true, this call ran `max_ticks`, or `shutdown` is set."""
         sched = self.scheduler
         cycle = self.cycle
         clock = sched.clock
         interval = sched.cfg.stats_interval_s
         next_stats = clock.now() + interval
         sched.start()
+        ran = 0
         try:
             while not self.shutdown.is_set():
                 k, deadline, lateness = sched.wait()
                 rec = cycle.tick(k, deadline, lateness)
                 self.ticks += 1
+                ran += 1
                 self.alive_tick = k
                 skipped = sched.finish(lateness, rec.compute_s)
                 if skipped:
@@ -64,7 +66,7 @@ class LoopRunner:
                     self.log("loop_stats", **stats)
                 if until is not None and until(cycle):
                     break
-                if max_ticks is not None and self.ticks >= max_ticks:
+                if max_ticks is not None and ran >= max_ticks:
                     break
         except BaseException as exc:
             cycle.trip(Fault(sf.EXCEPTION, f"{type(exc).__name__}: {exc}"))

@@ -1,0 +1,159 @@
+"""Benchmark: the control loop on the wall clock against the simulated rig (H-infinity law).
+
+Usage: python bench/loop.py [--seconds 60] [--rate-hz 8] [--controller hinf-paper]
+                            [--realtime-priority 80] [--vs-cyclictest] [--json]
+
+Runs the daemon's loop (Bench + LoopRunner, the multisine experiment) for the
+given time and prints wake-up lateness p50/p99/p99.9/max, compute time per
+tick p50/p99/max, overruns and the process's CPU use. With --vs-cyclictest it
+first runs cyclictest (rt-tests) at the same interval and priority for the
+same time, so lateness can be judged against the machine's own floor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from vo2rig.clock import WallClock  # noqa: E402
+from vo2rig.config.rig import load_config  # noqa: E402
+from vo2rig.experiments.session import Bench  # noqa: E402
+from vo2rig.loop.cycle import Request  # noqa: E402
+from vo2rig.loop.realtime import apply_realtime  # noqa: E402
+
+
+def _percentile_from_histogram(hist: dict[int, int], q: float) -> float:
+    total = sum(hist.values())
+    if total == 0:
+        return float("nan")
+    need = q / 100.0 * total
+    acc = 0
+    for us in sorted(hist):
+        acc += hist[us]
+        if acc >= need:
+            return us / 1000.0
+    return max(hist) / 1000.0
+
+
+def run_cyclictest(interval_s: float, seconds: float, priority: int) -> dict[str, float] | None:
+    exe = shutil.which("cyclictest")
+    if exe is None:
+        return None
+    loops = max(10, int(seconds / interval_s))
+    cmd = [exe, "-q", "-m", "-i", str(int(interval_s * 1e6)), "-l", str(loops), "-h", "100000",
+           "-t", "1"]
+    if priority > 0:
+        cmd += ["-p", str(priority)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds * 2 + 60)
+    hist: dict[int, int] = {}
+    maximum = None
+    for line in proc.stdout.splitlines():
+        m = re.match(r"^(\d+)\s+(\d+)$", line.strip())
+        if m and int(m.group(2)):
+            hist[int(m.group(1))] = int(m.group(2))
+        m = re.match(r"# Max Latencies:\s+(\d+)", line)
+        if m:
+            maximum = int(m.group(1)) / 1000.0
+    return {
+        "cyclictest_p50_ms": _percentile_from_histogram(hist, 50),
+        "cyclictest_p99_ms": _percentile_from_histogram(hist, 99),
+        "cyclictest_max_ms": maximum if maximum is not None else float("nan"),
+        "cyclictest_samples": sum(hist.values()),
+    }
+
+
+def run_loop(seconds: float, rate_hz: float, controller: str, priority: int) -> dict:
+    loaded = load_config(REPO / "config" / "rig.yaml")
+    rig = loaded.rig
+    period = 1.0 / rate_hz
+    if abs(period - rig.loop.period_s) > 1e-12:
+        sched = dataclasses.replace(rig.loop.scheduler, realtime_priority=priority)
+        thermal = dataclasses.replace(rig.plant.thermal, internal_step_s=period / 8)
+        control = dataclasses.replace(rig.control, sample_time_s=period)
+        rig = dataclasses.replace(
+            rig, loop=dataclasses.replace(rig.loop, period_s=period, scheduler=sched),
+            plant=dataclasses.replace(rig.plant, thermal=thermal), control=control)
+    else:
+        sched = dataclasses.replace(rig.loop.scheduler, realtime_priority=priority)
+        rig = dataclasses.replace(rig, loop=dataclasses.replace(rig.loop, scheduler=sched))
+    loaded = dataclasses.replace(loaded, rig=rig)
+    with tempfile.TemporaryDirectory() as tmp:
+        bench = Bench(loaded, WallClock(), runs_dir=tmp)
+        prepared = bench.prepare("multisine", controller,
+                                 {"duration_s": seconds + 10, "initial_s": 0.0})
+        bench.open()
+        realtime = apply_realtime(rig.loop.scheduler)
+        bench.cycle.submit(Request("start", prepared.run))
+        ticks = int(round(seconds * rate_hz))
+        r0 = resource.getrusage(resource.RUSAGE_SELF)
+        w0 = time.monotonic()
+        t_first = time.monotonic()
+        bench.runner.run(max_ticks=ticks)
+        wall = time.monotonic() - w0
+        r1 = resource.getrusage(resource.RUSAGE_SELF)
+        drift_s = (time.monotonic() - t_first) - (ticks - 1) * period
+        bench.close()
+        prepared.writer.close()
+        stats = bench.scheduler.stats.summary()
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return {
+        "rate_hz": rate_hz, "seconds": seconds, "controller": controller,
+        "realtime": realtime, **stats,
+        "cpu_percent": 100.0 * cpu / wall,
+        "end_drift_ms": drift_s * 1e3,
+        "outcome": bench.cycle.state,
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--rate-hz", type=float, default=8.0)
+    parser.add_argument("--controller", default="hinf-paper")
+    parser.add_argument("--realtime-priority", type=int, default=0,
+                        help="SCHED_FIFO priority for the loop (and cyclictest); 0 = normal")
+    parser.add_argument("--vs-cyclictest", action="store_true")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    result: dict = {}
+    if args.vs_cyclictest:
+        ct = run_cyclictest(1.0 / args.rate_hz, args.seconds, args.realtime_priority)
+        result.update(ct or {"cyclictest": "not installed (apt-get install rt-tests)"})
+    result.update(run_loop(args.seconds, args.rate_hz, args.controller, args.realtime_priority))
+    if "cyclictest_p99_ms" in result:
+        result["lateness_p99_vs_cyclictest"] = (
+            result["lateness_p99_ms"] / max(result["cyclictest_p99_ms"], 1e-3))
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"loop at {args.rate_hz:g} Hz for {args.seconds:g} s, {args.controller}, "
+          f"realtime: {result['realtime']}")
+    print(f"  wake-up lateness  p50 {result['lateness_p50_ms']:.3f}  p99 "
+          f"{result['lateness_p99_ms']:.3f}  p99.9 {result['lateness_p999_ms']:.3f}  max "
+          f"{result['lateness_max_ms']:.3f} ms")
+    print(f"  compute per tick  p50 {result['compute_p50_ms']:.3f}  p99 "
+          f"{result['compute_p99_ms']:.3f}  max {result['compute_max_ms']:.3f} ms")
+    print(f"  overruns {result['overruns']}  clamps {result['clamps']}  CPU "
+          f"{result['cpu_percent']:.2f} % of a core  drift at the end "
+          f"{result['end_drift_ms']:.2f} ms")
+    if "cyclictest_p99_ms" in result:
+        print(f"  cyclictest        p50 {result['cyclictest_p50_ms']:.3f}  p99 "
+              f"{result['cyclictest_p99_ms']:.3f}  max {result['cyclictest_max_ms']:.3f} ms  "
+              f"-> loop p99 / cyclictest p99 = {result['lateness_p99_vs_cyclictest']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
