@@ -16,6 +16,7 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
+	$(BIN)/vo2rig reproduce --out out/reproduce
 
 test: $(STAMP)
 	$(BIN)/ruff check vo2rig tests bench

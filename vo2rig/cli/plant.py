@@ -7,8 +7,7 @@ import json
 from pathlib import Path
 
 from vo2rig.cli.errors import CliError
-
-PAPER_TABLE1 = {-0.2: 39.7, -0.4: 49.2, -0.6: 59.1, -0.8: 70.1}
+from vo2rig.cli.simulate import PAPER_TABLE1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,7 +37,7 @@ def run_characterize(args: argparse.Namespace) -> int:
             print(f"  {key:28s} {value:10.3f}")
     print("Table I steps (steady state after a step from 0 A)   sim      paper")
     for row in figures["table1"]:
-        paper = PAPER_TABLE1.get(row["current_A"], float("nan"))
+        paper = PAPER_TABLE1.get(row["current_A"], (float("nan"),))[0]
         print(f"  {row['current_A']:+.1f} A   T = {row['temperature_C']:6.2f} C   "
               f"(paper {paper:5.1f} C)   tau = {row['tau_s']:5.2f} s")
     if args.plot:

@@ -7,6 +7,9 @@ import json
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
 
+# Table I: steady temperature and time constant after a step from 0 A.
+PAPER_TABLE1 = {-0.2: (39.7, 20.8), -0.4: (49.2, 27.4), -0.6: (59.1, 22.6), -0.8: (70.1, 28.2)}
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run an experiment on the simulated rig (virtual clock)")
@@ -46,6 +49,13 @@ def run(args: argparse.Namespace) -> int:
         for k, v in m.items():
             if v is not None:
                 print(f"  {k:24s} {v:10.3f}")
+        if "sysid" in s:
+            print("  step      T_ss (C)  gain (C/A)  tau (s)  dead time (s)   Table I")
+            for f in s["sysid"]:
+                paper = PAPER_TABLE1.get(round(f["current_A"], 1))
+                ref = f"{paper[0]:.1f} C, {paper[1]:.1f} s" if paper else "-"
+                print(f"  {f['current_A']:+.2f} A  {f['steady_C']:8.2f}  {f['gain_C_per_A']:10.2f}"
+                      f"  {f['tau_s']:7.2f}  {f['dead_time_s']:13.3f}   {ref}")
         if s["fault"]:
             print(f"  fault: {s['fault']['code']}: {s['fault']['message']}")
     return 0 if s["outcome"] == "completed" else EXIT_FAILURE

@@ -35,6 +35,7 @@ from vo2rig.experiments.programs import (
     current_steps_knots,
     sweep_knots,
 )
+from vo2rig.experiments.sysid import fit_steps
 from vo2rig.loop.cycle import ActiveRun, ControlCycle, Estimator
 from vo2rig.loop.runner import LoopRunner
 from vo2rig.loop.safety import Fault, OutputLimiter, Safety
@@ -243,6 +244,10 @@ class Bench:
                     data["deflection_self_um"][keep], data["controller_A"][keep],
                     prepared.step_info)
                 prepared.metrics["scored_from_s"] = t0
+            elif n and program.mode == "current":
+                # the commanded steps (the reference), not the slew-limited applied current
+                fits = fit_steps(data["t_s"], data["reference"], data["temperature_C"])
+                prepared.metrics = {"steps": [f.as_dict() for f in fits]}
             else:
                 prepared.metrics = {}
             prepared.metrics["ticks"] = n

@@ -35,6 +35,7 @@ class SimulationResult:
             "run_dir": str(p.run_dir),
             "metrics": {k: m.get(k) for k in ("rmse_um", "max_error_um", "steady_state_error_um",
                                                "effort_sd_ma", "self_sensing_rmse_um")},
+            **({"sysid": m["steps"]} if "steps" in m else {}),
         }
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import RigConfig
 from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+from vo2rig.experiments.sysid import crossing, fit_step
 from vo2rig.plant.film import VO2Film
 from vo2rig.sensing.channels import rtd_temperature
 
@@ -50,16 +51,6 @@ def major_loop(rig: RigConfig, lo_C: float = 20.0, hi_C: float = 85.0,
     return MajorLoop(temps, defl, res, slice(0, n), slice(n, 2 * n))
 
 
-def _crossing(x: np.ndarray, y: np.ndarray, level: float) -> float:
-    """First x where y crosses `level`, linearly interpolated."""
-    above = (y >= level) if y[-1] > y[0] else (y <= level)
-    i = int(np.argmax(above))
-    if i == 0:
-        return float(x[0])
-    x0, x1, y0, y1 = x[i - 1], x[i], y[i - 1], y[i]
-    return float(x0 + (level - y0) * (x1 - x0) / (y1 - y0))
-
-
 def residual_hysteresis_um(loop: MajorLoop) -> tuple[float, np.ndarray, np.ndarray]:
     """Largest deflection difference between branches at equal resistance, and the curve."""
     lh = np.log10(loop.resistance_ohm[loop.heating])[::-1]  # ascending in log R
@@ -76,8 +67,8 @@ def loop_figures(loop: MajorLoop) -> dict[str, float]:
     h, c = loop.heating, loop.cooling
     y_min, y_max = float(y.min()), float(y.max())
     half = y_min + 0.5 * (y_max - y_min)
-    t_heat = _crossing(t[h], y[h], half)
-    t_cool = _crossing(t[c], y[c], half)
+    t_heat = crossing(t[h], y[h], half)
+    t_cool = crossing(t[c], y[c], half)
     r_window = np.interp([t_heat - 7.5, t_heat + 7.5], t[h], r[h])
     slope = np.gradient(y[h], t[h])
     return {
@@ -119,14 +110,8 @@ def current_step(rig: RigConfig, current_A: float, hold_s: float = 300.0) -> Ste
         if k == 0:
             driver.write(current_A)
     driver.close()
-    t0 = float(np.mean(temps[:1]))
-    steady = float(np.mean(temps[ts >= hold_s - 20.0]))
-    rise = steady - t0
-    # Smith's two-point method: tau and dead time from the 28.3 % and 63.2 % points.
-    t28 = _crossing(ts, temps, t0 + 0.283 * rise)
-    t63 = _crossing(ts, temps, t0 + 0.632 * rise)
-    tau = 1.5 * (t63 - t28)
-    return StepResponse(current_A, ts, temps, steady, tau, t63 - tau)
+    fit = fit_step(ts[1:] - ts[0], temps[1:], current_A)
+    return StepResponse(current_A, ts, temps, fit.steady_C, fit.tau_s, fit.dead_time_s)
 
 
 def real_time_factor(rig: RigConfig, seconds: float = 1000.0) -> float:
