@@ -52,7 +52,12 @@ def test_start_status_watch_stop_runs(tmp_path: Path) -> None:
         stop = d.cli("stop")
         assert stop.returncode == 0, stop.stderr
         d.wait_state("idle")
-        runs = json.loads(d.cli("runs", "--json").stdout)
+        deadline = time.monotonic() + 10.0  # the record is finalised off the loop thread
+        while True:
+            runs = json.loads(d.cli("runs", "--json").stdout)
+            if runs[0]["outcome"] or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
         assert runs[0]["outcome"] == "stopped"
         run = load_run(runs[0]["run_dir"])
         assert run.meta["outcome"] == "stopped" and run.meta["ended"]

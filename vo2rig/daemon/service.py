@@ -46,7 +46,8 @@ class Daemon:
     def __init__(self, loaded: LoadedConfig, socket_path: Path, runs_dir: str | None,
                  log: Any) -> None:
         self.log = log
-        self.bench = Bench(loaded, WallClock(), runs_dir=runs_dir, log=log)
+        self.bench = Bench(loaded, WallClock(), runs_dir=runs_dir, log=log,
+                           background_finalise=True)
         self.cycle = self.bench.cycle
         self.runner = self.bench.runner
         self.socket_path = socket_path

@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 import platform
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,7 +115,7 @@ class Bench:
     def __init__(self, loaded: LoadedConfig, clock: Clock, *, driver: Driver | None = None,
                  runs_dir: str | None = None, log: Callable[..., None] | None = None,
                  sim_seed: int | None = None, delta: float | None = None,
-                 self_sensing: bool = True) -> None:
+                 self_sensing: bool = True, background_finalise: bool = False) -> None:
         self.loaded = loaded
         self.rig = loaded.rig
         self.clock = clock
@@ -136,6 +137,10 @@ class Bench:
         self.runner = LoopRunner(self.cycle, self.scheduler, log=self.log)
         self.experiments_dir = defs.experiments_dir(loaded.path)
         self.current: PreparedRun | None = None
+        # The daemon finalises records off the loop thread (fsync, metrics: tens of ms on a
+        # long run would make a tick late); simulations finalise in line, deterministically.
+        self.background_finalise = background_finalise
+        self._finalisers: list[threading.Thread] = []
 
     def _load_models(self) -> SensingModels | None:
         path = self.loaded.resolve(self.rig.sensing.model_file)
@@ -149,6 +154,12 @@ class Bench:
     def close(self) -> None:
         self.driver.safe()
         self.driver.close()
+        self.join_finalisers()
+
+    def join_finalisers(self, timeout_s: float = 30.0) -> None:
+        for t in self._finalisers:
+            t.join(timeout_s)
+        self._finalisers = [t for t in self._finalisers if t.is_alive()]
 
     # -- runs --------------------------------------------------------------------------------
 
@@ -227,7 +238,18 @@ class Bench:
                 "recording": self.models.recording}
 
     def _finish(self, prepared: PreparedRun, outcome: str, fault: Fault | None) -> None:
-        """Called by the cycle in the loop thread when the run ends: close its record."""
+        """Called by the cycle in the loop thread when the run ends."""
+        if not self.background_finalise:
+            self._finalise(prepared, outcome, fault)
+            return
+        prepared.writer.closed = True  # no row after the end, even before the thread runs
+        t = threading.Thread(target=self._finalise, args=(prepared, outcome, fault),
+                             name=f"vo2rig-finalise-{prepared.meta['run_id']}")
+        self._finalisers = [f for f in self._finalisers if f.is_alive()] + [t]
+        t.start()
+
+    def _finalise(self, prepared: PreparedRun, outcome: str, fault: Fault | None) -> None:
+        """Close the run's record: samples synced, metrics computed, meta.json final."""
         writer = prepared.writer
         writer.close()
         try:

@@ -86,7 +86,7 @@ class RunWriter:
             os.fsync(self._f.fileno())
 
     def close(self) -> None:
-        if self.closed:
+        if self._f.closed:
             return
         self.closed = True
         self._stop.set()
