@@ -2,7 +2,7 @@
 format: vo2rig-controller/1
 controller: hinf
 provenance:
-  created_utc: '2026-12-12T09:35:30Z'
+  created_utc: '2026-12-12T09:53:30Z'
   method: H-infinity, Glover-Doyle central controller (slycot SB10AD via control.hinfsyn)
   interconnection: 'Fig. 4(b): I = I_c + Wd d; T = Pade1(td) PLANT_SIGN A0/(tau s + 1) I; y = Kc T + Wn1
     n1; y_self = y + Wn2 n2; z = [We (y_ref - y), Wu I_c]; measured y_ref - y_self; tau = tau_s (1 + rho
@@ -34,7 +34,7 @@ provenance:
   model: {gain_C_per_A: 50.0, tau_s: 25.0, tau_uncertainty: 0.2, dead_time_s: 0.375, kc_um_per_C: 5.9}
   residualise_above_rad_s: null
   design_fingerprint: 104855c7366761c8b28c7aef034dcacc7ec6c7914efe1b39f930f9e656f5b172
-  synthesis_time_s: 0.11
+  synthesis_time_s: 0.097
   notes: []
   software: {python-control: 0.10.2, slycot: 0.7.1, numpy: 2.4.6, scipy: 1.17.1}
 continuous:
@@ -63,21 +63,21 @@ continuous:
   D:
   - [0.0]
   zeros_rad_s:
-  - [-100.00000099773406, 0.0]
-  - [-99.98750946548535, 0.0]
-  - [-10.000000001002658, 0.0]
-  - [-6.180417711652034, 0.0]
-  - [-5.33333193411209, 0.0]
-  - [-1.2081129278473373, 0.0]
+  - [-1.208112913048358, 0.0]
+  - [-5.3333333513147965, 0.0]
+  - [-6.1804162974192165, 0.0]
+  - [-99.98751049877689, 0.0]
+  - [-99.99999999986225, 0.0]
+  - [-10.000000009500582, 0.0]
   poles_rad_s:
   - [-12464359.99806322, 0.0]
-  - [-99.99378796305048, 0.0]
-  - [-96.17154657374951, 0.0]
-  - [-10.001232862118172, 0.0]
-  - [-6.23235503328571, 3.398900324707189]
-  - [-6.23235503328571, -3.398900324707189]
-  - [-1.000000000006169, 0.0]
-  zpk_gain: -1146113.5552278683
+  - [-96.17154657378758, 0.0]
+  - [-99.9937879630134, 0.0]
+  - [-1.0000000000054856, 0.0]
+  - [-10.001232862146752, 0.0]
+  - [-6.232355033271306, 3.398900324718479]
+  - [-6.232355033271306, -3.398900324718479]
+  zpk_gain: -1146113.5552278685
 discrete:
   method: tustin
   sample_time_s: 0.125
@@ -101,4 +101,4 @@ discrete:
   - [-0.09055689083935929]
   num: [-0.09055689083935925, 0.18410612510983526, -0.1310759958438914, 0.03877597470094302, -0.003973671690522158]
   den: [1.0, -1.9260056043527733, 1.3198777294631414, -0.40085020391706516, 0.04304519784703719]
-checksum_sha256: 4b8ca1621b8b8162c18c6ac1abeebaf2efbb7c3d3d92bb597034896086a65910
+checksum_sha256: abed57f53b059777b019206f8dd82b57ecad0171969af60b478a42e029d7d0ab

@@ -1,20 +1,25 @@
 """`vo2rig design --controller NAME [--json] [--plot FILE] [--config F]`.
 
-Builds (for `hinf`/`hinf-integral`: synthesises and saves under
-`control.controllers_dir`) one controller and reports its robustness figures,
-its difference equations at the loop period and the sampled closed loop.
+Builds one controller (`hinf`/`hinf-integral`: synthesises it and saves it
+under `control.controllers_dir`, relative to the config file's directory) and
+reports its robustness figures, its difference equations at the loop period
+and the sampled closed loop. The config is found as for every command
+(`--config`, `$VO2RIG_CONFIG`, `./config/rig.yaml`, `/etc/vo2rig/rig.yaml`);
+with none, or none with a `control:` section, the paper's defaults are used
+(and controllers go to `config/controllers/`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
-from vo2rig.control.config import CONTROLLER_NAMES, load_control_config
+from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig, load_control_config
 
-DEFAULT_CONFIG = "config/rig.yaml"
+DEFAULT_BASE = Path("config")  # where a rig config would live when there is none
 
 
 def register(subparsers: Any) -> None:
@@ -28,11 +33,12 @@ def register(subparsers: Any) -> None:
                    help=f"one of: {', '.join(CONTROLLER_NAMES)}")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE", help="write Bode/singular-value plots (PNG, PDF...)")
-    p.add_argument("--config", metavar="F", default=DEFAULT_CONFIG,
-                   help=f"rig config whose `control:` section is used (default {DEFAULT_CONFIG}; "
-                        "defaults if it has none)")
+    p.add_argument("--config", metavar="F", default=None,
+                   help="rig config whose `control:` section is used (default: the usual "
+                        "lookup; the paper's defaults if there is none)")
     p.add_argument("--controllers-dir", metavar="DIR", default=None,
-                   help="where saved controllers live (default: control.controllers_dir)")
+                   help="where saved controllers live (default: control.controllers_dir, "
+                        "relative to the config file)")
     p.set_defaults(func=run)
 
 
@@ -46,9 +52,13 @@ def run(args: argparse.Namespace) -> int:
             f"unknown controller {name!r} (expected one of: {', '.join(CONTROLLER_NAMES)})",
             EXIT_UNKNOWN,
         )
-    cfg = load_control_config(args.config, missing_ok=args.config == DEFAULT_CONFIG)
+    cfg, base = _control_config(args.config)
+    controllers_dir = args.controllers_dir
+    if controllers_dir is None:
+        p = Path(cfg.controllers_dir)
+        controllers_dir = p if p.is_absolute() else base / p
     try:
-        res = design(name, cfg, controllers_dir=args.controllers_dir)
+        res = design(name, cfg, controllers_dir=controllers_dir)
     except SynthesisError as exc:
         raise CliError(f"design {name}: {exc}", EXIT_FAILURE) from None
     if args.plot:
@@ -65,6 +75,22 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_summary(res.report))
     return 0
+
+
+def _control_config(explicit: str | None) -> tuple[ControlConfig, Path]:
+    """(control section, directory relative paths are resolved against)."""
+    from vo2rig.config.schema import ConfigError
+
+    if explicit is None:
+        try:
+            from vo2rig.config.rig import find_config
+
+            path = find_config(None)
+        except ConfigError:  # no rig config anywhere: the paper's setup
+            return ControlConfig(), DEFAULT_BASE
+    else:
+        path = Path(explicit)
+    return load_control_config(path), path.parent
 
 
 def _f(v: Any, fmt: str = ".4g", unit: str = "") -> str:

@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.check_config",
     "vo2rig.cli.plant",
     "vo2rig.cli.calibrate",
+    "vo2rig.cli.design",
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",
     "vo2rig.cli.daemon",

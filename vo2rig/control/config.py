@@ -1,0 +1,273 @@
+"""The `control:` section of the rig config: design model, weights, laws, limits.
+
+Every field has a default, so ``control: {}`` reproduces the paper's setup
+(Sec. IV-V): the linear model of Eqs. (1)-(3), the weights of Eqs. (6)-(10),
+the controller of Eq. (11), the PID gains of Sec. V, a 125 ms loop, and no
+feedforward (the paper had none). Numbers and their units are in the field
+names; bounds are checked when the YAML is loaded (`vo2rig.config.schema`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from vo2rig.config.schema import ConfigError, build, num
+
+ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral"]
+CONTROLLER_NAMES: tuple[str, ...] = ("pid", "hinf-paper", "hinf", "hinf-integral")
+SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")
+
+
+@dataclass(frozen=True)
+class WeightConfig:
+    """W(s) = gain * prod(s/z + 1) / prod(s/p + 1), corners z, p in rad/s (roots at -z, -p)."""
+
+    gain: float = num(1.0, gt=0, doc="DC gain")
+    zeros_rad_s: tuple[float, ...] = num((), gt=0, doc="zero corner frequencies")
+    poles_rad_s: tuple[float, ...] = num((), gt=0, doc="pole corner frequencies")
+
+    def __post_init__(self) -> None:
+        if len(self.zeros_rad_s) > len(self.poles_rad_s):
+            raise ValueError("a weight needs at least as many poles as zeros (proper)")
+
+
+def _weight(gain: float, zeros: tuple[float, ...], poles: tuple[float, ...]) -> Any:
+    return field(default_factory=lambda: WeightConfig(gain, zeros, poles))
+
+
+@dataclass(frozen=True)
+class WeightsConfig:
+    """The weights of Fig. 4(b), Eqs. (6)-(10)."""
+
+    wu: WeightConfig = _weight(0.12, (1.0,), (10.0,))  # control effort, Eq. (6)
+    wd: WeightConfig = _weight(0.1, (2.0,), (1.0,))  # current disturbance, Eq. (7)
+    we: WeightConfig = _weight(0.09, (), (10.0,))  # actual-deflection error, Eq. (8)
+    wn1: WeightConfig = _weight(0.002, (1.0,), (100.0,))  # hysteresis model error, Eq. (9)
+    wn2: WeightConfig = _weight(0.002, (1.0,), (100.0,))  # self-sensing error, Eq. (10)
+
+
+@dataclass(frozen=True)
+class DesignModelConfig:
+    """The linear design model, Eqs. (1)-(3): A(s) = Pade1(td) * PLANT_SIGN*A0/(tau s + 1)."""
+
+    gain_C_per_A: float = num(50.0, gt=0, doc="A0, magnitude; the sign is PLANT_SIGN")
+    tau_s: float = num(25.0, gt=0, doc="nominal thermal time constant")
+    tau_uncertainty: float = num(0.2, ge=0, lt=1, doc="tau = tau_s (1 + this * delta)")
+    dead_time_s: float = num(0.375, ge=0, doc="Pade-approximated in design; exact in z^-n")
+    kc_um_per_C: float = num(5.9, gt=0, doc="Kc, deflection per temperature, Eq. (2)")
+
+
+@dataclass(frozen=True)
+class DiscretisationConfig:
+    """How continuous controllers become the 8 Hz difference equations."""
+
+    method: Literal["zoh", "tustin", "matched"] = "tustin"
+    # Modes faster than this are residualised (DC gain kept) before discretising;
+    # null means the Nyquist frequency pi / sample_time_s. See `discretise`.
+    residualise_above_rad_s: float | None = num(None, gt=0)
+
+
+@dataclass(frozen=True)
+class PaperControllerConfig:
+    """Eq. (11) as zeros/poles/gain; [re, im] with im > 0 stands for the pair re +- j im.
+
+    The gain is as applied to the rig (it already carries the plant sign).
+    """
+
+    gain: float = -918.0
+    zeros: tuple[tuple[float, float], ...] = (
+        (-1.1, 0.0), (-5.3, 0.0), (-8.2, 0.0), (-100.0, 0.0),
+    )
+    poles: tuple[tuple[float, float], ...] = (
+        (-40830.0, 0.0), (-89.0, 0.0), (-1.0, 0.0), (-4.4, 1.6),
+    )
+
+    def __post_init__(self) -> None:
+        def order(roots: tuple[tuple[float, float], ...]) -> int:
+            return sum(1 if im == 0 else 2 for _, im in roots)
+
+        for label, roots in (("zeros", self.zeros), ("poles", self.poles)):
+            if any(im < 0 for _, im in roots):
+                raise ValueError(f"{label}: give each complex pair once, with im > 0")
+        if order(self.zeros) > order(self.poles):
+            raise ValueError("the controller must be proper (no more zeros than poles)")
+        if any(re >= 0 for re, _ in self.poles):
+            raise ValueError("poles must be in the open left half-plane")
+        if self.gain == 0:
+            raise ValueError("gain must be non-zero")
+
+
+@dataclass(frozen=True)
+class SynthesisConfig:
+    """Offline H-infinity synthesis (`vo2rig design`)."""
+
+    # Deliver the central controller at gamma_opt * (1 + gamma_backoff). 0 takes the
+    # optimal one; a little backoff (e.g. 0.02) gives a lower-order-looking controller
+    # without the very fast pole a near-optimal design has.
+    gamma_backoff: float = num(0.0, ge=0, le=1)
+    timeout_s: float = num(60.0, gt=0, doc="synthesis that takes longer is abandoned")
+
+
+@dataclass(frozen=True)
+class IntegralConfig:
+    """`hinf-integral`: We multiplied by (s + corner)/(s + pole), then the pole moved to 0."""
+
+    # 0.07 rad/s: faster integral action (higher corner) costs overshoot and robustness
+    # (0.1: 6.6 % overshoot, mu 0.319); slower leaves a closed-loop pole nearer z = 1.
+    corner_rad_s: float = num(0.07, gt=0, doc="below this, the error weight rises")
+    pole_rad_s: float = num(1e-3, gt=0, doc="the near-integrator used for synthesis")
+
+    def __post_init__(self) -> None:
+        if not self.pole_rad_s < self.corner_rad_s:
+            raise ValueError("pole_rad_s must be below corner_rad_s")
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Parallel PID, Sec. V; gains positive as in the paper (the law applies PLANT_SIGN)."""
+
+    kp: float = num(0.059, ge=0, doc="A/um")
+    ki: float = num(0.004, ge=0, doc="A/(um s)")
+    kd: float = num(0.0136, ge=0, doc="A s/um")
+    derivative_filter_s: float = num(0.25, gt=0, doc="first-order filter time constant")
+    derivative_on_measurement: bool = False
+    anti_windup: Literal["back-calculation", "conditional", "none"] = "back-calculation"
+    # Back-calculation tracking time constant; null: sqrt(Ti Td) (Ti if kd = 0).
+    tracking_time_s: float | None = num(None, gt=0)
+
+
+@dataclass(frozen=True)
+class StateSpaceLawConfig:
+    # Observer-form anti-windup: the state tracks the current actually applied.
+    anti_windup: bool = True
+    # Per-tick arithmetic: plain Python floats or numpy; "auto" picks by order.
+    backend: Literal["auto", "python", "numpy"] = "auto"
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Output limits every law applies itself (and winds up against)."""
+
+    min_A: float = num(-1.2, doc="most heating current")
+    max_A: float = num(0.6, doc="most cooling current")
+    slew_A_per_s: float | None = num(None, gt=0, doc="null: no slew limit")
+
+    def __post_init__(self) -> None:
+        if not self.min_A < self.max_A:
+            raise ValueError("limits: min_A must be below max_A")
+
+
+@dataclass(frozen=True)
+class PeltierMapConfig:
+    """Static temperature vs current: Table I's fit for heating, a linear cooling gain.
+
+    Heating (I < 0): T = ambient + heating_C_per_A |I| + heating_tanh_C tanh(|I| / scale).
+    Cooling (I > 0): T = ambient - cooling_C_per_A I.
+    """
+
+    ambient_C: float = num(25.0)
+    heating_C_per_A: float = num(50.55, gt=0)
+    heating_tanh_C: float = num(4.25, ge=0)
+    heating_tanh_scale_A: float = num(0.05, gt=0)
+    cooling_C_per_A: float = num(20.0, gt=0)
+    max_current_A: float = num(1.5, gt=0, doc="range of the tabulated inverse")
+
+
+@dataclass(frozen=True)
+class BranchCurveConfig:
+    """Branch-average deflection vs temperature (from the self-sensing calibration)."""
+
+    deflection_um: tuple[float, ...]
+    temperature_C: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.deflection_um) != len(self.temperature_C) or len(self.deflection_um) < 2:
+            raise ValueError("curve: deflection_um and temperature_C need the same length >= 2")
+        if any(b <= a for a, b in zip(self.deflection_um, self.deflection_um[1:], strict=False)):
+            raise ValueError("curve: deflection_um must be strictly increasing")
+
+
+@dataclass(frozen=True)
+class FeedforwardConfig:
+    """u = u_ff(r) + K(e); u_ff from the branch-average curve and the Peltier map."""
+
+    enabled: bool = False
+    peltier: PeltierMapConfig = field(default_factory=PeltierMapConfig)
+    # Inline curve; normally the caller passes the calibration's curve to `make_law`.
+    curve: BranchCurveConfig | None = None
+    grid_points: int = num(513, ge=2, doc="uniform table over the curve's deflection range")
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    freq_min_rad_s: float = num(1e-4, gt=0)
+    freq_max_rad_s: float = num(1e4, gt=0)
+    freq_points: int = num(500, ge=20)
+    delta_grid_points: int = num(9, ge=2, doc="uniform over [-1, 1], ends included")
+    # Steady current that holds the working deflection (Table I: ~ -0.7 A for 35 um);
+    # used only to report the standing error a law without integral action needs.
+    hold_current_A: float = num(-0.7)
+
+    def __post_init__(self) -> None:
+        if not self.freq_min_rad_s < self.freq_max_rad_s:
+            raise ValueError("analysis: freq_min_rad_s must be below freq_max_rad_s")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The `control:` section. `control: {}` is the paper's setup."""
+
+    controller: ControllerName = "hinf-paper"
+    sample_time_s: float = num(0.125, gt=0, doc="loop period the controllers are built for")
+    # Saved synthesised controllers; a relative path is relative to the rig config
+    # file's directory (the callers resolve it: `vo2rig design`, the experiment binding).
+    controllers_dir: str = "controllers"
+    model: DesignModelConfig = field(default_factory=DesignModelConfig)
+    weights: WeightsConfig = field(default_factory=WeightsConfig)
+    discretisation: DiscretisationConfig = field(default_factory=DiscretisationConfig)
+    hinf_paper: PaperControllerConfig = field(default_factory=PaperControllerConfig)
+    synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
+    hinf_integral: IntegralConfig = field(default_factory=IntegralConfig)
+    pid: PidConfig = field(default_factory=PidConfig)
+    state_space: StateSpaceLawConfig = field(default_factory=StateSpaceLawConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    feedforward: FeedforwardConfig = field(default_factory=FeedforwardConfig)
+    analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+
+    def nyquist_rad_s(self, dt_s: float | None = None) -> float:
+        return math.pi / (self.sample_time_s if dt_s is None else dt_s)
+
+
+def build_control_config(data: Any, source: str, path: str = "control") -> ControlConfig:
+    """`ControlConfig` from parsed YAML (None counts as an empty mapping)."""
+    return build(ControlConfig, {} if data is None else data, source, path)
+
+
+def load_control_config(path: str | Path, *, missing_ok: bool = False) -> ControlConfig:
+    """The `control:` mapping of a rig config file; defaults if it has none.
+
+    With `missing_ok`, a file that does not exist also gives the defaults.
+    """
+    p = Path(path)
+    if not p.exists():
+        if missing_ok:
+            return ControlConfig()
+        raise ConfigError(str(p), "", "no such file")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(p), "", f"not valid YAML ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(str(p), "", f"cannot read ({exc.strerror})") from None
+    if data is None:
+        return ControlConfig()
+    if not isinstance(data, dict):
+        raise ConfigError(str(p), "(top level)", "expected a mapping")
+    if "control" not in data:
+        return ControlConfig()
+    return build_control_config(data["control"], str(p))

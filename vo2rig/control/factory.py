@@ -1,0 +1,60 @@
+"""`make_law`: the one entry point the loop uses to get a control law by name."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from vo2rig.config.schema import ConfigError
+from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
+from vo2rig.control.controllers import controller_models, pid_law
+from vo2rig.control.feedforward import FeedforwardLaw, feedforward_from_config
+from vo2rig.control.laws import NO_LIMITS, Law, Limits, StateSpaceLaw
+
+
+def make_law(
+    name: str,
+    cfg: ControlConfig,
+    dt_s: float,
+    *,
+    branch_curve: tuple[Sequence[float], Sequence[float]] | None = None,
+    controllers_dir: str | Path | None = None,
+) -> Law:
+    """A ready law for controller `name` at loop period `dt_s`.
+
+    `pid` and `hinf-paper` are built from config; `hinf` and `hinf-integral`
+    are loaded from `<controllers_dir>/<name>.yaml`. Pass `controllers_dir`
+    resolved against the rig config's directory; without it,
+    `cfg.controllers_dir` is taken relative to the working directory. With
+    `cfg.feedforward.enabled`, the law is wrapped in the operating-point
+    feedforward, using `branch_curve` = (deflection_um, temperature_C) from the
+    self-sensing calibration, or the config's inline curve.
+
+    Raises ConfigError (naming the file or key) for an unknown name, a
+    missing/corrupt/mismatched controller file, or a missing feedforward curve.
+    """
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError(
+            "control", "controller",
+            f"unknown controller {name!r} (expected one of: {', '.join(CONTROLLER_NAMES)})",
+        )
+    if not dt_s > 0:
+        raise ConfigError("control", "sample_time_s", f"loop period must be > 0, got {dt_s!r}")
+    limits = Limits.from_config(cfg.limits)
+    inner_limits = NO_LIMITS if cfg.feedforward.enabled else limits
+    law: Law
+    if name == "pid":
+        law = pid_law(cfg, dt_s, inner_limits)
+    else:
+        _, disc, _ = controller_models(name, cfg, dt_s, controllers_dir)
+        law = StateSpaceLaw(
+            name, disc, inner_limits,
+            anti_windup=cfg.state_space.anti_windup, backend=cfg.state_space.backend,
+        )
+    if cfg.feedforward.enabled:
+        try:
+            ff = feedforward_from_config(cfg, branch_curve)
+        except ValueError as exc:
+            raise ConfigError("control", "feedforward", str(exc)) from None
+        law = FeedforwardLaw(law, ff, limits, dt_s)
+    return law

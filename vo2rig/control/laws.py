@@ -1,0 +1,446 @@
+"""Run-time control laws: what the 8 Hz loop calls every tick.
+
+Every law takes the tracking error e = reference - self-sensed deflection (um)
+and the self-sensed deflection itself, and returns the Peltier current command
+in A *as applied to the rig* (negative heats; see `conventions`). All
+coefficients are computed at construction; `step` and `applied` do a fixed
+number of float operations and allocate no arrays.
+
+Tick protocol, as the loop runs it::
+
+    law.reset(u0_A)                  # once, with the current being applied now
+    each tick: u = law.step(e_um, y_um); ...loop limits u...; law.applied(u_applied)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import scipy.linalg as sla
+
+from vo2rig.control.conventions import PLANT_SIGN
+from vo2rig.control.lti import DiscreteController
+
+
+@runtime_checkable
+class Law(Protocol):
+    name: str
+
+    def reset(self, u0_A: float = 0.0) -> None:
+        """Bumpless (re)start: the first `step` afterwards returns u0_A (within limits)."""
+
+    def step(self, error_um: float, measurement_um: float) -> float:
+        """One tick: the current command in A, sign as applied to the rig."""
+
+    def applied(self, current_A: float) -> None:
+        """The current the loop actually applied after its own limits this tick."""
+
+    def describe(self) -> dict[str, Any]:
+        """Coefficients and settings, JSON-serialisable, for run records."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Output clamp and slew limit a law applies (and winds up against) itself."""
+
+    min_A: float = -math.inf
+    max_A: float = math.inf
+    slew_A_per_s: float | None = None
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> Limits:
+        return cls(cfg.min_A, cfg.max_A, cfg.slew_A_per_s)
+
+    def describe(self) -> dict[str, Any]:
+        def f(v: float) -> float | None:
+            return None if math.isinf(v) else v
+
+        return {"min_A": f(self.min_A), "max_A": f(self.max_A), "slew_A_per_s": self.slew_A_per_s}
+
+
+NO_LIMITS = Limits()
+
+
+class Limiter:
+    """Clamp and slew limit with python floats (shared by the laws)."""
+
+    __slots__ = ("lo", "hi", "dmax", "prev")
+
+    def __init__(self, limits: Limits, dt_s: float) -> None:
+        self.lo = float(limits.min_A)
+        self.hi = float(limits.max_A)
+        self.dmax = math.inf if limits.slew_A_per_s is None else limits.slew_A_per_s * dt_s
+        self.prev = 0.0
+
+    def __call__(self, u: float) -> float:
+        lo = max(self.lo, self.prev - self.dmax)
+        hi = min(self.hi, self.prev + self.dmax)
+        return lo if u < lo else hi if u > hi else u
+
+
+def _aw_gain(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Observer gain L with A - L C stable: the state then tracks the applied current.
+
+    From the steady-state Kalman filter with unit state and output weights (the
+    realisation is balanced, so "unit" is meaningful). Only modes the output
+    sees can be steered; the others are left alone, which is fine as long as
+    they are stable (they are: only a saturation-time disturbance reaches them).
+    """
+    n = A.shape[0]
+    if n == 0 or not np.any(C):
+        return np.zeros(n)
+    try:
+        P = sla.solve_discrete_are(A.T, C.T, np.eye(n), np.eye(1))
+        L = A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + np.eye(1))
+    except (np.linalg.LinAlgError, ValueError):
+        return np.zeros(n)
+    if np.max(np.abs(np.linalg.eigvals(A - L @ C))) >= 1.0:
+        return np.zeros(n)
+    return L[:, 0]
+
+
+def _bumpless_basis(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: float, horizon: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
+    """(hold_u, hold_e) with x0 = u0 hold_u + e0 hold_e the bumpless initial state.
+
+    x0 makes the first output exactly u0 and, with the error held at e0,
+    minimises the tick-to-tick changes sum_k (u_{k+1} - u_k)^2 over `horizon`
+    ticks: an integrating law then holds u0 exactly (zero cost), and one that
+    cannot hold it relaxes along its slowest mode instead of jumping. Since
+    u_{k+1} - u_k = C A^k ((A - I) x0 + B e0), x0 is linear in (u0, e0): both
+    basis vectors are computed here, once.
+    """
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0), np.zeros(0)
+    cc = float(C[0] @ C[0])
+    if cc == 0.0:
+        return np.zeros(n), np.zeros(n)
+    Od = np.empty((horizon, n))
+    t = np.empty(horizon)
+    row = C[0].copy()
+    AmI = A - np.eye(n)
+    for k in range(horizon):
+        Od[k] = row @ AmI
+        t[k] = -float(row @ B[:, 0])
+        row = row @ A
+    # x = xp + N y: xp meets u_0 = u0 exactly, the null space of C takes the rest.
+    N = sla.null_space(C)
+    out = []
+    for xp, target in ((C[0] / cc, np.zeros(horizon)), (-D * C[0] / cc, t)):
+        if N.shape[1]:
+            y = np.linalg.lstsq(Od @ N, target - Od @ xp, rcond=1e-12)[0]
+            xp = xp + N @ y
+        out.append(xp)
+    return out[0], out[1]
+
+
+class StateSpaceLaw:
+    """x[k+1] = A x + B e,  u = C x + D e  (float64), with limits and anti-windup.
+
+    Anti-windup (observer form): when the output is limited, here or by the
+    loop, the state is corrected by L (u_applied - u), i.e. the controller is
+    run as an observer of the signal that really went to the plant, so an
+    integrating or slow mode cannot wind up. With no limiting this is exactly
+    the linear law.
+
+    Bumpless start: `reset(u0)` defers to the first `step`, which sets the
+    state so that the first output is exactly u0 for the error actually seen,
+    and the next outputs (error held) change as little as the controller
+    allows: an integrating law then holds u0 exactly; one without integral
+    action can only relax towards K(1) e, and does so along its slowest mode.
+
+    Backends: "python" keeps the state in a list of floats and loops over the
+    non-zero entries of the (quasi-triangular) A; "numpy" uses preallocated
+    arrays with `out=`. Each numpy call costs about a microsecond of overhead,
+    so Python floats win for small orders: step + applied measured 1.3 us vs
+    2.3 us at order 3, even at order 8, numpy ahead from order 9 (~3 us).
+    "auto" picks Python up to order 8; the controllers here have order <= 5.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        ctrl: DiscreteController,
+        limits: Limits = NO_LIMITS,
+        *,
+        anti_windup: bool = True,
+        backend: str = "auto",
+    ) -> None:
+        self.name = name
+        self.ctrl = ctrl
+        self.limits = limits
+        self.anti_windup = anti_windup
+        A, B, C, D = ctrl.A, ctrl.B[:, 0], ctrl.C[0, :], float(ctrl.D[0, 0])
+        n = A.shape[0]
+        self._n = n
+        if backend == "auto":
+            backend = "python" if n <= 8 else "numpy"
+        if backend not in ("python", "numpy"):
+            raise ValueError(f"unknown backend {backend!r}")
+        self.backend = backend
+        self._L = _aw_gain(A, ctrl.C) if anti_windup else np.zeros(n)
+        # Bumpless start: x0 = u0 * hold_u + e0 * hold_e (see _bumpless_basis).
+        self._hold_u, self._hold_e = _bumpless_basis(A, ctrl.B, ctrl.C, D)
+        self._lim = Limiter(limits, ctrl.sample_time_s)
+        # Python-float copies of everything the tick touches.
+        self._rows = tuple(
+            tuple((j, float(A[i, j])) for j in range(n) if A[i, j] != 0.0) for i in range(n)
+        )
+        self._b = [float(v) for v in B]
+        self._c = [float(v) for v in C]
+        self._d = D
+        self._l = [float(v) for v in self._L]
+        self._hu = [float(v) for v in self._hold_u]
+        self._he = [float(v) for v in self._hold_e]
+        self._x = [0.0] * n
+        self._xn = [0.0] * n
+        # numpy backend buffers
+        self._Anp = np.ascontiguousarray(A)
+        self._Bnp = np.ascontiguousarray(B)
+        self._Cnp = np.ascontiguousarray(C)
+        self._Lnp = np.ascontiguousarray(self._L)
+        self._xa = np.zeros(n)
+        self._xb = np.zeros(n)
+        self._tmp = np.zeros(n)
+        self._u_cmd = 0.0
+        self._pending: float | None = 0.0
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def reset(self, u0_A: float = 0.0) -> None:
+        self._pending = float(u0_A)
+        self._lim.prev = float(u0_A)
+        self._u_cmd = float(u0_A)
+
+    def _start(self, e: float) -> None:
+        u0 = self._pending
+        assert u0 is not None
+        self._pending = None
+        x = self._x
+        for i in range(self._n):
+            x[i] = u0 * self._hu[i] + e * self._he[i]
+        self._xa[:] = x
+
+    # -- tick ------------------------------------------------------------------------------
+    def step(self, error_um: float, measurement_um: float) -> float:
+        e = float(error_um)
+        if self._pending is not None:
+            self._start(e)
+        if self.backend == "numpy":
+            return self._step_numpy(e)
+        x = self._x
+        xn = self._xn
+        c = self._c
+        u = self._d * e
+        for j in range(self._n):
+            u += c[j] * x[j]
+        ul = self._lim(u)
+        corr = ul - u
+        b = self._b
+        lg = self._l
+        for i, row in enumerate(self._rows):
+            acc = b[i] * e + lg[i] * corr
+            for j, a in row:
+                acc += a * x[j]
+            xn[i] = acc
+        self._x, self._xn = xn, x
+        self._u_cmd = ul
+        return ul
+
+    def _step_numpy(self, e: float) -> float:
+        x, xn, tmp = self._xa, self._xb, self._tmp
+        u = self._d * e + float(np.dot(self._Cnp, x))
+        ul = self._lim(u)
+        np.dot(self._Anp, x, out=xn)
+        np.multiply(self._Bnp, e, out=tmp)
+        np.add(xn, tmp, out=xn)
+        if ul != u:
+            np.multiply(self._Lnp, ul - u, out=tmp)
+            np.add(xn, tmp, out=xn)
+        self._xa, self._xb = xn, x
+        self._u_cmd = ul
+        return ul
+
+    def applied(self, current_A: float) -> None:
+        ua = float(current_A)
+        corr = ua - self._u_cmd
+        if corr != 0.0:
+            if self.backend == "numpy":
+                np.multiply(self._Lnp, corr, out=self._tmp)
+                np.add(self._xa, self._tmp, out=self._xa)
+            else:
+                x = self._x
+                lg = self._l
+                for i in range(self._n):
+                    x[i] += lg[i] * corr
+            self._u_cmd = ua
+        self._lim.prev = ua
+
+    # -- introspection ---------------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        return np.array(self._xa if self.backend == "numpy" else self._x)
+
+    def describe(self) -> dict[str, Any]:
+        num, den = self.ctrl.tf()
+        return {
+            "law": "state-space",
+            "name": self.name,
+            "sample_time_s": self.ctrl.sample_time_s,
+            "method": self.ctrl.method,
+            "order": self._n,
+            "A": self.ctrl.A.tolist(),
+            "B": self.ctrl.B.tolist(),
+            "C": self.ctrl.C.tolist(),
+            "D": self.ctrl.D.tolist(),
+            "num": [float(v) for v in num],
+            "den": [float(v) for v in den],
+            "residualised_poles_rad_s": [
+                [float(p.real), float(p.imag)] for p in self.ctrl.residualised_poles_rad_s
+            ],
+            "anti_windup_gain": [float(v) for v in self._L],
+            "limits": self.limits.describe(),
+            "backend": self.backend,
+        }
+
+
+class PidLaw:
+    """Parallel PID with derivative filter, limits and anti-windup; explicit dt.
+
+    In "controller units" v = Kp e + I + D with the paper's positive gains, and
+    u = PLANT_SIGN * v, so a positive error (deflection below reference) gives
+    a heating (negative) current. Discretisation, per tick k:
+
+        D_k = Tf/(Tf+dt) D_{k-1} + Kd/(Tf+dt) (s_k - s_{k-1})   (backward difference,
+              s = e, or -y with derivative on measurement: no kick on setpoint steps)
+        u_k = PLANT_SIGN (Kp e_k + I_k + D_k), then clamp and slew limit
+        I_{k+1} = I_k + Ki dt e_k                               (forward Euler)
+
+    i.e. C(z) = PLANT_SIGN [Kp + Ki dt/(z-1) + Kd (z-1)/((Tf+dt) z - Tf)].
+
+    Anti-windup: "back-calculation" adds (dt/Tt) (u_limited - u) (in v units) to
+    the integrator, also for limits the loop applies (reported via `applied`);
+    "conditional" stops integrating while the output is limited and the error
+    would push it further; "none" integrates regardless.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        kp: float,
+        ki: float,
+        kd: float,
+        dt_s: float,
+        *,
+        derivative_filter_s: float,
+        derivative_on_measurement: bool = False,
+        anti_windup: str = "back-calculation",
+        tracking_time_s: float | None = None,
+        limits: Limits = NO_LIMITS,
+    ) -> None:
+        if dt_s <= 0:
+            raise ValueError("dt_s must be positive")
+        if anti_windup not in ("back-calculation", "conditional", "none"):
+            raise ValueError(f"unknown anti-windup {anti_windup!r}")
+        self.name = name
+        self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        self.dt = float(dt_s)
+        self.tf = float(derivative_filter_s)
+        self.on_measurement = derivative_on_measurement
+        self.anti_windup = anti_windup
+        self.limits = limits
+        if tracking_time_s is None:
+            if self.ki > 0 and self.kp > 0:
+                ti = self.kp / self.ki
+                tracking_time_s = math.sqrt(ti * self.kd / self.kp) if self.kd > 0 else ti
+            else:
+                tracking_time_s = 1.0
+        self.tt = float(tracking_time_s)
+        self._sign = PLANT_SIGN
+        self._ad = self.tf / (self.tf + self.dt)
+        self._bd = self.kd / (self.tf + self.dt)
+        self._kidt = self.ki * self.dt
+        self._kb = min(1.0, self.dt / self.tt)
+        self._lim = Limiter(limits, dt_s)
+        self._i = 0.0
+        self._d = 0.0
+        self._prev = 0.0
+        self._last_inc = 0.0
+        self._u_cmd = 0.0
+        self._pending: float | None = 0.0
+
+    def reset(self, u0_A: float = 0.0) -> None:
+        self._pending = float(u0_A)
+        self._lim.prev = float(u0_A)
+        self._u_cmd = float(u0_A)
+
+    def step(self, error_um: float, measurement_um: float) -> float:
+        e = float(error_um)
+        s_in = -float(measurement_um) if self.on_measurement else e
+        if self._pending is not None:
+            # Bumpless: integrator holds what the proportional part does not; no kick.
+            self._i = self._sign * self._pending - self.kp * e
+            self._d = 0.0
+            self._prev = s_in
+            self._pending = None
+        self._d = self._ad * self._d + self._bd * (s_in - self._prev)
+        self._prev = s_in
+        v = self.kp * e + self._i + self._d
+        u = self._sign * v
+        ul = self._lim(u)
+        inc = self._kidt * e
+        if self.anti_windup == "back-calculation":
+            inc += self._kb * self._sign * (ul - u)
+        elif self.anti_windup == "conditional" and ul != u and (ul - u) * self._sign * inc < 0:
+            inc = 0.0  # limited, and integrating would push further into the limit
+        self._i += inc
+        self._last_inc = inc
+        self._u_cmd = ul
+        return ul
+
+    def applied(self, current_A: float) -> None:
+        ua = float(current_A)
+        corr = ua - self._u_cmd
+        if corr != 0.0:
+            if self.anti_windup == "back-calculation":
+                self._i += self._kb * self._sign * corr
+            elif self.anti_windup == "conditional" and corr * self._sign * self._last_inc < 0:
+                self._i -= self._last_inc
+                self._last_inc = 0.0
+            self._u_cmd = ua
+        self._lim.prev = ua
+
+    def discrete(self) -> DiscreteController:
+        """The linear difference equations above as a DiscreteController (for analysis)."""
+        from vo2rig.control.lti import runtime_realisation
+
+        s = self._sign
+        # states at tick k: I_k and q_k = D_k - Kd/(Tf+dt) e_k (what D_k is before e_k)
+        A = np.array([[1.0, 0.0], [0.0, self._ad]])
+        B = np.array([[self._kidt], [self._bd * (self._ad - 1.0)]])
+        C = s * np.array([[1.0, 1.0]])
+        D = s * np.array([[self.kp + self._bd]])
+        A, B, C, D = runtime_realisation(A, B, C, D)
+        return DiscreteController.of(A, B, C, D, self.dt, "pid-euler")
+
+    def describe(self) -> dict[str, Any]:
+        num, den = self.discrete().tf()
+        return {
+            "law": "pid",
+            "name": self.name,
+            "sample_time_s": self.dt,
+            "kp_A_per_um": self.kp,
+            "ki_A_per_um_s": self.ki,
+            "kd_A_s_per_um": self.kd,
+            "plant_sign": self._sign,
+            "derivative_filter_s": self.tf,
+            "derivative_on_measurement": self.on_measurement,
+            "anti_windup": self.anti_windup,
+            "tracking_time_s": self.tt,
+            "num": [float(v) for v in num],
+            "den": [float(v) for v in den],
+            "limits": self.limits.describe(),
+        }
