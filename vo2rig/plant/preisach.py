@@ -72,6 +72,11 @@ class EverettTable:
             j = last - 1
         wa = fa - i
         wb = fb - j
+        if j >= i:
+            # Diagonal cell: only its lower triangle (b <= a) holds relays. Linear on that
+            # triangle, so E(x, x) = 0 exactly and it joins the neighbouring cells' bilinear
+            # values on the shared edges.
+            return (wa - wb) * self._rows[i + 1][i] if j == i and wa > wb else 0.0
         r0 = self._rows[i]
         r1 = self._rows[i + 1]
         return (1.0 - wa) * ((1.0 - wb) * r0[j] + wb * r0[j + 1]) + wa * (
