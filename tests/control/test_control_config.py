@@ -62,5 +62,5 @@ def test_load_from_rig_file(tmp_path: Path) -> None:
         load_control_config(tmp_path / "none.yaml")
     assert load_control_config(tmp_path / "none.yaml", missing_ok=True) == ControlConfig()
     f.write_text("control: [1, 2\n")
-    with pytest.raises(ConfigError, match="not valid YAML"):
+    with pytest.raises(ConfigError, match=r"invalid YAML: line 2, column 1"):
         load_control_config(f)

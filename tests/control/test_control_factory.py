@@ -51,14 +51,15 @@ def _edit(path: Path, fn: Callable[[dict], object]) -> None:
 @pytest.mark.parametrize(
     "damage, match",
     [
-        (lambda p: p.write_text("format: [unclosed\n"), "cannot read"),
+        (lambda p: p.write_text("format: [unclosed\n"), "invalid YAML: line 2"),
         (lambda p: p.write_text("- just\n- a list\n"), "not a controller file"),
         (lambda p: p.write_bytes(b"\xff\xfe\x00garbage"), "cannot read"),
         (lambda p: _edit(p, lambda b: b.update(format="other/2")), "format"),
         (lambda p: _edit(p, lambda b: b.update(controller="pid")), "controller"),
         (lambda p: _edit(p, lambda b: b["discrete"]["A"][0].__setitem__(0, 0.5)), "checksum"),
         (lambda p: _edit(p, lambda b: b.pop("discrete")), "discrete"),
-        (lambda p: p.write_text(p.read_text()[: len(p.read_text()) // 2]), "cannot read|checksum"),
+        (lambda p: p.write_text(p.read_text()[: len(p.read_text()) // 2]),
+         "invalid YAML|checksum"),
     ],
 )
 def test_corrupted_file(

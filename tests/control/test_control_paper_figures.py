@@ -58,7 +58,13 @@ def test_hinf_integral_keeps_the_robustness_class(designs: dict) -> None:
     assert integ["nominal_performance"] <= 1.1 * base["nominal_performance"]
 
 
-_cplx = st.complex_numbers(max_magnitude=10, allow_nan=False, allow_infinity=False)
+# Entries of a closed-loop frequency response: exact zeros or magnitudes 1e-3..10 (subnormal
+# floats make LAPACK's SVD fail to converge and are not physical here).
+_cplx = st.one_of(
+    st.just(0j),
+    st.complex_numbers(min_magnitude=1e-3, max_magnitude=10, allow_nan=False,
+                       allow_infinity=False),
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -83,12 +89,16 @@ def test_real_delta_mu_is_attained_by_a_destabilising_perturbation(M: np.ndarray
     I - M Delta singular, and mu_real never exceeds the complex-delta bound."""
     mu = mu_real_delta(M)
     assert mu <= mu_upper_bound(M)[0] * (1 + 1e-6) + 1e-12
-    assert mu >= np.linalg.svd(M[1:, 1:], compute_uv=False)[0] * (1 - 1e-6)
+    # mu_real_delta resolves mu down to 1e-9 of max|M| and reports 0 below that
+    floor = 1e-9 * float(np.abs(M).max())
+    assert mu >= np.linalg.svd(M[1:, 1:], compute_uv=False)[0] * (1 - 1e-6) - floor
     if mu < 1e-9:
         return
     k = 1.0 / mu
     best, arg = -1.0, 0.0
     for d in np.linspace(-k, k, 161):
+        if abs(1 - M[0, 0] * d) < 1e-12:
+            return  # delta = 1/M11 alone makes I - M Delta singular: destabilising at |d| <= k
         F = M[1:, 1:] + M[1:, :1] * (d / (1 - M[0, 0] * d)) @ M[:1, 1:]
         s = np.linalg.svd(F, compute_uv=False)[0]
         if s > best:

@@ -11,8 +11,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
+from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
 from vo2rig.control.config import ControlConfig
 from vo2rig.drivers.sim import SimDriverConfig
@@ -100,27 +99,9 @@ def find_config(explicit: str | os.PathLike[str] | None = None) -> Path:
     )
 
 
-def parse_yaml(path: Path) -> tuple[object, str]:
-    """Read and parse a YAML file, turning every failure into a ConfigError naming it."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(str(path), "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(str(path), "", f"cannot read: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(str(path), "", f"invalid YAML: {where}{problem}") from None
-    return data, text
-
-
 def load_config(explicit: str | os.PathLike[str] | None = None) -> LoadedConfig:
     path = find_config(explicit)
-    data, text = parse_yaml(path)
+    data, text = read_yaml(path)
     if data is None:
         data = {}
     return LoadedConfig(rig=build(RigConfig, data, str(path)), path=path, text=text)

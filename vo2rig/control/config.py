@@ -14,8 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
+from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
 
 ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral"]
@@ -258,12 +257,7 @@ def load_control_config(path: str | Path, *, missing_ok: bool = False) -> Contro
         if missing_ok:
             return ControlConfig()
         raise ConfigError(str(p), "", "no such file")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(str(p), "", f"not valid YAML ({exc})") from None
-    except OSError as exc:
-        raise ConfigError(str(p), "", f"cannot read ({exc.strerror})") from None
+    data, _ = read_yaml(p)
     if data is None:
         return ControlConfig()
     if not isinstance(data, dict):

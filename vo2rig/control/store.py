@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, to_plain
 from vo2rig.control.config import ControlConfig
 from vo2rig.control.lti import DiscreteController, StateSpace
@@ -132,12 +133,7 @@ def load_controller(
     """
     src = str(path)
     redo = f"run `vo2rig design --controller {name}` to (re)create it"
-    if not path.exists():
-        raise ConfigError(src, "", f"no saved controller {name!r}; {redo}")
-    try:
-        body = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(src, "", f"cannot read the controller file ({exc}); {redo}") from None
+    body, _ = read_yaml(path, missing=f"no saved controller {name!r}; {redo}")
     if not isinstance(body, dict):
         raise ConfigError(src, "", f"not a controller file (expected a mapping); {redo}")
     if body.get("format") != FORMAT:

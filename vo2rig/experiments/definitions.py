@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import yaml
 
-from vo2rig.config.rig import parse_yaml
+from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
 
 DEFLECTION_CONTROLLERS = ("pid", "hinf-paper", "hinf", "hinf-integral")
@@ -133,7 +133,7 @@ def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None
     if not path.exists():
         names = ", ".join(available(directory)) or "none"
         raise ConfigError(str(path), "", f"unknown experiment {name!r} (available: {names})")
-    data, _ = parse_yaml(path)
+    data, _ = read_yaml(path)
     source = str(path)
     spec = build(ExperimentFile, data if data is not None else {}, source)
     params = dict(spec.params)

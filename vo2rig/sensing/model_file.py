@@ -26,6 +26,7 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
+from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num, to_plain
 
 FORMAT = "vo2rig-self-sensing-models"
@@ -201,19 +202,7 @@ def models_from_data(data: Any, source: str) -> SensingModels:
 def load_models(path: str | os.PathLike[str]) -> SensingModels:
     """Read and validate a model file; every problem is a ConfigError naming file and key."""
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(source, "", "model file not found (run `vo2rig calibrate`)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(source, "", f"cannot read: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(source, "", f"invalid YAML: {where}{problem}") from None
+    data, _ = read_yaml(path, missing="model file not found (run `vo2rig calibrate`)")
     return models_from_data(data, source)
 
 
