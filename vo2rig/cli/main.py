@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",
     "vo2rig.cli.daemon",
+    "vo2rig.bridge.cli",
 )
 
 

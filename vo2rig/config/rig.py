@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
 from vo2rig.control.config import ControlConfig
@@ -44,7 +45,7 @@ class DaemonConfig:
     socket_path: str | None = None
 
 
-DriverConfig = SimDriverConfig
+DriverConfig = SimDriverConfig | SerialDriverConfig  # chosen by `driver.type`
 
 
 @dataclass(frozen=True)

@@ -30,4 +30,9 @@ def make_driver(rig, clock: Clock, seed: int | None = None,  # noqa: ANN001 - Ri
             driver = FaultInjectingDriver(driver, injections, sleep=sleep,
                                           excitation_V=rig.channels.divider.excitation_V)
         return driver
+    from vo2rig.bridge.config import SerialDriverConfig
+    from vo2rig.bridge.serial_driver import SerialDriver
+
+    if isinstance(cfg, SerialDriverConfig):
+        return SerialDriver(cfg)  # the board keeps its own time; the loop's clock paces reads
     raise TypeError(f"no driver for {type(cfg).__name__}")

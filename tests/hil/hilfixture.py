@@ -1,0 +1,87 @@
+"""The emulated board as a subprocess on a pty, and configs pointing at it."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import queue
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def serial_config(tmp: Path, link: Path) -> Path:
+    """config/rig-serial.yaml with its port at `link` and repo paths made absolute."""
+    data = yaml.safe_load((REPO / "config" / "rig-serial.yaml").read_text())
+    data["driver"]["port"] = str(link)
+    data["sensing"]["model_file"] = str(REPO / "config" / "models" / "self_sensing.yaml")
+    data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
+    cfg_dir = tmp / "etc"
+    cfg_dir.mkdir(exist_ok=True)
+    with contextlib.suppress(FileExistsError):
+        (cfg_dir / "experiments").symlink_to(REPO / "config" / "experiments")
+    path = cfg_dir / "rig-serial.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@dataclass
+class Emulator:
+    proc: subprocess.Popen[str]
+    link: Path
+    lines: queue.Queue[dict] = field(default_factory=queue.Queue)
+    statuses: list[dict] = field(default_factory=list)
+
+    def command(self, line: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def last_status(self) -> dict:
+        return self.statuses[-1]
+
+
+@contextlib.contextmanager
+def emulator(tmp: Path, config: Path) -> Iterator[Emulator]:
+    link = Path(yaml.safe_load(config.read_text())["driver"]["port"])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "vo2rig", "bridge-emulator", "--config", str(config),
+         "--link", str(link), "--status-interval", "0.05"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)})
+    emu = Emulator(proc, link)
+
+    def pump() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            with contextlib.suppress(json.JSONDecodeError):
+                obj = json.loads(line)
+                emu.lines.put(obj)
+                if "current_A" in obj:
+                    emu.statuses.append({**obj, "_t": time.monotonic()})
+
+    threading.Thread(target=pump, daemon=True).start()
+    try:
+        deadline = time.monotonic() + 20.0
+        while True:
+            obj = emu.lines.get(timeout=max(0.1, deadline - time.monotonic()))
+            if obj.get("event") == "ready":
+                break
+        yield emu
+    finally:
+        with contextlib.suppress(OSError, ValueError):
+            emu.command("quit")
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
