@@ -48,7 +48,7 @@ def test_default_config_loads(repo: Path) -> None:
         ("rig_id: 5\n", "rig_id: expected a string, got 5"),
         ("plant: {seed: 1.5}\n", "plant.seed: expected an integer >= 0, got 1.5"),
         ("plant: {seed: true}\n", "plant.seed: expected an integer >= 0, got True"),
-        ("driver: {type: usb}\n", "driver.type: expected 'sim', got 'usb'"),
+        ("driver: {type: usb}\n", "driver.type: expected one of 'sim', 'serial', got 'usb'"),
         ("loop: 3\n", "loop: expected a mapping, got 3"),
         ("plant: {film: {structural: [{weight: -1}]}}\n",
          "plant.film.structural[0].weight: expected a number > 0, got -1"),

@@ -7,6 +7,7 @@ compared with the in-process simulation of the same seed.
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 import subprocess
 import sys
@@ -17,14 +18,18 @@ import pytest
 
 from vo2rig.clock import WallClock
 from vo2rig.config.rig import load_config
+from vo2rig.drivers.sim import SimDriverConfig
 from vo2rig.experiments.session import Bench
 from vo2rig.experiments.simulate import simulate
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request
 
-from hilfixture import REPO, emulator, serial_config
+from hilfixture import REPO, emulator, serial_config  # noqa: F401
 
-STEP = {"hold_s": 3.0, "initial_s": 4.0, "settle_s": 1.0}
+# Small steps about a settled operating point: the metrics then measure tracking, not the
+# steepest climb through the transition, where a few ms of timing move the deflection most.
+STEP = {"setpoints_um": [14.0, 18.0, 22.0], "initial_um": 10.0, "initial_s": 20.0,
+        "hold_s": 4.0, "settle_s": 1.0}
 
 
 def _bench(cfg: Path, tmp: Path) -> Bench:
@@ -44,12 +49,17 @@ def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: P
     assert prepared.run.outcome == "completed"
     assert counters["crc_errors"] == counters["timeouts"] == counters["seq_errors"] == 0
     hil = prepared.metrics
-    sim = simulate(load_config(REPO / "config" / "rig.yaml"), "step", "pid", overrides=STEP,
+    # the same config (limits included), with only the driver swapped for the in-process rig
+    loaded = load_config(cfg)
+    in_process = dataclasses.replace(loaded, rig=dataclasses.replace(
+        loaded.rig, driver=SimDriverConfig()))
+    sim = simulate(in_process, "step", "pid", overrides=STEP,
                    runs_dir=str(tmp_path / "sim")).prepared.metrics
     # Same physics and seed on both sides. What differs: on the link the current leaves a few
-    # ms after the tick (wall clock) instead of exactly at it, and channels pass the board's
-    # ADC codes. Measured differences are under 0.1 um and 0.01 mA; the tolerance leaves room
-    # for a loaded machine delaying writes by tens of ms.
+    # ms after the tick (wall clock) and takes effect at the emulated board's next 15.6 ms
+    # physics step, whose phase against the ticks is arbitrary; channels pass the board's ADC
+    # codes. Measured differences are under 0.2 um; the tolerance leaves room for a loaded
+    # machine delaying writes by tens of ms.
     for key in ("rmse_um", "max_error_um", "steady_state_error_um", "self_sensing_rmse_um"):
         assert hil[key] == pytest.approx(sim[key], abs=0.5), key
     assert hil["effort_sd_ma"] == pytest.approx(sim["effort_sd_ma"], abs=2.0)

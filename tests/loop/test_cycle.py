@@ -8,6 +8,7 @@ import time
 import pytest
 
 from vo2rig.clock import WallClock
+from vo2rig.drivers.base import DriverError
 from vo2rig.drivers.faults import Injection
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, Request
@@ -235,3 +236,28 @@ def test_constant_reference_is_tracked_on_the_sim_rig() -> None:
     tail = h.records[-8 * 30:]
     err = [r["reference"] - r["deflection_self_um"] for r in tail]
     assert max(abs(e) for e in err) < 1.0
+
+
+def test_reset_reopens_the_driver_so_a_board_watchdog_trip_clears() -> None:
+    h = harness([Injection("watchdog", at_read=10)])
+    h.runner.run(max_ticks=12)
+    assert h.cycle.fault.code == sf.BOARD_WATCHDOG
+    temperature = h.driver.inner.rig.temperature_C
+    opens = h.driver.opens
+    h.cycle.submit(Request("reset"))
+    h.runner.run(max_ticks=3)
+    assert h.cycle.state == IDLE and h.driver.opens == opens + 1
+    assert h.driver.inner.rig.temperature_C == pytest.approx(temperature, abs=0.05)  # no restart
+
+
+def test_reset_refused_when_the_driver_cannot_open() -> None:
+    h = harness([Injection("drop", at_read=5)])
+    h.runner.run(max_ticks=8)
+
+    def broken() -> None:
+        raise DriverError("port gone")
+
+    h.driver.open = broken  # type: ignore[method-assign]
+    req = h.cycle.submit(Request("reset"))
+    h.runner.run(max_ticks=1)
+    assert h.cycle.state == FAULTED and "does not open" in req.error

@@ -19,6 +19,7 @@ from typing import Protocol, runtime_checkable
 FLAG_WATCHDOG_TRIPPED = 1 << 0  # the board zeroed the current on a communication timeout
 FLAG_ADC_OVERRANGE = 1 << 1  # one channel's ADC read at its rail
 FLAG_CURRENT_LIMITED = 1 << 2  # the current source clamped the requested current
+FLAG_STALE = 1 << 3  # set by the host driver: no fresh reply, this is the last good sample
 
 
 class DriverError(RuntimeError):

@@ -51,12 +51,14 @@ class FaultInjectingDriver:
         self.sleep = sleep or (lambda s: None)
         self.excitation_V = excitation_V
         self.reads = 0
+        self.opens = 0
         self.disconnected = False
         self._out = RawSample()
         self._last_good = RawSample()
         self.writes: list[float] = []  # every current written, for assertions
 
     def open(self) -> None:
+        self.opens += 1
         self.inner.open()
 
     def _copy(self, src: RawSample, dst: RawSample) -> None:

@@ -55,6 +55,9 @@ class SimDriver:
         self.writes = 0
 
     def open(self) -> None:
+        """Start the rig at rest; opening an open driver (a fault reset) changes nothing."""
+        if self._open:
+            return
         self.rig.reset(self.clock.now(), self.cfg.start_C)
         self._open = True
 

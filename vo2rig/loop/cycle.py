@@ -165,6 +165,13 @@ class ControlCycle:
                 req.error = f"nothing to abort (state {self.state})"
         elif req.kind == "reset":
             if self.state == FAULTED:
+                try:
+                    # re-open: a board re-configures and clears its latched watchdog trip
+                    self.driver.open()
+                except DriverError as exc:
+                    req.error = f"cannot reset: the driver does not open again: {exc}"
+                    req.done.set()
+                    return
                 self.fault = None
                 self.safety.reset()
                 self.estimator.reset()

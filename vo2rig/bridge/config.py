@@ -1,0 +1,38 @@
+"""Configuration of the serial driver: `driver: {type: serial, port: ..., baudrate: ...}`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from vo2rig.config.schema import num
+
+
+@dataclass(frozen=True)
+class SerialDriverConfig:
+    """The DAQ board behind a serial port (USB CDC, a UART, or a pyserial URL).
+
+    Ranges are the smallest full scale the board must cover; it picks the
+    nearest range at or above each and reports what it chose.
+    """
+
+    TYPE_TAG: ClassVar[str] = "serial"
+
+    port: str  # /dev/ttyACM0, a symlink to the emulator's pty, or loop://, socket://h:p, spy://...
+    baudrate: int = num(115200, gt=0, doc="ignored by USB CDC and ptys; sets a real UART")
+    reply_timeout_s: float = num(0.04, gt=0, lt=0.125, doc="wait for one reply, well below a tick")
+    open_timeout_s: float = num(1.0, gt=0, doc="identify + configure when the driver opens")
+    watchdog_s: float = num(0.5, ge=0.05, le=10.0, doc="board zeroes the current after this")
+    max_missed_ticks: int = num(3, ge=0, doc="consecutive misses ridden through before a fault")
+    reconnect_initial_s: float = num(0.25, gt=0, doc="first back-off after the port disappears")
+    reconnect_max_s: float = num(5.0, gt=0, doc="back-off doubles up to this")
+    film_range_V: float = num(2.5, gt=0, le=2.5)
+    psd_range_V: float = num(10.24, gt=0, le=10.24)
+    rtd_range_ohm: float = num(202.5, gt=0, le=810.0)
+    current_limit_A: float = num(1.0, ge=0, le=1.0, doc="the board clamps to this and flags it")
+
+    def __post_init__(self) -> None:
+        if self.reconnect_max_s < self.reconnect_initial_s:
+            raise ValueError("reconnect_max_s must be >= reconnect_initial_s")
+        if not self.port:
+            raise ValueError("port must not be empty")
