@@ -1,19 +1,27 @@
 """Benchmark: the control loop on the wall clock against the simulated rig (H-infinity law).
 
 Usage: python bench/loop.py [--seconds 60] [--rate-hz 8] [--controller hinf-paper]
-                            [--realtime-priority 80] [--vs-cyclictest] [--json]
+                            [--realtime-priority 80] [--cpu-latency-us 0]
+                            [--vs-cyclictest] [--json]
 
 Runs the daemon's loop (Bench + LoopRunner, the multisine experiment) for the
 given time and prints wake-up lateness p50/p99/p99.9/max, compute time per
 tick p50/p99/max, overruns and the process's CPU use. With --vs-cyclictest it
 first runs cyclictest (rt-tests) at the same interval and priority for the
-same time, so lateness can be judged against the machine's own floor.
+same time, then a bare Python loop sleeping to the same deadlines, so lateness
+can be judged against the machine's own floor and the interpreter's.
+
+cyclictest by default holds a zero CPU-latency request (/dev/cpu_dma_latency)
+while it runs, which keeps idle CPUs polling and shortens every wake-up, its
+own and everyone else's. So that both run under the same power management, it
+gets --laptop (no request) unless the loop holds one too (--cpu-latency-us).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import json
 import re
 import resource
@@ -31,7 +39,7 @@ from vo2rig.clock import WallClock  # noqa: E402
 from vo2rig.config.rig import load_config  # noqa: E402
 from vo2rig.experiments.session import Bench  # noqa: E402
 from vo2rig.loop.cycle import Request  # noqa: E402
-from vo2rig.loop.realtime import apply_realtime  # noqa: E402
+from vo2rig.loop.realtime import apply_realtime, cpu_latency_request  # noqa: E402
 
 
 def _percentile_from_histogram(hist: dict[int, int], q: float) -> float:
@@ -47,13 +55,16 @@ def _percentile_from_histogram(hist: dict[int, int], q: float) -> float:
     return max(hist) / 1000.0
 
 
-def run_cyclictest(interval_s: float, seconds: float, priority: int) -> dict[str, float] | None:
+def run_cyclictest(interval_s: float, seconds: float, priority: int,
+                   latency_request: bool) -> dict[str, float] | None:
     exe = shutil.which("cyclictest")
     if exe is None:
         return None
     loops = max(10, int(seconds / interval_s))
     cmd = [exe, "-q", "-m", "-i", str(int(interval_s * 1e6)), "-l", str(loops), "-h", "100000",
            "-t", "1"]
+    if not latency_request:
+        cmd.append("--laptop")
     if priority > 0:
         cmd += ["-p", str(priority)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds * 2 + 60)
@@ -74,19 +85,41 @@ def run_cyclictest(interval_s: float, seconds: float, priority: int) -> dict[str
     }
 
 
-def run_loop(seconds: float, rate_hz: float, controller: str, priority: int) -> dict:
+def run_python_floor(interval_s: float, seconds: float, cpu_latency_us: int | None) -> dict:
+    """A bare Python thread sleeping to absolute deadlines, nothing else: the interpreter's
+    own wake-up floor, between cyclictest (C) and the loop."""
+    n = max(10, int(seconds / interval_s))
+    late = []
+    gc.collect()
+    gc.freeze()
+    with cpu_latency_request(cpu_latency_us):
+        t0 = time.monotonic() + interval_s
+        for k in range(n):
+            deadline = t0 + k * interval_s
+            remaining = deadline - time.monotonic()
+            if remaining > 0:
+                time.sleep(remaining)
+            late.append((time.monotonic() - deadline) * 1e3)
+    gc.unfreeze()
+    late.sort()
+    return {"python_floor_p50_ms": late[n // 2], "python_floor_p99_ms": late[int(0.99 * n)],
+            "python_floor_max_ms": late[-1]}
+
+
+def run_loop(seconds: float, rate_hz: float, controller: str, priority: int,
+             cpu_latency_us: int | None) -> dict:
     loaded = load_config(REPO / "config" / "rig.yaml")
     rig = loaded.rig
     period = 1.0 / rate_hz
+    sched = dataclasses.replace(rig.loop.scheduler, realtime_priority=priority,
+                                cpu_latency_us=cpu_latency_us)
     if abs(period - rig.loop.period_s) > 1e-12:
-        sched = dataclasses.replace(rig.loop.scheduler, realtime_priority=priority)
         thermal = dataclasses.replace(rig.plant.thermal, internal_step_s=period / 8)
         control = dataclasses.replace(rig.control, sample_time_s=period)
         rig = dataclasses.replace(
             rig, loop=dataclasses.replace(rig.loop, period_s=period, scheduler=sched),
             plant=dataclasses.replace(rig.plant, thermal=thermal), control=control)
     else:
-        sched = dataclasses.replace(rig.loop.scheduler, realtime_priority=priority)
         rig = dataclasses.replace(rig, loop=dataclasses.replace(rig.loop, scheduler=sched))
     loaded = dataclasses.replace(loaded, rig=rig)
     with tempfile.TemporaryDirectory() as tmp:
@@ -94,16 +127,19 @@ def run_loop(seconds: float, rate_hz: float, controller: str, priority: int) -> 
         prepared = bench.prepare("multisine", controller,
                                  {"duration_s": seconds + 10, "initial_s": 0.0})
         bench.open()
-        realtime = apply_realtime(rig.loop.scheduler)
-        bench.cycle.submit(Request("start", prepared.run))
-        ticks = int(round(seconds * rate_hz))
-        r0 = resource.getrusage(resource.RUSAGE_SELF)
-        w0 = time.monotonic()
-        t_first = time.monotonic()
-        bench.runner.run(max_ticks=ticks)
-        wall = time.monotonic() - w0
-        r1 = resource.getrusage(resource.RUSAGE_SELF)
-        drift_s = (time.monotonic() - t_first) - (ticks - 1) * period
+        with cpu_latency_request(cpu_latency_us) as latency:
+            realtime = apply_realtime(rig.loop.scheduler)
+            if latency is not None:
+                realtime["cpu_latency"] = latency
+            bench.cycle.submit(Request("start", prepared.run))
+            ticks = int(round(seconds * rate_hz))
+            r0 = resource.getrusage(resource.RUSAGE_SELF)
+            w0 = time.monotonic()
+            t_first = time.monotonic()
+            bench.runner.run(max_ticks=ticks)
+            wall = time.monotonic() - w0
+            r1 = resource.getrusage(resource.RUSAGE_SELF)
+            drift_s = (time.monotonic() - t_first) - (ticks - 1) * period
         bench.close()
         prepared.writer.close()
         stats = bench.scheduler.stats.summary()
@@ -124,14 +160,20 @@ def main() -> int:
     parser.add_argument("--controller", default="hinf-paper")
     parser.add_argument("--realtime-priority", type=int, default=0,
                         help="SCHED_FIFO priority for the loop (and cyclictest); 0 = normal")
+    parser.add_argument("--cpu-latency-us", type=int, default=None,
+                        help="hold this PM QoS CPU-latency request while the loop runs "
+                             "(0: idle CPUs poll); needs write access to /dev/cpu_dma_latency")
     parser.add_argument("--vs-cyclictest", action="store_true")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     result: dict = {}
     if args.vs_cyclictest:
-        ct = run_cyclictest(1.0 / args.rate_hz, args.seconds, args.realtime_priority)
+        ct = run_cyclictest(1.0 / args.rate_hz, args.seconds, args.realtime_priority,
+                            latency_request=args.cpu_latency_us is not None)
         result.update(ct or {"cyclictest": "not installed (apt-get install rt-tests)"})
-    result.update(run_loop(args.seconds, args.rate_hz, args.controller, args.realtime_priority))
+        result.update(run_python_floor(1.0 / args.rate_hz, args.seconds, args.cpu_latency_us))
+    result.update(run_loop(args.seconds, args.rate_hz, args.controller, args.realtime_priority,
+                           args.cpu_latency_us))
     if "cyclictest_p99_ms" in result:
         result["lateness_p99_vs_cyclictest"] = (
             result["lateness_p99_ms"] / max(result["cyclictest_p99_ms"], 1e-3))
@@ -145,6 +187,9 @@ def main() -> int:
           f"{result['lateness_max_ms']:.3f} ms")
     print(f"  compute per tick  p50 {result['compute_p50_ms']:.3f}  p99 "
           f"{result['compute_p99_ms']:.3f}  max {result['compute_max_ms']:.3f} ms")
+    print(f"    of which driver p50 {result['io_p50_ms']:.3f}  p99 {result['io_p99_ms']:.3f} ms "
+          f"(the simulated rig's physics), the rest p50 {result['host_p50_ms']:.3f}  p99 "
+          f"{result['host_p99_ms']:.3f} ms")
     print(f"  overruns {result['overruns']}  clamps {result['clamps']}  CPU "
           f"{result['cpu_percent']:.2f} % of a core  drift at the end "
           f"{result['end_drift_ms']:.2f} ms")
@@ -152,6 +197,9 @@ def main() -> int:
         print(f"  cyclictest        p50 {result['cyclictest_p50_ms']:.3f}  p99 "
               f"{result['cyclictest_p99_ms']:.3f}  max {result['cyclictest_max_ms']:.3f} ms  "
               f"-> loop p99 / cyclictest p99 = {result['lateness_p99_vs_cyclictest']:.2f}")
+    if "python_floor_p99_ms" in result:
+        print(f"  bare Python sleep p50 {result['python_floor_p50_ms']:.3f}  p99 "
+              f"{result['python_floor_p99_ms']:.3f}  max {result['python_floor_max_ms']:.3f} ms")
     return 0
 
 

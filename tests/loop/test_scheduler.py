@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import os
+import struct
+import time
+from pathlib import Path
 
 import pytest
 
 from vo2rig.clock import VirtualClock
 from vo2rig.drivers.faults import Injection
-from vo2rig.loop.realtime import apply_realtime
+from vo2rig.loop.realtime import apply_realtime, cpu_latency_request
 from vo2rig.loop.scheduler import Scheduler, SchedulerConfig, TimingStats
 
 from loophelpers import ConstantProgram, harness
@@ -23,6 +26,20 @@ def test_driver_paced_mode_lets_the_blocking_read_set_the_pace() -> None:
     assert h.runner.scheduler.stats.overruns == 0
     assert h.clock.now() == pytest.approx(40 * 0.125)
     assert h.cycle.state == "running"
+
+
+def test_driver_io_is_measured_apart_from_the_rest_of_the_tick() -> None:
+    h = harness([Injection("delay", at_read=5, reads=3, delay_s=0.02)])
+    h.driver.sleep = time.sleep  # a read that really blocks, as a slow serial link would
+    h.start(ConstantProgram(duration_s=100.0))
+    h.runner.run(max_ticks=5)
+    assert h.cycle.rec.io_s < 0.01
+    h.runner.run(max_ticks=1)
+    rec = h.cycle.rec
+    assert 0.02 <= rec.io_s <= rec.compute_s
+    stats = h.runner.scheduler.stats.summary()
+    assert stats["io_p99_ms"] >= 19.0 and stats["host_p50_ms"] < 5.0
+    assert stats["compute_p99_ms"] >= stats["io_p99_ms"]
 
 
 def test_clock_paced_lateness_is_measured() -> None:
@@ -63,3 +80,23 @@ def test_realtime_gc_freeze_reported() -> None:
     report = apply_realtime(SchedulerConfig(freeze_gc=True))
     assert report["gc"] == "frozen after start-up"
     gc.unfreeze()
+
+
+def test_cpu_latency_request_is_written_and_held_for_the_block(tmp_path: Path) -> None:
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    with cpu_latency_request(0, str(device)) as report:
+        assert report == "0 us"
+        assert device.read_bytes() == struct.pack("=i", 0)
+        held = [f for f in os.listdir("/proc/self/fd")
+                if os.path.realpath(f"/proc/self/fd/{f}") == str(device)]
+        assert held  # the kernel keeps the request only while the file is open
+    assert not [f for f in os.listdir("/proc/self/fd")
+                if os.path.realpath(f"/proc/self/fd/{f}") == str(device)]
+
+
+def test_cpu_latency_request_without_access_runs_normally_and_says_so(tmp_path: Path) -> None:
+    with cpu_latency_request(0, str(tmp_path / "missing" / "cpu_dma_latency")) as report:
+        assert report is not None and report.startswith("not applied")
+    with cpu_latency_request(None) as report:
+        assert report is None

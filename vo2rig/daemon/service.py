@@ -31,7 +31,7 @@ from vo2rig.daemon.server import ControlServer
 from vo2rig.experiments.controllers import UnknownController
 from vo2rig.experiments.session import Bench, PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
-from vo2rig.loop.realtime import apply_realtime
+from vo2rig.loop.realtime import apply_realtime, cpu_latency_request
 
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
@@ -80,15 +80,19 @@ class Daemon:
         return code
 
     def _loop(self) -> None:
-        report = apply_realtime(self.bench.rig.loop.scheduler)
-        self.log("realtime" if any("not applied" in v for v in report.values()) else
-                 "loop_start", **report)
-        try:
-            self.runner.run()
-        except BaseException as exc:  # the runner has already made the driver safe
-            self.loop_error = exc
-            self.log("loop_crashed", error=f"{type(exc).__name__}: {exc}")
-            self.shutdown.set()
+        cfg = self.bench.rig.loop.scheduler
+        with cpu_latency_request(cfg.cpu_latency_us) as latency:
+            report = apply_realtime(cfg)
+            if latency is not None:
+                report["cpu_latency"] = latency
+            self.log("realtime" if any("not applied" in v for v in report.values()) else
+                     "loop_start", **report)
+            try:
+                self.runner.run()
+            except BaseException as exc:  # the runner has already made the driver safe
+                self.loop_error = exc
+                self.log("loop_crashed", error=f"{type(exc).__name__}: {exc}")
+                self.shutdown.set()
 
     def _wait_ticks(self, n: int, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
@@ -220,6 +224,7 @@ class Daemon:
             },
             "loop": {"lateness_p99_ms": stats["lateness_p99_ms"],
                      "compute_p99_ms": stats["compute_p99_ms"],
+                     "driver_io_p99_ms": stats["io_p99_ms"],
                      "overruns": stats["overruns"], "ticks": stats["ticks"],
                      "clamps": cycle.limiter.clamps},
             "fault": fault.as_dict() if fault else None,

@@ -91,7 +91,7 @@ class TickRecord:
 
     __slots__ = ("k", "t_s", "reference", "deflection_self_um", "deflection_actual_um",
                  "resistance_ohm", "temperature_C", "controller_A", "noise_A", "current_A",
-                 "lateness_s", "compute_s", "flags", "state")
+                 "lateness_s", "compute_s", "io_s", "flags", "state")
 
     def __init__(self) -> None:
         self.k = 0
@@ -100,6 +100,7 @@ class TickRecord:
         self.resistance_ohm = self.temperature_C = 0.0
         self.controller_A = self.noise_A = self.current_A = 0.0
         self.lateness_s = self.compute_s = 0.0
+        self.io_s = 0.0  # of compute_s, the time inside driver.read and driver.write
         self.flags = 0
         self.state = IDLE
 
@@ -235,7 +236,9 @@ class ControlCycle:
         try:
             raw = self.driver.read()
         except DriverError as exc:
+            rec.io_s = time.perf_counter() - started
             return self._tripped(rec, Fault(sf.DRIVER, f"driver read failed: {exc}"), started)
+        rec.io_s = time.perf_counter() - started
 
         # 2. raw channels -> engineering units
         s.t_s = t_s
@@ -296,10 +299,13 @@ class ControlCycle:
             run.law.applied(applied - noise)  # what the law actually got, for anti-windup
 
         # 8. write
+        write_started = time.perf_counter()
         try:
             self.driver.write(applied)
         except DriverError as exc:
             return self._tripped(rec, Fault(sf.DRIVER, f"driver write failed: {exc}"), started)
+        finally:
+            rec.io_s += time.perf_counter() - write_started
         self._finish(rec, command, noise, applied, started)
         if self.state == STOPPING and applied == 0.0:
             self._end("stopped", None)  # after recording: the run's last row is the zero

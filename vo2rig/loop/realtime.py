@@ -1,7 +1,8 @@
 """Optional real-time measures for the loop thread, each applied only when permitted.
 
-Without the privilege (no CAP_SYS_NICE, RLIMIT_MEMLOCK too small) the loop
-runs normally; what could not be applied is reported once.
+Without the privilege (no CAP_SYS_NICE, RLIMIT_MEMLOCK too small, no write
+access to /dev/cpu_dma_latency) the loop runs normally; what could not be
+applied is reported once.
 """
 
 from __future__ import annotations
@@ -10,10 +11,14 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from vo2rig.loop.scheduler import SchedulerConfig
 
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
 
 
 def apply_realtime(cfg: SchedulerConfig) -> dict[str, str]:
@@ -36,3 +41,27 @@ def apply_realtime(cfg: SchedulerConfig) -> dict[str, str]:
         gc.freeze()  # start-up objects leave the collector's view: no long full collections
         report["gc"] = "frozen after start-up"
     return report
+
+
+@contextmanager
+def cpu_latency_request(latency_us: int | None,
+                        device: str = CPU_LATENCY_DEVICE) -> Iterator[str | None]:
+    """Hold a PM QoS CPU-latency request while the block runs; yields what happened.
+
+    The kernel keeps the request as long as the file stays open (see the kernel's
+    Documentation/power/pm_qos_interface.rst), so it ends with the block, or with the
+    process however it dies.
+    """
+    if latency_us is None:
+        yield None
+        return
+    try:
+        f = open(device, "wb", buffering=0)  # noqa: SIM115 - held open for the whole block
+    except OSError as exc:
+        yield f"not applied: {exc.strerror or exc}"
+        return
+    try:
+        f.write(struct.pack("=i", latency_us))
+        yield f"{latency_us} us"
+    finally:
+        f.close()

@@ -52,7 +52,7 @@ class LoopRunner:
                 self.ticks += 1
                 ran += 1
                 self.alive_tick = k
-                skipped = sched.finish(lateness, rec.compute_s)
+                skipped = sched.finish(lateness, rec.compute_s, rec.io_s)
                 if skipped:
                     self._warn_overrun(k, skipped)
                     if sched.overrun_fault:

@@ -31,34 +31,43 @@ class SchedulerConfig:
     realtime_priority: int = num(0, ge=0, le=99)  # SCHED_FIFO priority; 0 = normal scheduling
     lock_memory: bool = False
     freeze_gc: bool = True  # gc.freeze() after start-up: no full collections on the tick path
+    # Hold a kernel PM QoS request (/dev/cpu_dma_latency) for this wake-up latency while the
+    # loop runs: idle CPUs then stay in shallow states (0: they poll) and wake-ups are not
+    # delayed by a deep idle exit. null: leave power management alone. Needs write access.
+    cpu_latency_us: int | None = num(None, ge=0, le=1_000_000)
 
 
 class TimingStats:
-    """Ring buffers of per-tick lateness and compute time, in seconds."""
+    """Ring buffers of per-tick lateness, compute time and the driver-I/O part of it, in s."""
 
     def __init__(self, window: int = _WINDOW) -> None:
         self.lateness = np.zeros(window)
         self.compute = np.zeros(window)
+        self.io = np.zeros(window)
         self.count = 0
         self.overruns = 0
         self.clamps = 0
         self._window = window
 
-    def add(self, lateness_s: float, compute_s: float) -> None:
+    def add(self, lateness_s: float, compute_s: float, io_s: float = 0.0) -> None:
         i = self.count % self._window
         self.lateness[i] = lateness_s
         self.compute[i] = compute_s
+        self.io[i] = io_s
         self.count += 1
 
     def summary(self) -> dict[str, float | int]:
         n = min(self.count, self._window)
         if n == 0:
-            lat = comp = np.zeros(1)
+            lat = comp = io = np.zeros(1)
         else:
             lat = self.lateness[:n] * 1e3
             comp = self.compute[:n] * 1e3
+            io = self.io[:n] * 1e3
         lp = np.percentile(lat, [50, 99, 99.9])
         cp = np.percentile(comp, [50, 99])
+        ip = np.percentile(io, [50, 99])
+        host = np.percentile(comp - io, [50, 99])
         return {
             "ticks": self.count,
             "lateness_p50_ms": float(lp[0]),
@@ -68,6 +77,11 @@ class TimingStats:
             "compute_p50_ms": float(cp[0]),
             "compute_p99_ms": float(cp[1]),
             "compute_max_ms": float(comp.max()),
+            # compute = driver I/O (serial link, or the simulated rig's physics) + host work
+            "io_p50_ms": float(ip[0]),
+            "io_p99_ms": float(ip[1]),
+            "host_p50_ms": float(host[0]),
+            "host_p99_ms": float(host[1]),
             "overruns": self.overruns,
             "clamps": self.clamps,
         }
@@ -100,9 +114,9 @@ class Scheduler:
         now = self.clock.now()
         return self.k, self.deadline(self.k), max(0.0, now - self.deadline(self.k))
 
-    def finish(self, lateness_s: float, compute_s: float) -> int:
+    def finish(self, lateness_s: float, compute_s: float, io_s: float = 0.0) -> int:
         """Close tick k; returns how many whole periods were skipped because it overran."""
-        self.stats.add(lateness_s, compute_s)
+        self.stats.add(lateness_s, compute_s, io_s)
         now = self.clock.now()
         next_k = self.k + 1
         skipped = 0
