@@ -12,6 +12,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.config.rig import RigConfig, find_config, load_config
 from vo2rig.config.schema import ConfigError, build, to_plain
 
@@ -162,3 +163,29 @@ def test_check_config_exits_2_without_traceback(tmp_path: Path) -> None:
         capture_output=True, text=True, env=env, timeout=60,
     )
     assert good.returncode == 0, good.stderr
+
+
+@pytest.mark.parametrize(
+    ("driver", "loop", "message"),
+    [
+        ("{type: serial, port: /dev/x, watchdog_s: 0.2}", "{period_s: 0.125}",
+         "driver.watchdog_s: expected at least 2 * loop.period_s = 0.25, got 0.2"),
+        ("{type: serial, port: /dev/x}", "{period_s: 1.0, scheduler: {}}",
+         "driver.watchdog_s: expected at least 2 * loop.period_s = 2, got 0.5"),
+        ("{type: serial, port: /dev/x, reply_timeout_s: 0.07}", "{period_s: 0.125}",
+         "driver.reply_timeout_s: expected less than loop.period_s / 2 = 0.0625 "
+         "(two exchanges per tick), got 0.07"),
+        ("{type: serial, port: /dev/x, max_missed_ticks: 5}", "{period_s: 0.125}",
+         "driver.max_missed_ticks: expected at most driver.watchdog_s / loop.period_s = 4, got 5"),
+    ],
+)
+def test_serial_timing_must_fit_the_loop_period(tmp_path: Path, driver: str, loop: str,
+                                                message: str) -> None:
+    text = f"loop: {loop}\nplant: {{thermal: {{internal_step_s: 0.015625}}}}\ndriver: {driver}\n"
+    assert _error(tmp_path, text) == f"{tmp_path / 'rig.yaml'}: {message}"
+
+
+def test_serial_defaults_fit_the_8_hz_loop(repo: Path) -> None:
+    loaded = load_config(repo / "config" / "rig-serial.yaml")
+    assert isinstance(loaded.rig.driver, SerialDriverConfig)
+    assert loaded.rig.driver.watchdog_s == 0.5 and loaded.rig.driver.max_missed_ticks == 3

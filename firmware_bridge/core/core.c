@@ -163,7 +163,7 @@ static size_t handle_line(vb_core_t *c, const uint8_t *line, size_t n, uint8_t *
         return reply_sample(c, out, cap, fr.seq);
     case 'Q':
         return reply_sample(c, out, cap, fr.seq);
-    default: { /* 'H' */
+    case 'H': {
         vb_value_t r[4];
         uint64_t now = c->io->now_us(c->io->ctx);
         if (c->state == VB_ST_ARMED) c->last_feed_us = now;
@@ -174,6 +174,8 @@ static size_t handle_line(vb_core_t *c, const uint8_t *line, size_t n, uint8_t *
         r[3].i = c->rx_bad;
         return vb_frame_encode(out, cap, 'h', fr.seq, r);
     }
+    default: /* a type in VB_HOST_TYPES without a handler must not act as a heartbeat */
+        return reply_error(out, cap, fr.seq, VB_E_UNKNOWN_TYPE, fr.type);
     }
 }
 

@@ -6,6 +6,7 @@ host/test_core.c, with the sanitizers when the toolchain has them.
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -37,4 +38,4 @@ def test_c_core_passes_the_shared_vectors(tmp_path: Path) -> None:
     assert build.returncode == 0, f"the C core does not build:\n{build.stderr}"
     run = subprocess.run([str(exe), str(VECTORS)], capture_output=True, text=True, timeout=240)
     assert run.returncode == 0, f"C core host tests failed:\n{run.stdout}\n{run.stderr}"
-    assert "0 failures" in run.stdout
+    assert re.search(r"(?<!\d)0 failures", run.stdout), run.stdout

@@ -235,3 +235,23 @@ def test_cli_control_fifo(tmp_path: Path) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=5)
+
+
+def test_bad_fault_arguments_are_refused_and_the_board_keeps_answering(
+        bench: Bench, client: RawClient) -> None:
+    for line in ("corrupt nan", "garbage -3", "drop inf", "delay 10 nan", "garbage 1e9",
+                 "unplug x"):
+        assert bench.emu.command(line).startswith("error:"), line
+    frame, _ = client.ask("I")
+    assert frame.type == "i" and bench.emu.garbage_bytes == 0
+
+
+def test_cli_reports_a_bad_control_path_without_a_traceback(tmp_path: Path) -> None:
+    for control, message in ((tmp_path, "exists and is not a FIFO"),
+                             (tmp_path / "missing" / "fifo", "No such file or directory")):
+        run = subprocess.run([sys.executable, "-m", "vo2rig.bridge.cli", "--link",
+                              str(tmp_path / "t"), "--control", str(control)], cwd=REPO,
+                             capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+        assert run.returncode == 2, run.stderr
+        assert "Traceback" not in run.stderr and message in run.stderr
+        assert not (tmp_path / "t").exists()  # the emulator closed its link again

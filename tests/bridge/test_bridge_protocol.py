@@ -113,7 +113,7 @@ def test_sequencer_matches_only_the_last_request() -> None:
     assert not seq.expected(first) and seq.expected(second)
     for _ in range(300):
         seq.next()
-    assert 0 <= seq.last <= 0xFF
+    assert seq.last == (second + 300) & 0xFF  # wraps at 8 bits
 
 
 @given(frames())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import socket
 import statistics
 import threading
@@ -134,23 +135,64 @@ def test_unacknowledged_writes_raise_too(bench: Bench) -> None:
         drv.write(-0.1)
 
 
-def test_reconnects_with_backoff_after_the_port_disappears(bench: Bench) -> None:
-    drv = bench.driver(max_missed_ticks=40, reconnect_initial_s=0.05, reconnect_max_s=0.2)
-    drv.open()
-    tick(drv, -0.4)
-    bench.emu.command("unplug 0.5")
-    flags = []
+def _tick_until_fresh_or_fault(drv: SerialDriver, current_A: float,
+                               timeout_s: float = 3.0) -> tuple[list[int], DriverError | None]:
+    flags: list[int] = []
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 2.0:
-        flags.append(tick(drv, -0.4).flags)
+    while time.monotonic() - t0 < timeout_s:
+        try:
+            flags.append(tick(drv, current_A).flags)
+        except DriverError as exc:
+            return flags, exc
         if len(flags) > 3 and not flags[-1] & FLAG_STALE:
             break
         time.sleep(0.02)
+    return flags, None
+
+
+def test_reconnects_with_backoff_when_the_port_comes_back_to_a_running_board(
+        bench: Bench) -> None:
+    drv = bench.driver(max_missed_ticks=40, reconnect_initial_s=0.05, reconnect_max_s=0.2)
+    drv.open()
+    tick(drv, -0.4)
+    bench.emu.command("detach 0.25")  # shorter than the board's 0.5 s watchdog
+    flags, fault = _tick_until_fresh_or_fault(drv, -0.4)
+    assert fault is None
     assert flags[0] & FLAG_STALE and not flags[-1] & FLAG_STALE
     c = drv.health().counters
     assert c["disconnects"] >= 1 and c["reconnects"] == 1 and c["reconnect_failures"] >= 2
+    assert c["board_resets"] == 0
     assert drv.health().ok and bench.rig.current_A == -0.4
     assert bench.emu.core.state == core.ST_ARMED
+
+
+def test_a_board_that_reset_while_the_port_was_gone_is_a_fault_not_re_armed(
+        bench: Bench) -> None:
+    drv = bench.driver(max_missed_ticks=40, reconnect_initial_s=0.05, reconnect_max_s=0.2)
+    drv.open()
+    tick(drv, -0.4)
+    bench.emu.command("unplug 0.25")  # a USB-powered board: it resets with the port
+    flags, fault = _tick_until_fresh_or_fault(drv, -0.4)
+    assert fault is not None and "reset while the link was down" in str(fault)
+    assert flags and all(f & FLAG_STALE for f in flags)
+    assert drv.health().counters["board_resets"] == 1
+    assert bench.emu.core.state == core.ST_UNCONFIGURED and bench.rig.current_A == 0.0
+    drv.safe()  # what the faulted loop does on every tick: nothing re-arms the board
+    assert bench.emu.core.state == core.ST_UNCONFIGURED
+    drv.open()  # the explicit reset
+    tick(drv, -0.2)
+    assert bench.rig.current_A == -0.2
+
+
+def test_a_board_whose_watchdog_tripped_while_the_port_was_gone_is_a_fault(
+        bench: Bench) -> None:
+    drv = bench.driver(max_missed_ticks=400, reconnect_initial_s=0.05, reconnect_max_s=0.2)
+    drv.open()
+    tick(drv, -0.4)
+    bench.emu.command("detach 0.8")  # longer than the board's 0.5 s watchdog
+    flags, fault = _tick_until_fresh_or_fault(drv, -0.4)
+    assert fault is not None and "tripped its watchdog" in str(fault)
+    assert bench.emu.core.state == core.ST_TRIPPED and bench.rig.current_A == 0.0
 
 
 def test_a_board_reset_is_a_fault_then_the_driver_reconfigures(bench: Bench) -> None:
@@ -313,7 +355,9 @@ def test_per_tick_cost(bench: Bench) -> None:
     c = drv.health().counters
     print(f"\nserial driver per tick (read + write, ms): p50 {p50:.3f}  p99 {p99:.3f}  "
           f"max {costs[-1]:.3f}; read max {c['read_us_max']} us, write max {c['write_us_max']} us")
-    assert p50 < 5.0 and c["read_us_last"] > 0 and c["write_us_last"] > 0
+    # the figure is printed for PROTOCOL.md; the bound only catches a tick that waits out a
+    # timeout (40 ms) instead of taking its reply, loosely enough for a loaded 2-core machine
+    assert p50 < 30.0 and c["read_us_last"] > 0 and c["write_us_last"] > 0
     assert c["frames_bad"] == 0
 
 
@@ -328,7 +372,7 @@ def test_config_is_strict_with_clear_messages() -> None:
          "rig.yaml: driver.reply_timeout_s: expected a number > 0 and < 0.125, got 0.2"),
         ({"port": "x", "baud": 9600}, "rig.yaml: driver.baud: unknown key"),
         ({"port": "x", "watchdog_s": 0.01},
-         "rig.yaml: driver.watchdog_s: expected a number >= 0.05 and <= 10, got 0.01"),
+         "rig.yaml: driver.watchdog_s: expected a number >= 0.05 and <= 2, got 0.01"),
         ({"port": "x", "reconnect_initial_s": 2.0, "reconnect_max_s": 1.0},
          "rig.yaml: driver: reconnect_max_s must be >= reconnect_initial_s"),
     ]
@@ -349,3 +393,24 @@ def test_serial_exceptions_on_a_broken_port_become_misses_not_crashes() -> None:
         drv.open()
     with contextlib.suppress(DriverError):
         drv.close()
+
+
+def test_safe_retries_until_the_board_acknowledges_zero_current(bench: Bench) -> None:
+    drv = bench.driver(reply_timeout_s=0.03)
+    drv.open()
+    tick(drv, -0.4)
+    assert bench.rig.current_A == -0.4
+    bench.emu.command("corrupt-rx 1")  # the first zero-current command never reaches the board
+    drv.safe()
+    assert bench.rig.current_A == 0.0 and bench.emu.core.i_set_uA == 0
+    assert drv.health().counters["timeouts"] >= 1
+
+
+def test_reopening_a_live_link_zeroes_the_current_first(bench: Bench) -> None:
+    drv = bench.driver()
+    drv.open()
+    tick(drv, -0.4)
+    drv.config = dataclasses.replace(drv.config, port=str(bench.link) + "-gone")
+    with pytest.raises(DriverError, match="cannot open"):
+        drv.open()
+    assert bench.rig.current_A == 0.0

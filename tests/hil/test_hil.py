@@ -130,3 +130,17 @@ def test_daemon_killed_mid_run_board_current_zero_within_the_watchdog(tmp_path: 
     assert zeroed, after[-3:]
     watchdog_s = 0.5
     assert zeroed[0] <= watchdog_s + 0.15  # + one status interval and scheduling slack
+
+
+def test_daemon_without_the_board_exits_with_one_message_and_no_socket(tmp_path: Path) -> None:
+    cfg = serial_config(tmp_path, tmp_path / "no-board")
+    sock = tmp_path / "control.sock"
+    proc = subprocess.run(
+        [sys.executable, "-m", "vo2rig", "daemon", "--config", str(cfg), "--socket", str(sock),
+         "--runs-dir", str(tmp_path / "runs")],
+        capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr
+    assert f"vo2rig: serial driver: cannot open {tmp_path / 'no-board'}: No such file" in (
+        proc.stderr)
+    assert not sock.exists()

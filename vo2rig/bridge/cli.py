@@ -20,6 +20,7 @@ import importlib
 import json
 import os
 import signal
+import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.bridge.emulator import COMMANDS, PtyEmulator
 from vo2rig.cli.errors import CliError
 from vo2rig.config.schema import ConfigError, build
-from vo2rig.drivers.base import Driver
+from vo2rig.drivers.base import Driver, DriverError
 
 DEFAULT_CONFIG = "config/rig-serial.yaml"
 # The board's physics by default: the simulated rig of the config, on the wall clock.
@@ -116,10 +117,15 @@ def _make_inner(spec: str, config_path: str) -> Driver:
 
 
 def _open_fifo(path: str) -> int:
-    if not os.path.exists(path):
-        os.mkfifo(path, 0o600)
-    # O_RDWR keeps the FIFO open when writers come and go, so we never see EOF.
-    return os.open(path, os.O_RDWR | os.O_NONBLOCK)
+    try:
+        if not os.path.exists(path):
+            os.mkfifo(path, 0o600)
+        elif not stat.S_ISFIFO(os.stat(path).st_mode):
+            raise CliError(f"--control {path}: exists and is not a FIFO")
+        # O_RDWR keeps the FIFO open when writers come and go, so we never see EOF.
+        return os.open(path, os.O_RDWR | os.O_NONBLOCK)
+    except OSError as exc:
+        raise CliError(f"--control {path}: {exc.strerror or exc}") from exc
 
 
 def run(args: argparse.Namespace) -> int:
@@ -137,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
                       seed=args.seed)
     try:
         emu.start()
-    except OSError as exc:
+    except (OSError, DriverError) as exc:
         raise CliError(f"cannot serve on {link}: {exc}") from exc
 
     def stop(signum: int, frame: object) -> None:

@@ -206,11 +206,12 @@ class BoardCore:
             return self._sample(seq)
         if t == "Q":
             return self._sample(seq)
-        # "H"
+        if t != "H":  # a type in HOST_TYPES without a handler must not act as a heartbeat
+            return self._error(seq, p.E_UNKNOWN_TYPE, t)
+        now_us = self.io.now_us()  # one clock reading, as in core.c
         if self.state == ST_ARMED:
-            self.last_feed_us = self.io.now_us()
-        now = self.io.now_us() % T_US_MOD
-        return p.encode("h", seq, [now, self.state, self._flags(), self.rx_bad])
+            self.last_feed_us = now_us
+        return p.encode("h", seq, [now_us % T_US_MOD, self.state, self._flags(), self.rx_bad])
 
     def _configure(self, seq: int, values: tuple[int | str, ...]) -> bytes:
         major, minor, wdt_ms, film_fs, psd_fs, rtd_fs, ilim = (int(v) for v in values)

@@ -18,6 +18,7 @@ import contextlib
 import errno
 import fcntl
 import json
+import math
 import os
 import random
 import selectors
@@ -34,6 +35,8 @@ from vo2rig.drivers.base import Driver, DriverError
 
 EMULATOR_IDENTITY = Identity(firmware="1.0.0", board="vo2rig-emu", uid=0x00000000000000E1)
 
+_MAX_GARBAGE = 65536
+
 COMMANDS = """\
 corrupt [N]       flip one bit in each of the next N replies (default 1)
 corrupt-rx [N]    flip one bit in each of the next N received chunks (host -> board)
@@ -43,7 +46,10 @@ delay MS [N]      hold each of the next N replies MS milliseconds (default N 1)
 mute [S]          stop answering: ignore input, send nothing, for S seconds or until unmute
 unmute            answer again
 reset             power-cycle the board: unconfigured, current zero
-unplug [S]        the port disappears for S seconds (default 1); the board resets
+unplug [S]        the port disappears for S seconds (default 1); the board resets, as a
+                  USB-powered board does
+detach [S]        the port disappears for S seconds (default 1); the board runs on, as one
+                  powered on its own behind a USB-serial adapter does
 status            print a status line now
 help              list the commands
 quit              stop the emulator"""
@@ -292,6 +298,10 @@ class PtyEmulator:
             nums = [float(a) for a in args]
         except ValueError:
             return f"error: bad argument in {line!r}"
+        if not all(math.isfinite(x) and x >= 0 for x in nums):
+            return f"error: arguments must be finite and not negative in {line!r}"
+        if cmd == "garbage" and nums and nums[0] > _MAX_GARBAGE:
+            return f"error: garbage sends at most {_MAX_GARBAGE} bytes at a time"
         n = int(nums[0]) if nums else 1
         now = time.monotonic()
         if cmd == "corrupt":
@@ -314,10 +324,11 @@ class PtyEmulator:
             self.muted_until = None
         elif cmd == "reset":
             self._reset()
-        elif cmd == "unplug":
+        elif cmd in ("unplug", "detach"):
             if self.unplugged_until is None:
                 self._close_pty()
-                self._reset()
+                if cmd == "unplug":
+                    self._reset()
             self.unplugged_until = now + (nums[0] if nums else 1.0)
         elif cmd == "status":
             self._print_status()

@@ -7,7 +7,7 @@ specification, with the reasons behind each choice, is
 `firmware_bridge/PROTOCOL.md`. In short, a frame is one ASCII line::
 
     $ TYPE SEQ LEN PAYLOAD * CRC \\n
-    $S0709 -0250000*2F1C
+    $S0709 -0250000*56B6
 
 TYPE is one letter (upper case host -> board, lower case board -> host), SEQ
 and LEN two upper-case hex digits, PAYLOAD exactly LEN bytes of fixed-width
@@ -263,6 +263,7 @@ LAYOUTS: Final[dict[str, Layout]] = {
 
 # Index of each sample field in the tuple `parse_payload` returns for an `s` frame.
 S_T_US, S_FILM, S_PSD, S_RTD, S_ISET, S_IMEAS, S_FLAGS, S_RXBAD = range(8)
+H_T_US, H_STATE, H_FLAGS, H_RXBAD = range(4)  # fields of the heartbeat reply
 
 
 def encode_frame(type_: str, seq: int, payload: bytes = b"") -> bytes:

@@ -18,18 +18,22 @@ returns the last good sample again with FLAG_STALE set, `write()` returns and
 the next tick re-sends the absolute setpoint. After more than
 `max_missed_ticks` consecutive misses on either path the driver raises
 DriverError, which the loop's safety layer turns into the safe state. If the
-port disappears the driver reconnects with exponential back-off (each attempt
-is one open plus identify/configure, so it stays inside one tick) and, once
-back, re-identifies and reconfigures, which also clears a tripped board
-watchdog. A board that reset behind our back is
-reported as a DriverError at once: its current went to zero for an unknown
-time.
+port disappears the driver reconnects with exponential back-off. Once the port
+is back it first asks the board's state (a heartbeat): a board that reset
+(unconfigured) or whose watchdog tripped while the link was down had its
+current at zero for an unknown time, which is a DriverError at once, never
+quietly re-armed; a board still running is re-identified and reconfigured and
+the loop goes on. A reconnect attempt (open, heartbeat, identify, configure,
+each bounded by reply_timeout_s) can make that one tick overrun its period.
+A board that reset while the link stayed up is likewise a DriverError.
+Re-opening (the loop's fault reset) re-handshakes and clears a tripped watchdog.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Final
@@ -39,7 +43,7 @@ import serial
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge import protocol as p
 from vo2rig.bridge.config import SerialDriverConfig
-from vo2rig.bridge.core import WF_WATCHDOG_TRIPPED
+from vo2rig.bridge.core import ST_TRIPPED, ST_UNCONFIGURED, WF_WATCHDOG_TRIPPED
 from vo2rig.drivers.base import FLAG_STALE, DriverError, Health, RawSample
 
 # Host-side flag: this sample is the last good one repeated because the link missed.
@@ -48,6 +52,7 @@ from vo2rig.drivers.base import FLAG_STALE, DriverError, Health, RawSample
 _WIRE_FLAGS: Final = 0x7
 
 _POLL_S: Final = 0.005  # read granularity while waiting for a reply
+_SAFE_ATTEMPTS: Final = 3  # zero-current commands sent until one is acknowledged
 _WRAP_US: Final = 10**12  # board timestamps wrap here
 _NEAR_WRAP_US: Final = _WRAP_US - 10**9
 
@@ -95,6 +100,7 @@ class SerialDriver:
         self._sample = RawSample()
         self._have_sample = False
         self._need_handshake = True
+        self._lost_while_driving = False  # the link went down after a handshake: probe first
         self._board_newer = False
         self._read_misses = 0
         self._write_misses = 0
@@ -127,11 +133,13 @@ class SerialDriver:
         On return the board is configured and its current is zero. Calling it
         again re-handshakes, which is how a tripped board watchdog is cleared.
         """
+        self.safe()  # a live link is zeroed before it is dropped, whatever follows
         self._drop_port()
         try:
             self._port = self._open_port()
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise DriverError(f"serial driver: cannot open {self.config.port}: {exc}") from exc
+            reason = os.strerror(exc.errno) if getattr(exc, "errno", None) else str(exc)
+            raise DriverError(f"serial driver: cannot open {self.config.port}: {reason}") from exc
         deadline = self._clock() + self.config.open_timeout_s
         last = "no reply"
         while True:
@@ -213,10 +221,15 @@ class SerialDriver:
         If the link is down there is nothing to send: the board's watchdog
         zeroes the current by itself within watchdog_s.
         """
-        if self._port is None or self._need_handshake:
-            return
-        with contextlib.suppress(Exception):
-            self._exchange("S", (0,), "s", self.config.reply_timeout_s)
+        for _ in range(_SAFE_ATTEMPTS):
+            if self._port is None or self._need_handshake:
+                return
+            try:
+                _, values = self._exchange("S", (0,), "s", self.config.reply_timeout_s)
+            except Exception:  # noqa: BLE001 - a lost reply is retried, the link lost is left
+                continue
+            if int(values[p.S_ISET]) == 0:
+                return
 
     def close(self) -> None:
         """Zero the current, then release the port. Idempotent."""
@@ -267,6 +280,7 @@ class SerialDriver:
 
     def _link_lost(self, exc: BaseException) -> _LinkLost:
         self.counters["disconnects"] += 1
+        self._lost_while_driving = self._lost_while_driving or not self._need_handshake
         self._drop_port()
         self._next_attempt = self._clock()  # first retry right away, then back off
         return _LinkLost(f"link lost: {exc}")
@@ -277,10 +291,15 @@ class SerialDriver:
         now = self._clock()
         if now < self._next_attempt:
             raise _Miss(f"disconnected, next reconnect attempt in {self._next_attempt - now:.2f} s")
+        state = None
         try:
             if self._port is None:
                 self._port = self._open_port()
-            self._handshake(self.config.reply_timeout_s)
+            if self._lost_while_driving:
+                _, hb = self._exchange("H", (), "h", self.config.reply_timeout_s)
+                state = str(hb[p.H_STATE])
+            if state not in (ST_UNCONFIGURED, ST_TRIPPED):
+                self._handshake(self.config.reply_timeout_s)
         except (serial.SerialException, OSError, ValueError, _Miss, DriverError) as exc:
             self._drop_port()
             self.counters["reconnect_failures"] += 1
@@ -290,6 +309,14 @@ class SerialDriver:
             self._next_attempt = now + self._backoff_s
             raise _Miss(f"reconnect failed: {exc}") from exc
         self._backoff_s = 0.0
+        self._lost_while_driving = False
+        if state in (ST_UNCONFIGURED, ST_TRIPPED):
+            # The port is back, the board is not as we left it: never re-arm it quietly.
+            if state == ST_UNCONFIGURED:
+                self.counters["board_resets"] += 1
+            what = "reset" if state == ST_UNCONFIGURED else "tripped its watchdog"
+            raise DriverError(f"serial driver: the board on {self.config.port} {what} while "
+                              "the link was down; its current went to zero")
         self.counters["reconnects"] += 1
 
     def _handshake(self, timeout_s: float) -> None:

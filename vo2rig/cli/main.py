@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from vo2rig.cli.errors import CliError
 from vo2rig.config.schema import ConfigError
+from vo2rig.drivers.base import DriverError
 
 # Each module defines `register(subparsers)`, which adds its sub-commands and
 # sets `func(args) -> int` on them.
@@ -50,6 +51,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         print(f"vo2rig: {exc}", file=sys.stderr)
         return exc.exit_code
+    except DriverError as exc:
+        # the rig cannot be reached (port missing, board silent or incompatible)
+        print(f"vo2rig: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("vo2rig: interrupted", file=sys.stderr)
         return 130

@@ -64,12 +64,31 @@ class RigConfig:
         default_factory=TemperatureControlConfig)
 
     def __post_init__(self) -> None:
+        period = self.loop.period_s
         step = self.plant.thermal.internal_step_s
-        if step > self.loop.period_s / 8 + 1e-12:
+        if step > period / 8 + 1e-12:
             raise ValueError(
                 f"plant.thermal.internal_step_s: expected at most loop.period_s / 8 = "
-                f"{self.loop.period_s / 8:g}, got {step:g}"
+                f"{period / 8:g}, got {step:g}"
             )
+        if isinstance(self.driver, SerialDriverConfig):
+            _check_serial_timing(self.driver, period)
+
+
+def _check_serial_timing(drv: SerialDriverConfig, period: float) -> None:
+    """The board's watchdog, the replies and the ride-through must fit the loop period."""
+    if drv.watchdog_s < 2 * period:
+        # one current command per tick feeds the watchdog: one late tick must not trip it
+        raise ValueError(f"driver.watchdog_s: expected at least 2 * loop.period_s = "
+                         f"{2 * period:g}, got {drv.watchdog_s:g}")
+    if 2 * drv.reply_timeout_s >= period:
+        raise ValueError(f"driver.reply_timeout_s: expected less than loop.period_s / 2 = "
+                         f"{period / 2:g} (two exchanges per tick), got {drv.reply_timeout_s:g}")
+    if drv.max_missed_ticks * period > drv.watchdog_s + 1e-9:
+        # riding through longer than the board's watchdog would steer on a board already off
+        raise ValueError(f"driver.max_missed_ticks: expected at most driver.watchdog_s / "
+                         f"loop.period_s = {int(drv.watchdog_s / period + 1e-9)}, got "
+                         f"{drv.max_missed_ticks}")
 
 
 @dataclass(frozen=True)
