@@ -135,28 +135,31 @@ def test_unacknowledged_writes_raise_too(bench: Bench) -> None:
         drv.write(-0.1)
 
 
-def _tick_until_fresh_or_fault(drv: SerialDriver, current_A: float,
-                               timeout_s: float = 3.0) -> tuple[list[int], DriverError | None]:
+def _lose_the_port(bench: Bench, command: str, max_missed_ticks: int = 40,
+                   timeout_s: float = 3.0) -> tuple[SerialDriver, list[int], DriverError | None]:
+    """Drive -0.4 A, run the emulator command that takes the port away, then tick at ~50 Hz
+    until a fresh sample (the link is back) or a DriverError."""
+    drv = bench.driver(max_missed_ticks=max_missed_ticks, reconnect_initial_s=0.05,
+                       reconnect_max_s=0.2)
+    drv.open()
+    tick(drv, -0.4)
+    bench.emu.command(command)
     flags: list[int] = []
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s:
         try:
-            flags.append(tick(drv, current_A).flags)
+            flags.append(tick(drv, -0.4).flags)
         except DriverError as exc:
-            return flags, exc
+            return drv, flags, exc
         if len(flags) > 3 and not flags[-1] & FLAG_STALE:
             break
         time.sleep(0.02)
-    return flags, None
+    return drv, flags, None
 
 
 def test_reconnects_with_backoff_when_the_port_comes_back_to_a_running_board(
         bench: Bench) -> None:
-    drv = bench.driver(max_missed_ticks=40, reconnect_initial_s=0.05, reconnect_max_s=0.2)
-    drv.open()
-    tick(drv, -0.4)
-    bench.emu.command("detach 0.25")  # shorter than the board's 0.5 s watchdog
-    flags, fault = _tick_until_fresh_or_fault(drv, -0.4)
+    drv, flags, fault = _lose_the_port(bench, "detach 0.25")  # shorter than the 0.5 s watchdog
     assert fault is None
     assert flags[0] & FLAG_STALE and not flags[-1] & FLAG_STALE
     c = drv.health().counters
@@ -168,11 +171,7 @@ def test_reconnects_with_backoff_when_the_port_comes_back_to_a_running_board(
 
 def test_a_board_that_reset_while_the_port_was_gone_is_a_fault_not_re_armed(
         bench: Bench) -> None:
-    drv = bench.driver(max_missed_ticks=40, reconnect_initial_s=0.05, reconnect_max_s=0.2)
-    drv.open()
-    tick(drv, -0.4)
-    bench.emu.command("unplug 0.25")  # a USB-powered board: it resets with the port
-    flags, fault = _tick_until_fresh_or_fault(drv, -0.4)
+    drv, flags, fault = _lose_the_port(bench, "unplug 0.25")  # USB-powered: resets with it
     assert fault is not None and "reset while the link was down" in str(fault)
     assert flags and all(f & FLAG_STALE for f in flags)
     assert drv.health().counters["board_resets"] == 1
@@ -186,11 +185,7 @@ def test_a_board_that_reset_while_the_port_was_gone_is_a_fault_not_re_armed(
 
 def test_a_board_whose_watchdog_tripped_while_the_port_was_gone_is_a_fault(
         bench: Bench) -> None:
-    drv = bench.driver(max_missed_ticks=400, reconnect_initial_s=0.05, reconnect_max_s=0.2)
-    drv.open()
-    tick(drv, -0.4)
-    bench.emu.command("detach 0.8")  # longer than the board's 0.5 s watchdog
-    flags, fault = _tick_until_fresh_or_fault(drv, -0.4)
+    _, _, fault = _lose_the_port(bench, "detach 0.8", max_missed_ticks=400)  # > the watchdog
     assert fault is not None and "tripped its watchdog" in str(fault)
     assert bench.emu.core.state == core.ST_TRIPPED and bench.rig.current_A == 0.0
 
