@@ -25,6 +25,7 @@
 #include "mcp4725.h"
 #include "pins.h"
 
+#define RX_BYTES_PER_PASS 256 /* at most this many received bytes between watchdog polls */
 #define FIRMWARE_VERSION "1.0.0"
 #define BOARD_NAME "pico-ads1220"
 #define ADS1115_CONVERSION_US 2200u /* 475 SPS */
@@ -194,8 +195,9 @@ int main(void)
     watchdog_enable(HW_WATCHDOG_MS, true);
     for (;;) {
         int c;
+        int budget = RX_BYTES_PER_PASS; /* a byte flood must not starve the watchdogs */
         watchdog_update();
-        while ((c = getchar_timeout_us(0)) >= 0) {
+        while (budget-- > 0 && (c = getchar_timeout_us(0)) >= 0) {
             size_t n = vb_core_rx_byte(&core, (uint8_t)c, reply, sizeof(reply));
             if (n > 0) send(reply, n);
         }

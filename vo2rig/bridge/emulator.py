@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import TextIO
 
 from vo2rig.bridge import channels as ch
-from vo2rig.bridge.core import BoardCore, Codes, Identity
+from vo2rig.bridge.core import ST_ARMED, BoardCore, Codes, Identity
 from vo2rig.drivers.base import Driver, DriverError
 
 EMULATOR_IDENTITY = Identity(firmware="1.0.0", board="vo2rig-emu", uid=0x00000000000000E1)
@@ -397,6 +397,7 @@ class PtyEmulator:
             "muted": self.muted_until is not None and now < self.muted_until,
             "unplugged": self.unplugged_until is not None,
             "resets": self.resets,
+            "tx_overflow": self.tx_overflow,
             "inner_errors": self.io.inner_errors,
         }
 
@@ -419,12 +420,17 @@ class PtyEmulator:
         if self._master < 0:
             return
         try:
-            os.write(self._master, data)
+            sent = os.write(self._master, data)
         except BlockingIOError:
-            self.tx_overflow += 1  # nobody reads the port: drop, like a full USB FIFO
+            sent = 0
         except OSError as exc:
             if exc.errno != errno.EIO:
                 raise
+            return
+        if sent < len(data):
+            # nobody reads the port: the rest is dropped, like a full USB FIFO; the host's
+            # deframer drops the cut line whole at the next newline
+            self.tx_overflow += 1
 
     def _send_reply(self, frame: bytes, now: float) -> None:
         if self.drop > 0:
@@ -480,7 +486,7 @@ class PtyEmulator:
     def _timeout(self, now: float, next_status: float) -> float:
         t = next_status - now
         core = self.core
-        if core.state == "A":
+        if core.state == ST_ARMED:
             deadline = core.last_feed_us + core.watchdog_us + 1
             t = min(t, (deadline - self.io.now_us()) * 1e-6)
         if self._pending:

@@ -43,7 +43,7 @@ import serial
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge import protocol as p
 from vo2rig.bridge.config import SerialDriverConfig
-from vo2rig.bridge.core import ST_TRIPPED, ST_UNCONFIGURED, WF_WATCHDOG_TRIPPED
+from vo2rig.bridge.core import ST_TRIPPED, ST_UNCONFIGURED, T_US_MOD, WF_WATCHDOG_TRIPPED
 from vo2rig.drivers.base import FLAG_STALE, DriverError, Health, RawSample
 
 # Host-side flag: this sample is the last good one repeated because the link missed.
@@ -53,8 +53,7 @@ _WIRE_FLAGS: Final = 0x7
 
 _POLL_S: Final = 0.005  # read granularity while waiting for a reply
 _SAFE_ATTEMPTS: Final = 3  # zero-current commands sent until one is acknowledged
-_WRAP_US: Final = 10**12  # board timestamps wrap here
-_NEAR_WRAP_US: Final = _WRAP_US - 10**9
+_NEAR_WRAP_US: Final = T_US_MOD - 10**9
 
 _COUNTERS: Final = (
     "frames_ok", "frames_bad", "crc_errors", "length_errors", "syntax_errors", "overlong",
@@ -457,7 +456,7 @@ class SerialDriver:
             self._t_wraps += 1
         self._t_raw_last = t_raw
         s = self._sample
-        s.t_s = (t_raw + self._t_wraps * _WRAP_US) / 1e6
+        s.t_s = (t_raw + self._t_wraps * T_US_MOD) / 1e6
         s.film_V = int(v[p.S_FILM]) / 1e6
         s.psd_V = int(v[p.S_PSD]) / 1e6
         s.rtd_ohm = int(v[p.S_RTD]) / 1e6
