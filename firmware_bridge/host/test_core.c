@@ -393,25 +393,55 @@ static void test_single_errors(const jnode_t *frames)
 
 /* ---- fuzz: random bytes never crash the core and never move the current ---- */
 
+static size_t feed(vb_core_t *core, const uint8_t *frame, size_t n, uint8_t *tx, size_t cap)
+{
+    size_t out = 0;
+    for (size_t i = 0; i < n; i++) out = vb_core_rx_byte(core, frame[i], tx, cap);
+    return out;
+}
+
 static void test_fuzz(void)
 {
     script_io_t state = {0};
     vb_io_t io = {s_now, s_dac, s_ranges, s_read, &state};
     vb_ident_t ident = {"1.0.0", "fuzz", 1};
     vb_core_t core;
-    uint8_t tx[VB_FRAME_CAP];
+    uint8_t tx[VB_FRAME_CAP], frame[VB_FRAME_CAP];
+    vb_value_t v[8];
     static const char alphabet[] = "$\n*0123456789ABCDEF +-ICSQHicshe";
     uint32_t x = 12345u;
+    int armed_dac, foreign = 0;
+    size_t n;
     vb_core_power_up(&core, &io, &ident);
+    /* Configure and arm the board first, so that a frame the fuzz got accepted would show. */
+    memset(v, 0, sizeof(v));
+    v[0].i = VB_PROTO_MAJOR;
+    v[1].i = VB_PROTO_MINOR;
+    v[2].i = 500;
+    v[3].i = 2500000;
+    v[4].i = 10240000;
+    v[5].i = 202500000;
+    v[6].i = 1000000;
+    n = vb_frame_encode(frame, sizeof(frame), 'C', 1, v);
+    CHECK(feed(&core, frame, n, tx, sizeof(tx)) > 0 && tx[1] == 'c', "fuzz: configure refused");
+    v[0].i = -400000;
+    n = vb_frame_encode(frame, sizeof(frame), 'S', 2, v);
+    CHECK(feed(&core, frame, n, tx, sizeof(tx)) > 0 && tx[1] == 's', "fuzz: set current refused");
+    armed_dac = state.dac;
+    CHECK(core.state == VB_ST_ARMED && armed_dac != (int)VB_DAC_MID, "fuzz: board not armed");
     for (long i = 0; i < 2000000; i++) {
         uint8_t b;
         x = x * 1103515245u + 12345u;
         b = (x >> 24) & 1u ? (uint8_t)(x >> 16) : (uint8_t)alphabet[(x >> 16) % (sizeof(alphabet) - 1)];
         state.t_us += 7;
         (void)vb_core_rx_byte(&core, b, tx, sizeof(tx));
+        /* The DAC holds the armed setpoint until the watchdog zeroes it: nothing else. */
+        if (state.dac != armed_dac && state.dac != (int)VB_DAC_MID) foreign++;
     }
-    /* Random bytes almost never form a configure + set-current with valid CRCs. */
-    CHECK(state.dac == (int)VB_DAC_MID, "fuzz moved the DAC to %d", state.dac);
+    CHECK(foreign == 0, "fuzz moved the DAC to %d other codes", foreign);
+    /* 14 s of board time without a valid S or H: the watchdog must have tripped. */
+    CHECK(core.state == VB_ST_TRIPPED && state.dac == (int)VB_DAC_MID,
+          "fuzz: watchdog did not trip (state %c, dac %d)", (char)core.state, state.dac);
     printf("fuzz: rx_ok %u rx_bad %u state %c\n", (unsigned)core.rx_ok, core.rx_bad,
            (char)core.state);
 }
