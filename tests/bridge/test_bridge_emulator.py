@@ -5,9 +5,11 @@ from __future__ import annotations
 import io
 import json
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -156,59 +158,83 @@ def test_fault_unplug_removes_and_restores_the_port(bench: Bench) -> None:
         c.close()
 
 
-def _emulator_process(link: Path, *extra: str) -> subprocess.Popen[str]:
-    cmd = [sys.executable, "-m", "vo2rig.bridge.cli", "--link", str(link),
-           "--inner", "_bridge_fakes:make_fake", "--status-interval", "0.1", *extra]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(HERE), *filter(None, [os.environ.get("PYTHONPATH")])])}
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert proc.stdout is not None
-    ready = json.loads(proc.stdout.readline())
-    assert ready["event"] == "ready" and ready["link"] == str(link), ready
-    return proc
+class _EmulatorProcess:
+    """`vo2rig bridge-emulator` as a subprocess; its stdout lines are read by a thread, so a
+    silent emulator fails a test after a timeout instead of hanging it."""
 
+    def __init__(self, link: Path, *extra: str) -> None:
+        cmd = [sys.executable, "-m", "vo2rig.bridge.cli", "--link", str(link),
+               "--inner", "_bridge_fakes:make_fake", "--status-interval", "0.1", *extra]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+            [str(HERE), *filter(None, [os.environ.get("PYTHONPATH")])])}
+        self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+        ready = self.next_json()
+        assert ready["event"] == "ready" and ready["link"] == str(link), ready
 
-def _status_until(proc: subprocess.Popen[str], cond, timeout_s: float = 3.0) -> dict:
-    assert proc.stdout is not None
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        obj = json.loads(proc.stdout.readline())
-        if "current_A" in obj and cond(obj):
-            return obj
-    raise AssertionError("no matching status line")
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.put(line)
+        self.lines.put("")  # EOF
+
+    def next_json(self, timeout_s: float = 5.0) -> dict:
+        try:
+            line = self.lines.get(timeout=timeout_s)
+        except queue.Empty:
+            raise AssertionError(f"the emulator printed nothing for {timeout_s} s") from None
+        assert line, "the emulator's output ended"
+        return json.loads(line)
+
+    def send(self, text: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(text)
+        self.proc.stdin.flush()
+
+    def status_until(self, cond, timeout_s: float = 3.0) -> dict:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            obj = self.next_json(max(0.01, end - time.monotonic()))
+            if "current_A" in obj and cond(obj):
+                return obj
+        raise AssertionError("no matching status line")
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=5)
 
 
 def test_cli_process_watchdog_commands_and_clean_exit(tmp_path: Path) -> None:
     link = tmp_path / "ttyCLI"
-    proc = _emulator_process(link)
+    emu = _EmulatorProcess(link)
     try:
         c = RawClient(str(link))
         c.ask("C", CONFIG)
         c.ask("S", (-600_000,))
-        _status_until(proc, lambda s: s["current_A"] == -0.6 and not s["watchdog_tripped"])
+        emu.status_until(lambda s: s["current_A"] == -0.6 and not s["watchdog_tripped"])
         # the host falls silent: within the watchdog time the board is at zero
-        st = _status_until(proc, lambda s: s["watchdog_tripped"], timeout_s=2.0)
+        st = emu.status_until(lambda s: s["watchdog_tripped"], timeout_s=2.0)
         assert st["current_A"] == 0.0 and st["frames_ok"] == 2 and st["frames_bad"] == 0
-        assert proc.stdin is not None
-        proc.stdin.write("drop 2\nnonsense\n")
-        proc.stdin.flush()
+        emu.send("drop 2\nnonsense\n")
         acks = []
         while len(acks) < 2:
-            obj = json.loads(proc.stdout.readline())  # type: ignore[union-attr]
+            obj = emu.next_json()
             if "command" in obj:
                 acks.append(obj["ok"])
         assert acks == [True, False]
         c.close()
-        proc.send_signal(signal.SIGTERM)
-        out, _ = proc.communicate(timeout=5)
-        assert proc.returncode == 0
-        assert json.loads(out.splitlines()[-1]) == {"event": "stopped", "current_A": 0.0}
+        emu.proc.send_signal(signal.SIGTERM)
+        assert emu.proc.wait(timeout=5) == 0
+        last = None
+        while (obj := emu.next_json()).get("event") != "stopped":
+            last = obj
+        assert obj == {"event": "stopped", "current_A": 0.0}, last
         assert not link.exists()
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        emu.kill()
 
 
 def test_cli_reports_a_bad_inner_spec_without_a_traceback(tmp_path: Path) -> None:
@@ -221,20 +247,17 @@ def test_cli_reports_a_bad_inner_spec_without_a_traceback(tmp_path: Path) -> Non
 
 def test_cli_control_fifo(tmp_path: Path) -> None:
     link, fifo = tmp_path / "ttyF", tmp_path / "control"
-    proc = _emulator_process(link, "--control", str(fifo))
+    emu = _EmulatorProcess(link, "--control", str(fifo))
     try:
         with open(fifo, "w") as f:
             f.write("mute 1\n")
-        assert proc.stdout is not None
-        while True:
-            obj = json.loads(proc.stdout.readline())
-            if "command" in obj:
-                break
+        while "command" not in (obj := emu.next_json()):
+            pass
         assert obj == {"command": "mute 1", "ok": True, "detail": "ok mute 1"}
-        _status_until(proc, lambda s: s["muted"])
+        emu.status_until(lambda s: s["muted"])
     finally:
-        proc.terminate()
-        proc.wait(timeout=5)
+        emu.proc.terminate()
+        emu.proc.wait(timeout=5)
 
 
 def test_bad_fault_arguments_are_refused_and_the_board_keeps_answering(
