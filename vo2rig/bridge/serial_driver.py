@@ -24,7 +24,11 @@ is back it first asks the board's state (a heartbeat): a board that reset
 current at zero for an unknown time, which is a DriverError at once, never
 quietly re-armed; a board still running is re-identified and reconfigured and
 the loop goes on. A reconnect attempt (open, heartbeat, identify, configure,
-each bounded by reply_timeout_s) can make that one tick overrun its period.
+each bounded by reply_timeout_s) can make that one tick overrun its period;
+with `socket://` the open itself blocks up to pyserial's fixed 5 s connect
+timeout when the far end is unreachable, long enough for the scheduler's
+overrun fault and systemd's watchdog: use it for tests and emulators, not on
+the bench.
 A board that reset while the link stayed up is likewise a DriverError.
 Re-opening (the loop's fault reset) re-handshakes and clears a tripped watchdog.
 """
