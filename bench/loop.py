@@ -39,7 +39,7 @@ from vo2rig.clock import WallClock  # noqa: E402
 from vo2rig.config.rig import load_config  # noqa: E402
 from vo2rig.experiments.session import Bench  # noqa: E402
 from vo2rig.loop.cycle import Request  # noqa: E402
-from vo2rig.loop.realtime import apply_realtime, cpu_latency_request  # noqa: E402
+from vo2rig.loop.realtime import cpu_latency_request, realtime_setup  # noqa: E402
 
 
 def _percentile_from_histogram(hist: dict[int, int], q: float) -> float:
@@ -127,10 +127,7 @@ def run_loop(seconds: float, rate_hz: float, controller: str, priority: int,
         prepared = bench.prepare("multisine", controller,
                                  {"duration_s": seconds + 10, "initial_s": 0.0})
         bench.open()
-        with cpu_latency_request(cpu_latency_us) as latency:
-            realtime = apply_realtime(rig.loop.scheduler)
-            if latency is not None:
-                realtime["cpu_latency"] = latency
+        with realtime_setup(rig.loop.scheduler) as realtime:
             bench.cycle.submit(Request("start", prepared.run))
             ticks = int(round(seconds * rate_hz))
             r0 = resource.getrusage(resource.RUSAGE_SELF)

@@ -11,7 +11,7 @@ import pytest
 
 from vo2rig.clock import VirtualClock
 from vo2rig.drivers.faults import Injection
-from vo2rig.loop.realtime import apply_realtime, cpu_latency_request
+from vo2rig.loop.realtime import apply_realtime, cpu_latency_request, realtime_setup
 from vo2rig.loop.scheduler import Scheduler, SchedulerConfig, TimingStats
 
 from loophelpers import ConstantProgram, harness
@@ -100,3 +100,11 @@ def test_cpu_latency_request_without_access_runs_normally_and_says_so(tmp_path: 
         assert report is not None and report.startswith("not applied")
     with cpu_latency_request(None) as report:
         assert report is None
+
+
+def test_realtime_setup_reports_the_cpu_latency_request_with_the_rest() -> None:
+    with realtime_setup(SchedulerConfig(freeze_gc=False, cpu_latency_us=0)) as report:
+        latency = report["cpu_latency"]
+        assert latency == "0 us" or latency.startswith("not applied")
+    with realtime_setup(SchedulerConfig(freeze_gc=False)) as report:
+        assert "cpu_latency" not in report

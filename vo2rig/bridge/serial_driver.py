@@ -178,7 +178,7 @@ class SerialDriver:
             self.counters["missed_reads"] += 1
             self._read_misses += 1
             self._last_reason = str(exc)
-            self._cost("read", t0)
+            self._cost("read_us_last", "read_us_max", t0)
             if self._read_misses > self.config.max_missed_ticks or not self._have_sample:
                 raise DriverError(
                     f"serial driver: no sample from {self.config.port} for "
@@ -188,7 +188,7 @@ class SerialDriver:
             self._sample.flags |= FLAG_STALE
             return self._sample
         self._read_misses = 0
-        self._cost("read", t0)
+        self._cost("read_us_last", "read_us_max", t0)
         return self._sample
 
     def write(self, current_A: float) -> None:
@@ -203,7 +203,7 @@ class SerialDriver:
             self.counters["missed_writes"] += 1
             self._write_misses += 1
             self._last_reason = str(exc)
-            self._cost("write", t0)
+            self._cost("write_us_last", "write_us_max", t0)
             if self._write_misses > self.config.max_missed_ticks:
                 raise DriverError(
                     f"serial driver: {self._write_misses} current commands to "
@@ -216,7 +216,7 @@ class SerialDriver:
         if not flags & WF_WATCHDOG_TRIPPED and int(values[p.S_ISET]) != expected:
             self.counters["setpoint_mismatch"] += 1
         self.counters["board_rx_bad"] = int(values[p.S_RXBAD])
-        self._cost("write", t0)
+        self._cost("write_us_last", "write_us_max", t0)
 
     def safe(self) -> None:
         """Command zero current, best effort and quickly; never raises.
@@ -469,9 +469,9 @@ class SerialDriver:
         self.counters["board_rx_bad"] = int(v[p.S_RXBAD])
         self._have_sample = True
 
-    def _cost(self, which: str, t0_ns: int) -> None:
+    def _cost(self, last_key: str, max_key: str, t0_ns: int) -> None:
         us = (time.perf_counter_ns() - t0_ns) // 1000
         c = self.counters
-        c[f"{which}_us_last"] = us
-        if us > c[f"{which}_us_max"]:
-            c[f"{which}_us_max"] = us
+        c[last_key] = us
+        if us > c[max_key]:
+            c[max_key] = us

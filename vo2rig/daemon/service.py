@@ -31,7 +31,7 @@ from vo2rig.daemon.server import ControlServer
 from vo2rig.experiments.controllers import UnknownController
 from vo2rig.experiments.session import Bench, PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
-from vo2rig.loop.realtime import apply_realtime, cpu_latency_request
+from vo2rig.loop.realtime import realtime_setup
 
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
@@ -80,11 +80,7 @@ class Daemon:
         return code
 
     def _loop(self) -> None:
-        cfg = self.bench.rig.loop.scheduler
-        with cpu_latency_request(cfg.cpu_latency_us) as latency:
-            report = apply_realtime(cfg)
-            if latency is not None:
-                report["cpu_latency"] = latency
+        with realtime_setup(self.bench.rig.loop.scheduler) as report:
             self.log("realtime" if any("not applied" in v for v in report.values()) else
                      "loop_start", **report)
             try:

@@ -44,6 +44,17 @@ def apply_realtime(cfg: SchedulerConfig) -> dict[str, str]:
 
 
 @contextmanager
+def realtime_setup(cfg: SchedulerConfig) -> Iterator[dict[str, str]]:
+    """Everything the config asks for, for the loop thread, held while the block runs;
+    yields the report of what was applied (logged once by the caller)."""
+    with cpu_latency_request(cfg.cpu_latency_us) as latency:
+        report = apply_realtime(cfg)
+        if latency is not None:
+            report["cpu_latency"] = latency
+        yield report
+
+
+@contextmanager
 def cpu_latency_request(latency_us: int | None,
                         device: str = CPU_LATENCY_DEVICE) -> Iterator[str | None]:
     """Hold a PM QoS CPU-latency request while the block runs; yields what happened.
