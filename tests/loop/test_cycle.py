@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import os
 import threading
 import time
 
@@ -11,7 +13,7 @@ from vo2rig.clock import WallClock
 from vo2rig.drivers.base import DriverError
 from vo2rig.drivers.faults import Injection
 from vo2rig.loop import safety as sf
-from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, Request
+from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, ActiveRun, Request
 from vo2rig.loop.safety import SafetyConfig
 from vo2rig.loop.scheduler import SchedulerConfig
 from vo2rig.sensing.channels import rtd_resistance
@@ -261,3 +263,35 @@ def test_reset_refused_when_the_driver_cannot_open() -> None:
     req = h.cycle.submit(Request("reset"))
     h.runner.run(max_ticks=1)
     assert h.cycle.state == FAULTED and "does not open" in req.error
+
+
+@pytest.mark.parametrize("err", [errno.ENOSPC, errno.EIO, errno.EDQUOT])
+def test_record_io_error_trips_to_zero_current_in_the_same_tick(err: int) -> None:
+    h = harness()
+    failed_at: list[int] = []
+
+    def record(rec) -> None:  # noqa: ANN001
+        if rec.k >= 40:
+            failed_at.append(rec.k)
+            raise OSError(err, os.strerror(err))
+        h._record(rec)
+
+    run = ActiveRun(program=ConstantProgram(reference_value=40.0, duration_s=600.0),
+                    law=TestPI(), record=record,
+                    finish=lambda o, f: h.outcomes.append((o, f)), name="test")
+    h.cycle.submit(Request("start", run))
+    h.runner.run(until=lambda c: c.state == FAULTED, max_ticks=400)
+    assert h.cycle.state == FAULTED
+    assert h.cycle.fault is not None and h.cycle.fault.code == sf.RECORD_IO
+    assert os.strerror(err) in h.cycle.fault.message
+    assert h.outcomes == [("faulted", h.cycle.fault)]
+    assert failed_at == [40]  # the refused row ended the run: no second attempt
+    # the tick whose row was refused is the tick that zeroed the current
+    assert h.cycle.rec.k == 40 and h.runner.ticks == 41
+    assert h.records[-1]["current_A"] != 0.0  # it was driving current before
+    assert h.driver.writes[-1] == 0.0
+    assert h.driver.inner.rig.thermal.current_A == 0.0
+    assert h.cycle.rec.current_A == 0.0 and h.cycle.rec.flags & 4
+    # the loop goes on (idle, interlocks live) instead of crashing
+    h.runner.run(max_ticks=20)
+    assert h.cycle.state == FAULTED and h.driver.writes[-1] == 0.0

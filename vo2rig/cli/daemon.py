@@ -8,6 +8,7 @@ import json
 import sys
 from typing import Any
 
+from vo2rig.cli.errors import EXIT_DAEMON_DOWN, CliError
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon.client import Client
 from vo2rig.daemon.paths import resolve_socket
@@ -41,9 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     c = client_parser("status", "the daemon's state, last sample and loop timing")
     c.add_argument("--json", action="store_true")
     c.set_defaults(func=cmd_status)
-    c = client_parser("runs", "list run records")
+    c = client_parser("runs", "list run records (from the runs directory when no daemon is up)")
     c.add_argument("--json", action="store_true")
-    c.add_argument("--limit", type=int)
+    c.add_argument("--limit", type=_count, help="at most this many, newest first")
+    c.add_argument("--offset", type=_count, default=0, help="skip this many newest first")
+    c.add_argument("--runs-dir", help="read this runs directory (no daemon needed)")
     c.set_defaults(func=cmd_runs)
     c = client_parser("watch", "stream live samples, one line per tick (Ctrl-C ends)")
     c.set_defaults(func=cmd_watch)
@@ -118,13 +121,49 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def _count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 1_000_000 or len(text) > 8:
+        raise argparse.ArgumentTypeError(f"expected a whole number 0..1000000, got {text!r}")
+    return n
+
+
+def _offline_runs(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """The records read from the runs directory itself: --runs-dir, else the config's
+    (the daemon's lookup). Live or interrupted is told by the records' writer locks."""
+    from vo2rig.recording.catalog import list_runs, resolve_runs_dir
+
+    configured = None
+    if not args.runs_dir:
+        from vo2rig.config.rig import load_config
+
+        loaded = load_config(args.config)
+        if loaded.rig.recording.runs_dir:
+            configured = loaded.resolve(loaded.rig.recording.runs_dir)
+    return list_runs(resolve_runs_dir(args.runs_dir, configured), args.limit, args.offset)
+
+
 def cmd_runs(args: argparse.Namespace) -> int:
-    runs = _client(args).request("runs", limit=args.limit)["runs"]
+    if args.runs_dir:
+        runs = _offline_runs(args)
+    else:
+        try:
+            client = _client(args)
+        except CliError as exc:
+            if exc.exit_code != EXIT_DAEMON_DOWN:
+                raise
+            runs = _offline_runs(args)
+        else:
+            args_ = {"limit": args.limit, **({"offset": args.offset} if args.offset else {})}
+            runs = client.request("runs", **args_)["runs"]
     if args.json:
         print(json.dumps(runs))
         return 0
     for r in runs:
-        print(f"{r['run_id']:50s} {r['outcome'] or 'running':10s} {r['run_dir']}")
+        print(f"{r['run_id']:50s} {r['outcome'] or 'running':11s} {r['run_dir']}")
     return 0
 
 

@@ -9,6 +9,7 @@ EXIT_DAEMON_DOWN = 3  # no daemon answers on the control socket
 EXIT_BUSY = 4  # an experiment is already running
 EXIT_UNKNOWN = 5  # unknown experiment or controller
 EXIT_FAULTED = 6  # the rig is faulted; `vo2rig reset` clears it
+EXIT_RECORD_IO = 7  # the run record cannot be created or written (disk full, I/O error)
 
 
 class CliError(Exception):

@@ -12,9 +12,10 @@ import os
 import sys
 from collections.abc import Sequence
 
-from vo2rig.cli.errors import CliError
+from vo2rig.cli.errors import EXIT_RECORD_IO, CliError
 from vo2rig.config.schema import ConfigError
 from vo2rig.drivers.base import DriverError
+from vo2rig.recording.writer import RecordError
 
 # Each module defines `register(subparsers)`, which adds its sub-commands and
 # sets `func(args) -> int` on them.
@@ -51,6 +52,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         print(f"vo2rig: {exc}", file=sys.stderr)
         return exc.exit_code
+    except RecordError as exc:
+        # no space (or no write access) for the run record: the run was not started
+        print(f"vo2rig: {exc}", file=sys.stderr)
+        return EXIT_RECORD_IO
     except DriverError as exc:
         # the rig cannot be reached (port missing, board silent or incompatible)
         print(f"vo2rig: {exc}", file=sys.stderr)

@@ -58,4 +58,6 @@ def run(args: argparse.Namespace) -> int:
                       f"  {f['tau_s']:7.2f}  {f['dead_time_s']:13.3f}   {ref}")
         if s["fault"]:
             print(f"  fault: {s['fault']['code']}: {s['fault']['message']}")
-    return 0 if s["outcome"] == "completed" else EXIT_FAILURE
+        if s["record_error"]:
+            print(f"  record incomplete: {s['record_error']}")
+    return 0 if s["outcome"] == "completed" and not s["record_error"] else EXIT_FAILURE

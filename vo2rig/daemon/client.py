@@ -13,6 +13,7 @@ from vo2rig.cli.errors import (
     EXIT_DAEMON_DOWN,
     EXIT_FAILURE,
     EXIT_FAULTED,
+    EXIT_RECORD_IO,
     EXIT_UNKNOWN,
     EXIT_USAGE,
     CliError,
@@ -26,6 +27,7 @@ EXIT_FOR_CODE = {
     "invalid_parameter": EXIT_USAGE,
     "bad_request": EXIT_USAGE,
     "not_running": EXIT_FAILURE,
+    "record_io": EXIT_RECORD_IO,
 }
 
 

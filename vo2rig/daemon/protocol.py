@@ -15,7 +15,7 @@ Commands and their arguments:
                                      "state"} until the client disconnects
 
 Error codes: bad_request, too_large, unknown_command, unknown_experiment,
-unknown_controller, invalid_parameter, busy, faulted, not_running, internal.
+unknown_controller, invalid_parameter, busy, faulted, not_running, record_io, internal.
 """
 
 from __future__ import annotations

@@ -14,7 +14,6 @@ restarts the service.
 
 from __future__ import annotations
 
-import json
 import math
 import signal
 import threading
@@ -32,6 +31,7 @@ from vo2rig.experiments.controllers import UnknownController
 from vo2rig.experiments.session import Bench, PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
 from vo2rig.loop.realtime import realtime_setup
+from vo2rig.recording import RecordError, discard, list_runs, mark_interrupted
 
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
@@ -63,6 +63,8 @@ class Daemon:
     def run(self) -> int:
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda signum, frame: self.shutdown.set())
+        # records of runs whose process died (SIGKILL, crash, power cut) say so from now on
+        mark_interrupted(self.bench.runs_dir, self.log)
         self.bench.open()
         try:
             self.server = ControlServer(self.socket_path, self.handle, self.log)
@@ -154,7 +156,8 @@ class Daemon:
         if cmd == "status":
             return protocol.ok(**self.status())
         if cmd == "runs":
-            return protocol.ok(runs=list_runs(self.bench.runs_dir, req.get("limit")))
+            return protocol.ok(runs=list_runs(self.bench.runs_dir, req.get("limit"),
+                                              req.get("offset") or 0, self.bench.pending))
         self.log("command", cmd=cmd, uid=uid, args={k: v for k, v in req.items() if k != "cmd"})
         if cmd == "start":
             return self._start(req)
@@ -182,10 +185,13 @@ class Daemon:
             code = ("unknown_experiment" if "unknown experiment" in str(exc)
                     else "invalid_parameter")
             return protocol.error(code, str(exc))
+        except RecordError as exc:  # no space for the record: nothing created, nothing runs
+            self.log("record_io", error=str(exc))
+            return protocol.error("record_io", str(exc))
         request = self.cycle.submit(Request("start", prepared.run))
         if not request.done.wait(_REQUEST_TIMEOUT_S) or request.error:
-            prepared.writer.close()
-            _discard(prepared)
+            prepared.writer.abandon()
+            discard(prepared.run_dir)
             return protocol.error("busy", request.error or "the loop did not answer")
         self.bench.current = prepared
         self.last_run_dir = str(prepared.run_dir)
@@ -234,31 +240,3 @@ class Daemon:
         if s in (RUNNING, STOPPING) and self.cycle.run is not None:
             return f"{s}: {self.cycle.run.name}"
         return s
-
-
-def _discard(prepared: PreparedRun) -> None:
-    for p in sorted(prepared.run_dir.iterdir()):
-        p.unlink()
-    prepared.run_dir.rmdir()
-
-
-def list_runs(runs_dir: Path, limit: int | None = None) -> list[dict[str, Any]]:
-    out = []
-    if not runs_dir.exists():
-        return out
-    for d in sorted((p for p in runs_dir.iterdir() if p.is_dir()), reverse=True):
-        meta_path = d / "meta.json"
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError):
-            meta = {}
-        out.append({
-            "run_dir": str(d), "run_id": d.name,
-            "experiment": (meta.get("experiment") or {}).get("name"),
-            "controller": (meta.get("controller") or {}).get("name"),
-            "started": meta.get("started"), "ended": meta.get("ended"),
-            "outcome": meta.get("outcome"), "fault": meta.get("fault"),
-        })
-        if limit is not None and len(out) >= limit:
-            break
-    return out

@@ -12,7 +12,6 @@ import datetime as dt
 import functools
 import hashlib
 import json
-import os
 import platform
 import threading
 from collections.abc import Callable
@@ -41,9 +40,11 @@ from vo2rig.loop.cycle import ActiveRun, ControlCycle, Estimator
 from vo2rig.loop.runner import LoopRunner
 from vo2rig.loop.safety import Fault, OutputLimiter, Safety
 from vo2rig.loop.scheduler import Scheduler
-from vo2rig.recording import COLUMNS, RunWriter, load_run
+from vo2rig.recording import COLUMNS, RunWriter, catalog, create_run, load_run
 from vo2rig.sensing.estimator import Estimator as SelfSensingEstimator
 from vo2rig.sensing.model_file import SensingModels, load_models
+
+_FINALISE_RETRY_S = 1.0  # a refused final meta.json is tried again this often
 
 REFERENCE_UNITS = {"deflection": "um", "temperature": "C", "current": "A"}
 
@@ -81,14 +82,8 @@ def _now() -> str:
 
 
 def resolve_runs_dir(loaded: LoadedConfig, explicit: str | None) -> Path:
-    if explicit:
-        return Path(explicit)
-    if loaded.rig.recording.runs_dir:
-        return loaded.resolve(loaded.rig.recording.runs_dir)
-    state = os.environ.get("STATE_DIRECTORY")
-    if state:
-        return Path(state.split(":")[0]) / "runs"
-    return Path("runs")
+    configured = loaded.rig.recording.runs_dir
+    return catalog.resolve_runs_dir(explicit, loaded.resolve(configured) if configured else None)
 
 
 @dataclass
@@ -101,6 +96,9 @@ class PreparedRun:
     step_info: tuple[float, Any, float] | None = None  # (hold_s, setpoints, settle_s)
     on_end: list[Callable[[PreparedRun], None]] = field(default_factory=list)
     metrics: dict[str, Any] | None = None
+    # why the record is not complete on disk (full disk, I/O error); None when it is
+    record_error: str | None = None
+    finalised: threading.Event = field(default_factory=threading.Event)
 
     @property
     def run_dir(self) -> Path:
@@ -141,6 +139,9 @@ class Bench:
         # long run would make a tick late); simulations finalise in line, deterministically.
         self.background_finalise = background_finalise
         self._finalisers: list[threading.Thread] = []
+        self._closing = threading.Event()
+        # run_id -> final meta the disk has not taken yet (full disk): overlaid on `runs`
+        self.pending: dict[str, dict[str, Any]] = {}
 
     def _load_models(self) -> SensingModels | None:
         path = self.loaded.resolve(self.rig.sensing.model_file)
@@ -154,6 +155,7 @@ class Bench:
     def close(self) -> None:
         self.driver.safe()
         self.driver.close()
+        self._closing.set()  # a finaliser retrying a refused meta.json tries once more
         self.join_finalisers()
 
     def join_finalisers(self, timeout_s: float = 30.0) -> None:
@@ -177,14 +179,8 @@ class Bench:
             raise ConfigError(str(self.loaded.resolve(self.rig.sensing.model_file)), "",
                               "no self-sensing model: run `vo2rig calibrate` first")
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S")
-        run_dir = self.runs_dir / f"{stamp}-{name}-{ctrl}"
-        n = 1
-        while run_dir.exists():
-            n += 1
-            run_dir = self.runs_dir / f"{stamp}-{name}-{ctrl}-{n}"
-        writer = RunWriter(run_dir, self.rig.recording.fsync_interval_s)
         meta = {
-            "run_id": run_dir.name,
+            "run_id": None,  # the unique directory name, set when the record is created
             "experiment": {"name": name, "kind": exp.kind, "params": exp.plain_params(),
                            "source": exp.source},
             "controller": binding.describe,
@@ -198,13 +194,16 @@ class Bench:
             "versions": _versions(),
             "driver": type(self.rig.driver).TYPE_TAG,
             "period_s": self.rig.loop.period_s,
+            "owner": catalog.owner(),
             "started": _now(),
             "ended": None,
             "outcome": None,
             "fault": None,
             "columns": list(COLUMNS),
         }
-        writer.write_meta(meta)
+        # raises RecordError, leaving nothing behind, when the disk refuses the record
+        writer = create_run(self.runs_dir, f"{stamp}-{name}-{ctrl}", meta,
+                            self.rig.recording.fsync_interval_s)
         run = ActiveRun(program=program, law=binding.law, record=writer.record,
                         name=f"{name}/{ctrl}")
         prepared = PreparedRun(exp, binding, run, writer, meta, step_info)
@@ -249,9 +248,16 @@ class Bench:
         t.start()
 
     def _finalise(self, prepared: PreparedRun, outcome: str, fault: Fault | None) -> None:
-        """Close the run's record: samples synced, metrics computed, meta.json final."""
+        """Close the run's record: samples synced, metrics computed, meta.json final.
+
+        Never raises: a record the disk refuses is logged (`record_io`) and, off the loop
+        thread, its final meta.json is retried until the disk takes it or the bench closes."""
         writer = prepared.writer
-        writer.close()
+        run_id = prepared.meta["run_id"]
+        try:
+            writer.close()
+        except OSError as exc:
+            self._record_io(prepared, f"samples.csv: {exc}")
         try:
             data = load_run(writer.run_dir)
             n = len(data)
@@ -274,11 +280,41 @@ class Bench:
                 prepared.metrics = {}
             prepared.metrics["ticks"] = n
             writer.write_metrics(prepared.metrics)
+        except OSError as exc:
+            self._record_io(prepared, f"metrics.json: {exc}")
         except Exception as exc:  # metrics must never keep the record from being finalised
-            self.log("metrics_error", run=prepared.meta["run_id"], error=repr(exc))
+            self.log("metrics_error", run=run_id, error=repr(exc))
         prepared.meta.update(ended=_now(), outcome=outcome,
                              fault=fault.as_dict() if fault else None)
-        writer.write_meta(prepared.meta)
+        self._write_final_meta(prepared)
         for cb in prepared.on_end:
             cb(prepared)
         self.current = None if self.current is prepared else self.current
+
+    def _record_io(self, prepared: PreparedRun, error: str) -> None:
+        prepared.record_error = prepared.record_error or error
+        self.log("record_io", run=prepared.meta["run_id"], error=error)
+
+    def _write_final_meta(self, prepared: PreparedRun) -> None:
+        """meta.json with the outcome; retried each second (daemon) while the disk refuses."""
+        run_id = prepared.meta["run_id"]
+        while True:
+            try:
+                prepared.writer.write_final_meta(prepared.meta)
+            except OSError as exc:
+                error = f"meta.json: {exc}"
+                if run_id not in self.pending:
+                    self._record_io(prepared, error)
+                    self.pending[run_id] = prepared.meta  # `runs` shows the outcome meanwhile
+                if self.background_finalise and not self._closing.is_set():
+                    self._closing.wait(_FINALISE_RETRY_S)
+                    continue
+                if self.background_finalise:
+                    self.log("record_io", run=run_id, error=f"{error}; outcome "
+                             f"{prepared.meta['outcome']!r} not on disk at exit")
+                prepared.writer.release()
+                break
+            if self.pending.pop(run_id, None) is not None:
+                self.log("record_finalised", run=run_id, outcome=prepared.meta["outcome"])
+            break
+        prepared.finalised.set()

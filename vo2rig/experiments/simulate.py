@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,6 +34,7 @@ class SimulationResult:
             "outcome": p.run.outcome,
             "fault": p.run.fault.as_dict() if p.run.fault else None,
             "run_dir": str(p.run_dir),
+            "record_error": p.record_error,
             "metrics": {k: m.get(k) for k in ("rmse_um", "max_error_um", "steady_state_error_um",
                                                "effort_sd_ma", "self_sensing_rmse_um")},
             **({"sysid": m["steps"]} if "steps" in m else {}),
@@ -56,5 +58,6 @@ def simulate(loaded: LoadedConfig, experiment: str, controller: str | None = Non
     finally:
         bench.close()
         if not prepared.done:  # the loop raised: the cycle ended the run as faulted already
-            prepared.writer.close()
+            with contextlib.suppress(OSError):
+                prepared.writer.close()
     return SimulationResult(prepared, prepared.writer.rows, seed, delta)

@@ -9,6 +9,9 @@ machine, because states change only at tick boundaries:
                     running --abort--> idle (zero current at once)            "aborted"
     any --fault--> faulted (zero current at once, latched) --reset--> idle    "faulted"
 
+A tick whose row the run record refuses (disk full, I/O error) trips the
+`record_io` fault in that tick, like a measured fault.
+
 Requests from other threads (`submit`) are queued and applied at the start of
 the next tick, so the loop never shares mutable state under a lock.
 """
@@ -16,6 +19,7 @@ the next tick, so the loop never shares mutable state under a lock.
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import threading
 import time
@@ -320,8 +324,15 @@ class ControlCycle:
             rec.controller_A = rec.noise_A = rec.current_A = 0.0
             rec.state = FAULTED
             rec.compute_s = time.perf_counter() - started
-            run.record(rec)
+            with contextlib.suppress(OSError):  # the run ends faulted with this fault anyway
+                run.record(rec)
         return self._finish(rec, 0.0, 0.0, 0.0, started, record=False)
+
+    def _record_failed(self, rec: TickRecord, exc: OSError) -> None:
+        self.trip(Fault(sf.RECORD_IO, f"run record not written: {exc}"))
+        rec.flags |= FLAG_TRIPPED
+        rec.controller_A = rec.noise_A = rec.current_A = 0.0
+        rec.state = self.state
 
     def _finish(self, rec: TickRecord, command: float, noise: float, applied: float,
                 started: float, record: bool = True) -> TickRecord:
@@ -330,7 +341,10 @@ class ControlCycle:
         rec.compute_s = time.perf_counter() - started
         run = self.run
         if record and run is not None and run.record is not None:
-            run.record(rec)
+            try:
+                run.record(rec)
+            except OSError as exc:  # a run that cannot be recorded does not go on
+                self._record_failed(rec, exc)
         for listener in self.listeners:
             listener(rec)
         return rec

@@ -29,6 +29,7 @@ SENSING = "sensing_fault"
 SCHEDULER = "scheduler_overrun"
 BOARD_WATCHDOG = "board_watchdog"
 EXCEPTION = "exception"
+RECORD_IO = "record_io"  # the run record cannot be written (disk full, I/O error)
 
 
 @dataclass(frozen=True)
