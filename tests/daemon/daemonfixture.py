@@ -92,14 +92,17 @@ class Daemon:
 
 @contextlib.contextmanager
 def running_daemon(tmp: Path, config: Path | None = None,
-                   extra_env: dict[str, str] | None = None) -> Iterator[Daemon]:
+                   extra_env: dict[str, str] | None = None, runs: Path | None = None,
+                   command: list[str] | None = None) -> Iterator[Daemon]:
+    """A daemon subprocess; `command` replaces `python -m vo2rig` (e.g. a fault-injecting
+    launcher), `runs` the runs directory (default tmp/runs)."""
     sock = tmp / "run" / "control.sock"
-    runs = tmp / "runs"
+    runs = runs or tmp / "runs"
     err = tmp / "daemon.stderr"
     cfg = config or make_config(tmp)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "vo2rig", "daemon", "--config", str(cfg), "--socket", str(sock),
-         "--runs-dir", str(runs)],
+        [*(command or [sys.executable, "-m", "vo2rig"]), "daemon", "--config", str(cfg),
+         "--socket", str(sock), "--runs-dir", str(runs)],
         stdout=subprocess.DEVNULL, stderr=open(err, "w"), text=True,  # noqa: SIM115
         env={**env(), **(extra_env or {})},
     )

@@ -16,7 +16,9 @@ import contextlib
 import errno as errno_mod
 import os
 import subprocess
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -110,3 +112,47 @@ def fill(fs: Path) -> Path:
 def free_bytes(fs: Path) -> int:
     st = os.statvfs(fs)
     return st.f_bavail * st.f_frsize
+
+
+IS_ROOT = os.geteuid() == 0
+REPO = Path(__file__).resolve().parents[2]
+LAUNCHER = Path(__file__).resolve().parent / "faulty_vo2rig.py"
+
+
+@dataclass
+class Disk:
+    """A runs directory whose filesystem a test can fill and free."""
+
+    kind: str  # "tmpfs" (a real 2 MB filesystem) or "injected" (FaultyDisk)
+    runs: Path
+    fill: Callable[[], None]
+    free: Callable[[], None]
+    command: list[str]  # the `vo2rig` command line that writes through this disk
+    env: dict[str, str]  # what that command needs in its environment
+
+
+@contextlib.contextmanager
+def full_disk(kind: str, tmp: Path, err: str = "ENOSPC",
+              everything: bool = False) -> Iterator[Disk]:
+    env = {"PYTHONPATH": str(REPO)}
+    if kind == "tmpfs":
+        with small_tmpfs(tmp / "fs") as fs:
+            fillers: list[Path] = []
+
+            def free() -> None:
+                for f in fillers:
+                    f.unlink(missing_ok=True)
+
+            yield Disk(kind, fs / "runs", lambda: fillers.append(fill(fs)), free,
+                       [sys.executable, "-m", "vo2rig"], env)
+        return
+    flag = tmp / "disk-full"
+    faulty = FaultyDisk(flag, err=getattr(errno_mod, err), everything=everything)
+    faulty.install()  # for this process; a subprocess runs `command`
+    try:
+        yield Disk(kind, tmp / "runs", flag.touch, lambda: flag.unlink(missing_ok=True),
+                   [sys.executable, str(LAUNCHER)],
+                   {**env, "VO2RIG_TEST_DISK_FULL": str(flag), "VO2RIG_TEST_DISK_ERRNO": err,
+                    "VO2RIG_TEST_DISK_EVERYTHING": "1" if everything else "0"})
+    finally:
+        uninstall()

@@ -11,10 +11,8 @@ import errno
 import json
 import os
 import subprocess
-import sys
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -28,49 +26,19 @@ from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request, TickRecord
 from vo2rig.recording import RecordError, RunWriter, list_runs, load_run
 
-from diskfault import FaultyDisk, fill, small_tmpfs, uninstall
+from diskfault import IS_ROOT, Disk, FaultyDisk, fill, full_disk, small_tmpfs, uninstall
 
 REPO = Path(__file__).resolve().parents[2]
-HERE = Path(__file__).resolve().parent
 LONG_STEP = {"hold_s": 30.0, "initial_s": 1.0, "settle_s": 1.0}
 SHORT_STEP = ["--set", "hold_s=1", "--set", "initial_s=1", "--set", "settle_s=1"]
-IS_ROOT = os.geteuid() == 0
-
-
-@dataclass
-class Disk:
-    """A runs directory whose filesystem a test can fill and free."""
-
-    kind: str
-    runs: Path
-    fill: Callable[[], None]
-    free: Callable[[], None]
-    launcher: list[str]  # the vo2rig command line that writes through this disk
-    env: dict[str, str]
 
 
 @pytest.fixture(params=["tmpfs", "injected"])
 def disk(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Disk]:
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    if request.param == "tmpfs":
-        if not IS_ROOT:
-            pytest.skip("a real full filesystem needs root (mount); the injected case runs")
-        with small_tmpfs(tmp_path / "fs") as fs:
-            fillers: list[Path] = []
-            yield Disk("tmpfs", fs / "runs", lambda: fillers.append(fill(fs)),
-                       lambda: [f.unlink() for f in fillers if f.exists()] and None,
-                       [sys.executable, "-m", "vo2rig"], env)
-        return
-    flag = tmp_path / "disk-full"
-    faulty = FaultyDisk(flag)
-    faulty.install()
-    try:
-        yield Disk("injected", tmp_path / "runs", flag.touch,
-                   lambda: flag.unlink(missing_ok=True),
-                   [sys.executable, str(HERE / "faulty_vo2rig.py")],
-                   {**env, "VO2RIG_TEST_DISK_FULL": str(flag)})
-    finally:
-        uninstall()
+    if request.param == "tmpfs" and not IS_ROOT:
+        pytest.skip("a real full filesystem needs root (mount); the injected case runs")
+    with full_disk(request.param, tmp_path) as d:
+        yield d
 
 
 def _bench(runs: Path) -> Bench:
@@ -140,9 +108,10 @@ def test_start_on_a_full_disk_is_refused_and_leaves_nothing(disk: Disk) -> None:
 def test_simulate_on_a_full_disk_is_one_message_and_a_nonzero_exit(disk: Disk) -> None:
     disk.runs.mkdir(parents=True)
     disk.fill()
-    r = subprocess.run([*disk.launcher, "simulate", "step", "--controller", "pid",
+    r = subprocess.run([*disk.command, "simulate", "step", "--controller", "pid",
                         *SHORT_STEP, "--out", str(disk.runs)],
-                       capture_output=True, text=True, env=disk.env, timeout=120)
+                       capture_output=True, text=True, env={**os.environ, **disk.env},
+                       timeout=120)
     assert r.returncode == EXIT_RECORD_IO, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert "No space left on device" in r.stderr and str(disk.runs) in r.stderr
