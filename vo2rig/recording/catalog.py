@@ -122,16 +122,24 @@ def list_runs(runs_dir: Path, limit: int | None = None, offset: int = 0,
     `limit` small reads however many records there are. `pending` overlays final metadata
     not yet on disk (run_id -> meta), as the daemon knows it while a full disk refuses it.
     """
-    names = _record_names(runs_dir)
-    offset = max(0, offset)
-    page = names[offset:] if limit is None else names[offset:offset + max(0, limit)]
-    out = []
-    for name in page:
+    out: list[dict[str, Any]] = []
+    skip = max(0, offset)
+    if limit is not None and limit <= 0:
+        return out
+    for name in _record_names(runs_dir):
         d = runs_dir / name
-        meta = (pending or {}).get(name) or _read_meta(d)
-        if meta is None and not (d / "samples.csv").exists():
-            continue  # not a run record (an empty name reservation, a stray directory)
+        meta = None if skip else (pending or {}).get(name) or _read_meta(d)
+        if skip or meta is None:
+            # a record has meta.json or samples.csv (an empty name reservation, a stray
+            # directory has neither); records skipped by the offset are only checked so
+            if not ((d / "meta.json").exists() or (d / "samples.csv").exists()):
+                continue
+            if skip:
+                skip -= 1
+                continue
         out.append(summary(d, meta or {}))
+        if limit is not None and len(out) >= limit:
+            break
     return out
 
 
