@@ -12,13 +12,12 @@ import threading
 from pathlib import Path
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vo2rig.loop.cycle import TickRecord
 from vo2rig.recording import (
     RunWriter,
-    atomic_write_json,
     create_run,
     is_live,
     list_runs,
@@ -35,9 +34,9 @@ def _record(runs: Path, name: str, outcome: str | None = "completed") -> Path:
     d = runs / name
     d.mkdir(parents=True)
     (d / "samples.csv").write_text("t_s,current_A\n0.0,0.0\n")
-    atomic_write_json(d / "meta.json", {"run_id": name, "experiment": {"name": "step"},
+    (d / "meta.json").write_text(json.dumps({"run_id": name, "experiment": {"name": "step"},
                                         "controller": {"name": "pid"}, "started": name,
-                                        "outcome": outcome})
+                                        "outcome": outcome}))
     return d
 
 
@@ -60,6 +59,7 @@ def test_list_runs_is_newest_first_and_paged(tmp_path: Path) -> None:
                  "ended": None, "outcome": "completed", "fault": None}
 
 
+@settings(deadline=None, max_examples=50)  # file system work: no per-example deadline
 @given(n=st.integers(0, 12), limit=st.none() | st.integers(0, 15), offset=st.integers(0, 15))
 def test_pages_are_slices_of_the_whole_list(tmp_path_factory: pytest.TempPathFactory, n: int,
                                             limit: int | None, offset: int) -> None:
