@@ -21,6 +21,7 @@ import pytest
 from vo2rig.cli.errors import EXIT_RECORD_IO
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import load_config
+from vo2rig.drivers.sim import SimDriver
 from vo2rig.experiments.session import Bench
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request, TickRecord
@@ -41,6 +42,13 @@ def disk(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Disk]:
         yield d
 
 
+def _source_A(bench: Bench) -> float:
+    """The current the simulated rig's source delivers now."""
+    driver = bench.driver
+    assert isinstance(driver, SimDriver)
+    return driver.rig.thermal.current_A
+
+
 def _bench(runs: Path) -> Bench:
     return Bench(load_config(REPO / "config" / "rig.yaml"), VirtualClock(), runs_dir=str(runs),
                  sim_seed=1)
@@ -56,7 +64,7 @@ def test_disk_full_mid_run_faults_record_io_with_zero_current(disk: Disk) -> Non
             disk.fill()
         if rec.flags & 4 or rec.k == 199:  # the tick that tripped, and the one before
             seen.append((rec.k, prepared.writer.rows, rec.state, rec.current_A,
-                         bench.driver.rig.thermal.current_A))
+                         _source_A(bench)))
 
     bench.cycle.listeners.append(listener)
     bench.open()
@@ -141,7 +149,7 @@ def test_failing_device_leaves_the_outcome_in_the_log_and_a_nonzero_exit(
     assert prepared.run.outcome == "faulted" and prepared.run.fault is not None
     assert prepared.run.fault.code == sf.RECORD_IO
     assert prepared.record_error is not None and "Input/output error" in prepared.record_error
-    assert bench.driver.rig.thermal.current_A == 0.0
+    assert _source_A(bench) == 0.0
     io = [kw for e, kw in events if e == "record_io"]
     assert io and all(kw["run"] == prepared.meta["run_id"] for kw in io)
     assert any("meta.json" in kw["error"] for kw in io)

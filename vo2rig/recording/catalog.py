@@ -130,9 +130,9 @@ def list_runs(runs_dir: Path, limit: int | None = None, offset: int = 0,
         d = runs_dir / name
         meta = None if skip else (pending or {}).get(name) or _read_meta(d)
         if skip or meta is None:
-            # a record has meta.json or samples.csv (an empty name reservation, a stray
-            # directory has neither); records skipped by the offset are only checked so
-            if not ((d / "meta.json").exists() or (d / "samples.csv").exists()):
+            # a record has samples.csv from its creation on (an empty name reservation, a
+            # stray directory has none); records skipped by the offset are only checked so
+            if not (d / "samples.csv").exists():
                 continue
             if skip:
                 skip -= 1
@@ -171,7 +171,7 @@ def mark_interrupted(runs_dir: Path, log: Log | None = None) -> list[str]:
     Also removes the hidden leftovers of record creations that died half-way. Returns
     the run ids marked."""
     log = log or (lambda event, **kw: None)
-    marked = []
+    marked: list[str] = []
     try:
         entries = list(os.scandir(runs_dir))
     except FileNotFoundError:
