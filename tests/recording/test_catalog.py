@@ -216,3 +216,11 @@ def test_runs_dir_lookup(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
     assert resolve_runs_dir(None, None) == Path("runs")
     monkeypatch.setenv("STATE_DIRECTORY", "/var/lib/vo2rig:/other")
     assert resolve_runs_dir(None, None) == Path("/var/lib/vo2rig/runs")
+
+
+def test_a_record_directory_has_the_usual_mode(tmp_path: Path) -> None:
+    """Not mkdtemp's 0700: the service's group reads the records."""
+    (tmp_path / "plain").mkdir()
+    w = create_run(tmp_path / "runs", "r", {}, background_sync=False)
+    w.abandon()
+    assert w.run_dir.stat().st_mode == (tmp_path / "plain").stat().st_mode

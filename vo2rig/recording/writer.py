@@ -33,8 +33,8 @@ import errno
 import fcntl
 import json
 import os
+import secrets
 import shutil
-import tempfile
 import threading
 from pathlib import Path
 from typing import Any
@@ -256,6 +256,18 @@ class RunWriter:
         self.release()
 
 
+def _make_tmp_dir(runs_dir: Path, name: str) -> Path:
+    """A hidden sibling to build a record in, with the usual directory mode (not mkdtemp's
+    0700: the service group reads the records)."""
+    while True:
+        tmp = runs_dir / f"{TMP_PREFIX}{name}-{secrets.token_hex(4)}"
+        try:
+            tmp.mkdir()
+        except FileExistsError:
+            continue
+        return tmp
+
+
 def create_run(runs_dir: Path, stem: str, meta: dict[str, Any], sync_interval_s: float = 1.0,
                background_sync: bool = True) -> RunWriter:
     """Create a run record whole under a unique name; sets meta["run_id"].
@@ -266,7 +278,7 @@ def create_run(runs_dir: Path, stem: str, meta: dict[str, Any], sync_interval_s:
     writer: RunWriter | None = None
     try:
         final = reserve_name(runs_dir, stem)
-        tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX + final.name + "-", dir=runs_dir))
+        tmp = _make_tmp_dir(runs_dir, final.name)
         writer = RunWriter(tmp, sync_interval_s, background_sync, exists=True)
         meta["run_id"] = final.name
         writer.write_meta(meta)
