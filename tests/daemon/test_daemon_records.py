@@ -109,7 +109,7 @@ def test_failing_device_outcome_is_retried_into_meta_json(tmp_path: Path) -> Non
         assert listed["outcome"] == "faulted" and listed["fault"]["code"] == "record_io"
         disk.free()
         assert _until(lambda: _meta(run_dir)["outcome"] == "faulted", timeout=10.0)
-        assert any(e["event"] == "record_finalised" for e in d.log_events())
+        assert _until(lambda: any(e["event"] == "record_finalised" for e in d.log_events()))
         assert d.status()["state"] == "faulted"
 
 

@@ -8,7 +8,7 @@ Commands and their arguments:
                                     progress, last {...}, loop {...}, fault
     start   experiment: str, controller: str | null, set: {key: value} | null, seed: int | null
     stop | abort | reset         -> state
-    runs    limit: int | null    -> runs: [{run_dir, experiment, controller, outcome, ...}]
+    runs    limit, offset: int | null -> runs: [{run_dir, experiment, controller, outcome, ...}]
     subscribe                    -> {"ok": true, "subscribed": true}, then one line per tick:
                                     {"t_s", "reference", "deflection_self_um",
                                      "deflection_actual_um", "temperature_C", "current_A",
@@ -32,7 +32,7 @@ COMMANDS: dict[str, dict[str, tuple[type, ...]]] = {
     "stop": {},
     "abort": {},
     "reset": {},
-    "runs": {"limit": (int, type(None))},
+    "runs": {"limit": (int, type(None)), "offset": (int, type(None))},
     "subscribe": {},
 }
 REQUIRED = {"start": ("experiment",)}
