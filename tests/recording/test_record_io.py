@@ -25,6 +25,7 @@ from vo2rig.drivers.sim import SimDriver
 from vo2rig.experiments.session import Bench
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request, TickRecord
+from vo2rig.loop.safety import Fault
 from vo2rig.recording import RecordError, RunWriter, list_runs, load_run
 
 from diskfault import IS_ROOT, Disk, FaultyDisk, fill, full_disk, small_tmpfs, uninstall
@@ -192,3 +193,23 @@ def test_tmpfs_fixture_is_really_small_and_full(tmp_path: Path) -> None:
             f.write(b"x" * 8192)
             f.flush()
         assert exc.value.errno == errno.ENOSPC
+
+
+@pytest.mark.parametrize("background", [False, True])
+def test_the_faulting_tick_is_the_last_row_of_the_record(tmp_path: Path,
+                                                         background: bool) -> None:
+    bench = Bench(load_config(REPO / "config" / "rig.yaml"), VirtualClock(),
+                  runs_dir=str(tmp_path / "runs"), sim_seed=1, background_finalise=background)
+    prepared = bench.prepare("step", "pid", LONG_STEP, 1)
+    real = bench.cycle.safety.check
+    bench.cycle.safety.check = lambda s: (  # type: ignore[method-assign]
+        Fault(sf.OVER_TEMPERATURE, "drill") if s.t_s >= 20.0 else real(s))
+    bench.open()
+    bench.cycle.submit(Request("start", prepared.run))
+    bench.runner.run(until=lambda c: c.state == FAULTED, max_ticks=2000)
+    bench.close()  # joins the finaliser
+    data = load_run(prepared.run_dir)
+    assert int(data["flags"][-1]) & 4 and data["current_A"][-1] == 0.0
+    assert data["t_s"][-1] == pytest.approx(20.0)
+    assert data["current_A"][-2] != 0.0
+    assert json.loads((prepared.run_dir / "meta.json").read_text())["outcome"] == "faulted"

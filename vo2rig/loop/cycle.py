@@ -213,15 +213,22 @@ class ControlCycle:
                 run.finish(outcome, fault)
         self._set_state(FAULTED if fault else IDLE, outcome)
 
-    def trip(self, fault: Fault) -> None:
-        """The safe state: zero current now, end the run as faulted, latch."""
+    def trip(self, fault: Fault, last_row: TickRecord | None = None) -> None:
+        """The safe state: zero current now, end the run as faulted, latch.
+
+        `last_row` (the faulting tick) goes into the run's record after the current is
+        zeroed and before the run ends: it is why the run ended."""
         self.driver.safe()
         self.limiter.reset(0.0)
         if self.state == FAULTED:
             return
         self.fault = fault
         self.log("fault", code=fault.code, message=fault.message)
-        if self.run is not None:
+        run = self.run
+        if run is not None:
+            if last_row is not None and run.record is not None:
+                with contextlib.suppress(OSError):  # the run ends faulted with this fault
+                    run.record(last_row)
             self._end("faulted", fault)
         else:
             self._set_state(FAULTED, fault.code)
@@ -316,16 +323,12 @@ class ControlCycle:
         return rec
 
     def _tripped(self, rec: TickRecord, fault: Fault, started: float) -> TickRecord:
-        run = self.run
-        self.trip(fault)
         rec.flags |= FLAG_TRIPPED
-        if run is not None and run.record is not None:
-            # the faulting tick belongs to the run's record: it is why the run ended
-            rec.controller_A = rec.noise_A = rec.current_A = 0.0
-            rec.state = FAULTED
-            rec.compute_s = time.perf_counter() - started
-            with contextlib.suppress(OSError):  # the run ends faulted with this fault anyway
-                run.record(rec)
+        # the faulting tick's row, as the run's record gets it
+        rec.controller_A = rec.noise_A = rec.current_A = 0.0
+        rec.state = FAULTED
+        rec.compute_s = time.perf_counter() - started
+        self.trip(fault, rec)
         return self._finish(rec, 0.0, 0.0, 0.0, started, record=False)
 
     def _record_failed(self, rec: TickRecord, exc: OSError) -> None:
