@@ -143,7 +143,11 @@ def _offline_runs(args: argparse.Namespace) -> list[dict[str, Any]]:
         loaded = load_config(args.config)
         if loaded.rig.recording.runs_dir:
             configured = loaded.resolve(loaded.rig.recording.runs_dir)
-    return list_runs(resolve_runs_dir(args.runs_dir, configured), args.limit, args.offset)
+    runs_dir = resolve_runs_dir(args.runs_dir, configured)
+    try:
+        return list_runs(runs_dir, args.limit, args.offset)
+    except OSError as exc:
+        raise CliError(f"{runs_dir}: cannot read the runs directory: {exc.strerror}") from None
 
 
 def cmd_runs(args: argparse.Namespace) -> int:

@@ -98,7 +98,6 @@ class PreparedRun:
     metrics: dict[str, Any] | None = None
     # why the record is not complete on disk (full disk, I/O error); None when it is
     record_error: str | None = None
-    finalised: threading.Event = field(default_factory=threading.Event)
 
     @property
     def run_dir(self) -> Path:
@@ -317,4 +316,3 @@ class Bench:
             if self.pending.pop(run_id, None) is not None:
                 self.log("record_finalised", run=run_id, outcome=prepared.meta["outcome"])
             break
-        prepared.finalised.set()

@@ -176,6 +176,9 @@ def mark_interrupted(runs_dir: Path, log: Log | None = None) -> list[str]:
         entries = list(os.scandir(runs_dir))
     except FileNotFoundError:
         return marked
+    except OSError as exc:  # the daemon still starts; the journal says why nothing was marked
+        log("record_io", error=f"{runs_dir}: cannot read the runs directory: {exc.strerror}")
+        return marked
     for e in entries:
         d = Path(e.path)
         if e.name.startswith(TMP_PREFIX) and e.is_dir(follow_symlinks=False):
