@@ -18,7 +18,11 @@ demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
 	$(BIN)/vo2rig reproduce --out out/reproduce
 
-test: $(STAMP)
+# The import contract (.importlinter): layers, config sections, no import circle.
+lint: $(STAMP)
+	$(BIN)/lint-imports
+
+test: $(STAMP) lint
 	$(BIN)/ruff check vo2rig tests bench
 	$(BIN)/python -m pytest
 

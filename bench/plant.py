@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from vo2rig.config.rig import load_config
-from vo2rig.plant.characterize import real_time_factor
+from vo2rig.experiments.characterize import real_time_factor
 
 
 def main() -> int:

@@ -163,7 +163,7 @@ class _EmulatorProcess:
     silent emulator fails a test after a timeout instead of hanging it."""
 
     def __init__(self, link: Path, *extra: str) -> None:
-        cmd = [sys.executable, "-m", "vo2rig.bridge.cli", "--link", str(link),
+        cmd = [sys.executable, "-m", "vo2rig.cli.bridge_emulator", "--link", str(link),
                "--inner", "_bridge_fakes:make_fake", "--status-interval", "0.1", *extra]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             [str(HERE), *filter(None, [os.environ.get("PYTHONPATH")])])}
@@ -238,9 +238,9 @@ def test_cli_process_watchdog_commands_and_clean_exit(tmp_path: Path) -> None:
 
 
 def test_cli_reports_a_bad_inner_spec_without_a_traceback(tmp_path: Path) -> None:
-    run = subprocess.run([sys.executable, "-m", "vo2rig.bridge.cli", "--link", str(tmp_path / "t"),
-                          "--inner", "no.such.module:f"], cwd=REPO, capture_output=True,
-                         text=True, timeout=30)
+    run = subprocess.run([sys.executable, "-m", "vo2rig.cli.bridge_emulator", "--link",
+                          str(tmp_path / "t"), "--inner", "no.such.module:f"], cwd=REPO,
+                         capture_output=True, text=True, timeout=30)
     assert run.returncode == 2
     assert "Traceback" not in run.stderr and "no.such.module" in run.stderr
 
@@ -272,7 +272,7 @@ def test_bad_fault_arguments_are_refused_and_the_board_keeps_answering(
 def test_cli_reports_a_bad_control_path_without_a_traceback(tmp_path: Path) -> None:
     for control, message in ((tmp_path, "exists and is not a FIFO"),
                              (tmp_path / "missing" / "fifo", "No such file or directory")):
-        run = subprocess.run([sys.executable, "-m", "vo2rig.bridge.cli", "--link",
+        run = subprocess.run([sys.executable, "-m", "vo2rig.cli.bridge_emulator", "--link",
                               str(tmp_path / "t"), "--control", str(control)], cwd=REPO,
                              capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
         assert run.returncode == 2, run.stderr

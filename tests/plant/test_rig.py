@@ -10,7 +10,7 @@ from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import load_config
 from vo2rig.drivers.base import Driver
 from vo2rig.drivers.sim import SimDriver, SimDriverConfig
-from vo2rig.plant.characterize import (
+from vo2rig.experiments.characterize import (
     TABLE1_CURRENTS_A,
     current_step,
     loop_figures,

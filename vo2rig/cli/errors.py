@@ -15,3 +15,15 @@ class CliError(Exception):
     def __init__(self, message: str, exit_code: int = EXIT_USAGE) -> None:
         super().__init__(message)
         self.exit_code = exit_code
+
+# The daemon's reply error codes (and the client's "daemon_down") as exit codes.
+EXIT_FOR_CODE = {
+    "daemon_down": EXIT_DAEMON_DOWN,
+    "busy": EXIT_BUSY,
+    "faulted": EXIT_FAULTED,
+    "unknown_experiment": EXIT_UNKNOWN,
+    "unknown_controller": EXIT_UNKNOWN,
+    "invalid_parameter": EXIT_USAGE,
+    "bad_request": EXIT_USAGE,
+    "not_running": EXIT_FAILURE,
+}

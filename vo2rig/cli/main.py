@@ -12,8 +12,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-from vo2rig.cli.errors import CliError
+from vo2rig.cli.errors import EXIT_FAILURE, EXIT_FOR_CODE, CliError
 from vo2rig.config.schema import ConfigError
+from vo2rig.daemon.client import ClientError
 from vo2rig.drivers.base import DriverError
 
 # Each module defines `register(subparsers)`, which adds its sub-commands and
@@ -26,7 +27,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",
     "vo2rig.cli.daemon",
-    "vo2rig.bridge.cli",
+    "vo2rig.cli.bridge_emulator",
 )
 
 
@@ -51,6 +52,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         print(f"vo2rig: {exc}", file=sys.stderr)
         return exc.exit_code
+    except ClientError as exc:  # the daemon's answer (or its absence), by its error code
+        print(f"vo2rig: {exc}", file=sys.stderr)
+        return EXIT_FOR_CODE.get(exc.code, EXIT_FAILURE)
     except DriverError as exc:
         # the rig cannot be reached (port missing, board silent or incompatible)
         print(f"vo2rig: {exc}", file=sys.stderr)

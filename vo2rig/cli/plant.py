@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_characterize(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
-    from vo2rig.plant.characterize import characterize
+    from vo2rig.experiments.characterize import characterize
 
     rig = load_config(args.config).rig
     figures, loop, steps = characterize(rig)

@@ -242,6 +242,20 @@ class ControlConfig:
         return math.pi / (self.sample_time_s if dt_s is None else dt_s)
 
 
+@dataclass(frozen=True)
+class TemperatureControlConfig:
+    """The `temperature_control:` section: PID on the RTD temperature.
+
+    Gains in A/C, A/(C s), A s/C; the plant sign is applied inside the law.
+    """
+
+    kp: float = num(0.1, ge=0)
+    ki: float = num(0.004, ge=0)
+    kd: float = num(0.0, ge=0)
+    derivative_filter_s: float = num(1.0, gt=0)
+    feedforward: bool = True  # add the inverse static Peltier map's current for the reference
+
+
 def build_control_config(data: Any, source: str, path: str = "control") -> ControlConfig:
     """`ControlConfig` from parsed YAML (None counts as an empty mapping)."""
     return build(ControlConfig, {} if data is None else data, source, path)

@@ -8,25 +8,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from vo2rig.cli.errors import (
-    EXIT_BUSY,
-    EXIT_DAEMON_DOWN,
-    EXIT_FAILURE,
-    EXIT_FAULTED,
-    EXIT_UNKNOWN,
-    EXIT_USAGE,
-    CliError,
-)
+# The kind of a ClientError when no daemon answers (the others are the reply's error code).
+DAEMON_DOWN = "daemon_down"
 
-EXIT_FOR_CODE = {
-    "busy": EXIT_BUSY,
-    "faulted": EXIT_FAULTED,
-    "unknown_experiment": EXIT_UNKNOWN,
-    "unknown_controller": EXIT_UNKNOWN,
-    "invalid_parameter": EXIT_USAGE,
-    "bad_request": EXIT_USAGE,
-    "not_running": EXIT_FAILURE,
-}
+
+class ClientError(Exception):
+    """A request that did not succeed: `code` is the daemon's error code, or DAEMON_DOWN."""
+
+    def __init__(self, message: str, code: str) -> None:
+        super().__init__(message)
+        self.code = code
 
 
 class Client:
@@ -38,31 +29,30 @@ class Client:
             self.sock.connect(str(path))
         except (FileNotFoundError, ConnectionRefusedError):
             self.sock.close()
-            raise CliError(f"no daemon is listening on {path} (start it with `vo2rig daemon`)",
-                           EXIT_DAEMON_DOWN) from None
+            raise ClientError(f"no daemon is listening on {path} (start it with `vo2rig daemon`)",
+                              DAEMON_DOWN) from None
         except PermissionError:
             self.sock.close()
-            raise CliError(f"{path}: permission denied (join the service's group)",
-                           EXIT_DAEMON_DOWN) from None
+            raise ClientError(f"{path}: permission denied (join the service's group)",
+                              DAEMON_DOWN) from None
         self._file = self.sock.makefile("rb")
 
     def request(self, cmd: str, **args: Any) -> dict[str, Any]:
-        """Send one request; return the reply, or raise CliError with the daemon's message."""
+        """Send one request; return the reply, or raise ClientError with the daemon's message."""
         self.sock.sendall((json.dumps({"cmd": cmd, **args}) + "\n").encode())
         reply = self._line()
         if not reply.get("ok"):
             err = reply.get("error") or {}
-            raise CliError(err.get("message", "request failed"),
-                           EXIT_FOR_CODE.get(err.get("code", ""), EXIT_FAILURE))
+            raise ClientError(err.get("message", "request failed"), err.get("code", ""))
         return reply
 
     def _line(self) -> dict[str, Any]:
         try:
             line = self._file.readline()
         except TimeoutError:
-            raise CliError("the daemon did not answer in time", EXIT_DAEMON_DOWN) from None
+            raise ClientError("the daemon did not answer in time", DAEMON_DOWN) from None
         if not line:
-            raise CliError("the daemon closed the connection", EXIT_DAEMON_DOWN)
+            raise ClientError("the daemon closed the connection", DAEMON_DOWN)
         return json.loads(line)
 
     def stream(self) -> Iterator[dict[str, Any]]:

@@ -15,31 +15,21 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-# Status bits a board may set in `RawSample.flags`.
-FLAG_WATCHDOG_TRIPPED = 1 << 0  # the board zeroed the current on a communication timeout
-FLAG_ADC_OVERRANGE = 1 << 1  # one channel's ADC read at its rail
-FLAG_CURRENT_LIMITED = 1 << 2  # the current source clamped the requested current
-FLAG_STALE = 1 << 3  # set by the host driver: no fresh reply, this is the last good sample
+# The sample type and its status bits live below the drivers (the simulated rig fills one too).
+from vo2rig.sensing.raw import (
+    FLAG_ADC_OVERRANGE,
+    FLAG_CURRENT_LIMITED,
+    FLAG_STALE,
+    FLAG_WATCHDOG_TRIPPED,
+    RawSample,
+)
+
+__all__ = ["FLAG_ADC_OVERRANGE", "FLAG_CURRENT_LIMITED", "FLAG_STALE", "FLAG_WATCHDOG_TRIPPED",
+           "Driver", "DriverError", "Health", "RawSample"]
 
 
 class DriverError(RuntimeError):
     """The driver could not read or write: lost link, timeout, bad reply."""
-
-
-@dataclass(slots=True)
-class RawSample:
-    """One acquisition of the three channels.
-
-    Drivers reuse one instance and overwrite it on every `read`, so the tick
-    path allocates nothing; copy the fields if you need to keep them.
-    """
-
-    t_s: float = 0.0  # the board's (or simulation's) timestamp of the acquisition
-    film_V: float = 0.0  # voltage across the VO2 film, low side of the divider
-    psd_V: float = 0.0  # position-sensitive detector output
-    rtd_ohm: float = 0.0  # platinum RTD resistance at the heater
-    current_A: float = 0.0  # current the source is driving now, as the board reports it
-    flags: int = 0  # FLAG_* bits
 
 
 @dataclass(frozen=True, slots=True)

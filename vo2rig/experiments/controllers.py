@@ -9,7 +9,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vo2rig.control.factory import make_law
@@ -17,7 +19,7 @@ from vo2rig.control.feedforward import PeltierMap
 from vo2rig.experiments.temperature import TemperatureLaw
 
 if TYPE_CHECKING:
-    from vo2rig.experiments.session import Bench
+    from vo2rig.config.rig import RigConfig
     from vo2rig.loop.cycle import Law
 
 
@@ -32,13 +34,19 @@ class Binding:
     describe: dict[str, Any]
 
 
-def bind_controller(name: str, bench: Bench, mode: str) -> Binding:
-    rig = bench.rig
+def bind_controller(name: str, mode: str, rig: RigConfig, controllers_dir: Path,
+                    branch_curve: tuple[Sequence[float], Sequence[float]] | None = None,
+                    ) -> Binding:
+    """The law for controller `name` on a program of `mode`.
+
+    `controllers_dir` is resolved against the rig config's directory;
+    `branch_curve` is the self-sensing calibration's (deflection_um,
+    temperature_C) curve for the feedforward, None without a model.
+    """
     dt = rig.loop.period_s
     if mode == "deflection":
-        curve = bench.models.feedforward_arrays() if bench.models is not None else None
-        law = make_law(name, rig.control, dt, branch_curve=curve,
-                       controllers_dir=bench.loaded.resolve(rig.control.controllers_dir))
+        law = make_law(name, rig.control, dt, branch_curve=branch_curve,
+                       controllers_dir=controllers_dir)
         return Binding(name, law, {"name": name, **law.describe()})
     if mode == "temperature":
         if name != "temperature-pid":

@@ -25,8 +25,8 @@ from vo2rig.clock import Clock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError, to_plain
 from vo2rig.drivers.base import Driver
-from vo2rig.drivers.factory import make_driver
 from vo2rig.experiments import definitions as defs
+from vo2rig.experiments.bench import make_driver
 from vo2rig.experiments.controllers import Binding, UnknownController, bind_controller
 from vo2rig.experiments.metrics import run_metrics
 from vo2rig.experiments.programs import (
@@ -172,7 +172,9 @@ class Bench:
             raise UnknownController(
                 f"experiment {name!r} runs with {', '.join(exp.controllers)}, not {ctrl!r}")
         program, step_info = self._program(exp, seed)
-        binding = bind_controller(ctrl, self, program.mode)
+        binding = bind_controller(
+            ctrl, program.mode, self.rig, self.loaded.resolve(self.rig.control.controllers_dir),
+            self.models.feedforward_arrays() if self.models is not None else None)
         if program.mode == "deflection" and self.models is None:
             raise ConfigError(str(self.loaded.resolve(self.rig.sensing.model_file)), "",
                               "no self-sensing model: run `vo2rig calibrate` first")

@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-from vo2rig.drivers.base import FLAG_ADC_OVERRANGE, RawSample
 from vo2rig.plant.config import PlantConfig
 from vo2rig.plant.film import VO2Film
 from vo2rig.plant.thermal import PeltierThermal
@@ -22,6 +21,7 @@ from vo2rig.sensing.channels import (
     psd_voltage,
     rtd_resistance,
 )
+from vo2rig.sensing.raw import FLAG_ADC_OVERRANGE, RawSample
 
 _NOISE_BLOCK = 4096
 

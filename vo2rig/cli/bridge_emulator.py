@@ -35,7 +35,7 @@ from vo2rig.drivers.base import Driver, DriverError
 
 DEFAULT_CONFIG = "config/rig-serial.yaml"
 # The board's physics by default: the simulated rig of the config, on the wall clock.
-SIM_SPEC = "vo2rig.bridge.cli:sim_from_config"
+SIM_SPEC = "vo2rig.cli.bridge_emulator:sim_from_config"
 
 
 def register(subparsers: Any) -> None:
@@ -177,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`python -m vo2rig.bridge.cli ...`: this command alone, with the CLI's error handling."""
+    """`python -m vo2rig.cli.bridge_emulator ...`: this command alone, with the CLI's errors."""
     parser = argparse.ArgumentParser(prog="vo2rig")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["bridge-emulator", *(sys.argv[1:] if argv is None else argv)])

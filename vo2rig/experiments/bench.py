@@ -1,4 +1,4 @@
-"""Drivers chosen by config: `driver: {type: sim | serial}`."""
+"""The composition root: the configured driver (`driver: {type: sim | serial}`)."""
 
 from __future__ import annotations
 
