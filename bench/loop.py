@@ -37,7 +37,7 @@ sys.path.insert(0, str(REPO))
 
 from vo2rig.clock import WallClock  # noqa: E402
 from vo2rig.config.rig import load_config  # noqa: E402
-from vo2rig.experiments.session import Bench  # noqa: E402
+from vo2rig.experiments.bench import Bench  # noqa: E402
 from vo2rig.loop.cycle import Request  # noqa: E402
 from vo2rig.loop.realtime import cpu_latency_request, realtime_setup  # noqa: E402
 

@@ -28,8 +28,9 @@ from vo2rig.config.schema import ConfigError
 from vo2rig.daemon import protocol
 from vo2rig.daemon.notify import Notifier, watchdog_interval_s
 from vo2rig.daemon.server import ControlServer
+from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.controllers import UnknownController
-from vo2rig.experiments.session import Bench, PreparedRun
+from vo2rig.experiments.session import PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
 from vo2rig.loop.realtime import realtime_setup
 

@@ -16,7 +16,7 @@ from vo2rig.clock import VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
 from vo2rig.drivers.sim import SimDriverConfig
-from vo2rig.experiments.session import Bench
+from vo2rig.experiments.bench import Bench
 from vo2rig.loop.cycle import Request
 from vo2rig.recording import load_run
 from vo2rig.sensing.branches import Recording

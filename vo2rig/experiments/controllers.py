@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -35,13 +34,13 @@ class Binding:
 
 
 def bind_controller(name: str, mode: str, rig: RigConfig, controllers_dir: Path,
-                    branch_curve: tuple[Sequence[float], Sequence[float]] | None = None,
+                    branch_curve: tuple[Any, Any] | None = None,
                     ) -> Binding:
     """The law for controller `name` on a program of `mode`.
 
     `controllers_dir` is resolved against the rig config's directory;
     `branch_curve` is the self-sensing calibration's (deflection_um,
-    temperature_C) curve for the feedforward, None without a model.
+    temperature_C) curve for the feedforward (two 1-D arrays), None without a model.
     """
     dt = rig.loop.period_s
     if mode == "deflection":

@@ -1,22 +1,30 @@
 """Experiment definitions: `config/experiments/NAME.yaml`, validated like the rig config.
 
 A definition names its kind, the controllers it can run with and its
-parameters. Command-line overrides (`--set setpoints_um=[20,40,55]`) are
-parsed as YAML values and validated by the same rules, so a bad override gets
-the same kind of message as a bad file.
+parameters. The kinds are a registry (`KINDS`): each kind's parameter schema,
+the program it runs and how its record is scored, side by side in this file.
+
+Command-line overrides (`--set setpoints_um=[20,40,55]`) are parsed as YAML
+values and validated by the same rules, so a bad override gets the same kind
+of message as a bad file.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import yaml
 
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
+
+if TYPE_CHECKING:
+    from vo2rig.loop.cycle import ActiveRun, Program
+    from vo2rig.recording import RunData
 
 DEFLECTION_CONTROLLERS = ("pid", "hinf-paper", "hinf", "hinf-integral")
 
@@ -78,8 +86,90 @@ class SysidParams:
     rest_s: float = num(200.0, gt=0)
 
 
-PARAMS = {"step": StepParams, "multisine": MultisineParams, "sweep": SweepParams,
-          "sysid": SysidParams}
+# -- experiment kinds ------------------------------------------------------------------------
+# A kind is its parameters (above), the program it runs and how its record is scored. A new
+# kind is one *Params class and one `KINDS` entry here (plus `ExperimentFile.kind`), and a
+# program class in `programs` if none of those fits. Programs and metrics are imported when
+# a run is built or scored, so reading a definition stays cheap for the command-line clients.
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One kind of experiment: its parameter schema, its program and its scoring."""
+
+    params: type
+    program: Callable[[Any, float, int | None], Program]  # (params, period_s, seed)
+    # (record, run, params) -> metrics; None: the kind is recorded, not scored
+    score: Callable[[RunData, ActiveRun, Any], dict[str, Any]] | None = None
+
+
+def _step_program(p: StepParams, period_s: float, seed: int | None) -> Program:
+    from vo2rig.experiments.programs import StepProgram
+
+    return StepProgram(p.setpoints_um, p.hold_s, p.initial_um, p.initial_s)
+
+
+def _multisine_program(p: MultisineParams, period_s: float, seed: int | None) -> Program:
+    from vo2rig.experiments.programs import MultisineProgram
+
+    return MultisineProgram(p.frequencies_Hz, p.peak_amplitude_um, p.offset_um, p.duration_s,
+                            period_s, p.noise_max_A, p.noise_seed if seed is None else seed,
+                            initial_s=p.initial_s)
+
+
+def _sweep_program(p: SweepParams, period_s: float, seed: int | None) -> Program:
+    from vo2rig.experiments.programs import PiecewiseProgram, sweep_knots
+
+    return PiecewiseProgram(sweep_knots(p.start_C, p.turning_points_C, p.rate_C_per_s,
+                                        p.hold_s, p.settle_s), mode="temperature")
+
+
+def _sysid_program(p: SysidParams, period_s: float, seed: int | None) -> Program:
+    from vo2rig.experiments.programs import PiecewiseProgram, current_steps_knots
+
+    return PiecewiseProgram(current_steps_knots(p.currents_A, p.hold_s, p.rest_s),
+                            mode="current")
+
+
+def _tracking_metrics(data: RunData, run: ActiveRun,
+                      step_info: tuple[float, Any, float] | None) -> dict[str, Any]:
+    """Deflection tracking over the scored part: from the program's scored_from_s to its end."""
+    from vo2rig.experiments.metrics import run_metrics
+
+    program = run.program
+    t = data["t_s"] - run.t_start_s
+    t0 = getattr(program, "scored_from_s", 0.0)
+    keep = (t >= t0 - 1e-9) & (t < program.duration_s)
+    metrics = run_metrics(
+        t[keep] - t0, data["reference"][keep], data["deflection_actual_um"][keep],
+        data["deflection_self_um"][keep], data["controller_A"][keep], step_info)
+    metrics["scored_from_s"] = t0
+    return metrics
+
+
+def _score_step(data: RunData, run: ActiveRun, p: StepParams) -> dict[str, Any]:
+    return _tracking_metrics(data, run, (p.hold_s, p.setpoints_um, p.settle_s))
+
+
+def _score_multisine(data: RunData, run: ActiveRun, p: MultisineParams) -> dict[str, Any]:
+    return _tracking_metrics(data, run, None)
+
+
+def _score_sysid(data: RunData, run: ActiveRun, p: SysidParams) -> dict[str, Any]:
+    from vo2rig.experiments.sysid import fit_steps
+
+    # the commanded steps (the reference), not the slew-limited applied current
+    fits = fit_steps(data["t_s"], data["reference"], data["temperature_C"])
+    return {"steps": [f.as_dict() for f in fits]}
+
+
+KINDS: dict[str, Kind] = {
+    "step": Kind(StepParams, _step_program, _score_step),
+    "multisine": Kind(MultisineParams, _multisine_program, _score_multisine),
+    "sweep": Kind(SweepParams, _sweep_program),  # a calibration recording: no metrics
+    "sysid": Kind(SysidParams, _sysid_program, _score_sysid),
+}
+PARAMS = {name: kind.params for name, kind in KINDS.items()}
 
 
 @dataclass(frozen=True)

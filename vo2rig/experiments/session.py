@@ -1,9 +1,10 @@
-"""A bench: one rig config made runnable, and the runs started on it.
+"""Runs and their records: what a bench starts, and how each run's record ends.
 
-`Bench` opens the configured driver on an injected clock and builds the cycle
-and its runner; `prepare` turns (experiment, controller, overrides) into an
-`ActiveRun` bound to a run record. The daemon and `vo2rig simulate` use the
-same two calls; only the clock and who calls `runner.run` differ.
+`Session.prepare` turns (experiment, controller, overrides) into an `ActiveRun`
+bound to a run record: the experiment's kind builds the program
+(`definitions.KINDS`), the controller registry the law. When the cycle ends
+the run, `_finish` finalises the record: samples synced, the kind's metrics,
+meta.json with the outcome. `vo2rig.experiments.bench.Bench` owns one.
 """
 
 from __future__ import annotations
@@ -21,44 +22,16 @@ from pathlib import Path
 from typing import Any
 
 from vo2rig import __version__
-from vo2rig.clock import Clock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError, to_plain
-from vo2rig.drivers.base import Driver
 from vo2rig.experiments import definitions as defs
-from vo2rig.experiments.bench import make_driver
 from vo2rig.experiments.controllers import Binding, UnknownController, bind_controller
-from vo2rig.experiments.metrics import run_metrics
-from vo2rig.experiments.programs import (
-    MultisineProgram,
-    PiecewiseProgram,
-    StepProgram,
-    current_steps_knots,
-    sweep_knots,
-)
-from vo2rig.experiments.sysid import fit_steps
-from vo2rig.loop.cycle import ActiveRun, ControlCycle, Estimator
-from vo2rig.loop.runner import LoopRunner
-from vo2rig.loop.safety import Fault, OutputLimiter, Safety
-from vo2rig.loop.scheduler import Scheduler
+from vo2rig.loop.cycle import ActiveRun
+from vo2rig.loop.safety import Fault
 from vo2rig.recording import COLUMNS, RunWriter, load_run
-from vo2rig.sensing.estimator import Estimator as SelfSensingEstimator
-from vo2rig.sensing.model_file import SensingModels, load_models
+from vo2rig.sensing.model_file import SensingModels
 
 REFERENCE_UNITS = {"deflection": "um", "temperature": "C", "current": "A"}
-
-
-class NoEstimator:
-    """Stands in while no self-sensing model exists (calibration, system identification)."""
-
-    valid = True
-    fault: str | None = None
-
-    def reset(self) -> None:
-        pass
-
-    def update(self, resistance_ohm: float) -> float:
-        return float("nan")
 
 
 def config_hash(loaded: LoadedConfig) -> str:
@@ -98,7 +71,6 @@ class PreparedRun:
     run: ActiveRun
     writer: RunWriter
     meta: dict[str, Any]
-    step_info: tuple[float, Any, float] | None = None  # (hold_s, setpoints, settle_s)
     on_end: list[Callable[[PreparedRun], None]] = field(default_factory=list)
     metrics: dict[str, Any] | None = None
 
@@ -111,50 +83,25 @@ class PreparedRun:
         return self.run.outcome is not None
 
 
-class Bench:
-    def __init__(self, loaded: LoadedConfig, clock: Clock, *, driver: Driver | None = None,
-                 runs_dir: str | None = None, log: Callable[..., None] | None = None,
-                 sim_seed: int | None = None, delta: float | None = None,
-                 self_sensing: bool = True, background_finalise: bool = False) -> None:
+class Session:
+    """The runs started on one bench: each prepared, bound to its record, finalised."""
+
+    def __init__(self, loaded: LoadedConfig, runs_dir: Path, models: SensingModels | None, *,
+                 log: Callable[..., None], sim_seed: int | None = None,
+                 delta: float | None = None, background_finalise: bool = False) -> None:
         self.loaded = loaded
         self.rig = loaded.rig
-        self.clock = clock
-        self.log = log or (lambda event, **kw: None)
-        self.runs_dir = resolve_runs_dir(loaded, runs_dir)
-        # Without self-sensing (calibration) the loop runs on the PSD and RTD alone.
-        self.models = self._load_models() if self_sensing else None
-        self.estimator: Estimator = (
-            SelfSensingEstimator(self.models, self.rig.sensing) if self.models else NoEstimator()
-        )
-        self.driver = driver or make_driver(self.rig, clock, seed=sim_seed, delta=delta)
+        self.runs_dir = runs_dir
+        self.models = models  # None: no self-sensing (deflection programs are refused)
+        self.log = log
         self.sim_seed = sim_seed
         self.delta = delta
-        rig = self.rig
-        self.cycle = ControlCycle(self.driver, rig.channels, self.estimator,
-                                  Safety(rig.safety, self_sensing=self.models is not None),
-                                  OutputLimiter(rig.safety, rig.loop.period_s), log=self.log)
-        self.scheduler = Scheduler(clock, rig.loop.period_s, rig.loop.scheduler)
-        self.runner = LoopRunner(self.cycle, self.scheduler, log=self.log)
         self.experiments_dir = defs.experiments_dir(loaded.path)
         self.current: PreparedRun | None = None
         # The daemon finalises records off the loop thread (fsync, metrics: tens of ms on a
         # long run would make a tick late); simulations finalise in line, deterministically.
         self.background_finalise = background_finalise
         self._finalisers: list[threading.Thread] = []
-
-    def _load_models(self) -> SensingModels | None:
-        path = self.loaded.resolve(self.rig.sensing.model_file)
-        if not path.exists():
-            return None
-        return load_models(path)
-
-    def open(self) -> None:
-        self.driver.open()
-
-    def close(self) -> None:
-        self.driver.safe()
-        self.driver.close()
-        self.join_finalisers()
 
     def join_finalisers(self, timeout_s: float = 30.0) -> None:
         for t in self._finalisers:
@@ -171,7 +118,7 @@ class Bench:
         if ctrl not in exp.controllers:
             raise UnknownController(
                 f"experiment {name!r} runs with {', '.join(exp.controllers)}, not {ctrl!r}")
-        program, step_info = self._program(exp, seed)
+        program = defs.KINDS[exp.kind].program(exp.params, self.rig.loop.period_s, seed)
         binding = bind_controller(
             ctrl, program.mode, self.rig, self.loaded.resolve(self.rig.control.controllers_dir),
             self.models.feedforward_arrays() if self.models is not None else None)
@@ -209,26 +156,9 @@ class Bench:
         writer.write_meta(meta)
         run = ActiveRun(program=program, law=binding.law, record=writer.record,
                         name=f"{name}/{ctrl}")
-        prepared = PreparedRun(exp, binding, run, writer, meta, step_info)
+        prepared = PreparedRun(exp, binding, run, writer, meta)
         run.finish = functools.partial(self._finish, prepared)
         return prepared
-
-    def _program(self, exp: defs.Experiment, seed: int | None) -> tuple[Any, Any]:
-        p = exp.params
-        period = self.rig.loop.period_s
-        if exp.kind == "step":
-            program = StepProgram(p.setpoints_um, p.hold_s, p.initial_um, p.initial_s)
-            return program, (p.hold_s, p.setpoints_um, p.settle_s)
-        if exp.kind == "multisine":
-            return MultisineProgram(p.frequencies_Hz, p.peak_amplitude_um, p.offset_um,
-                                    p.duration_s, period, p.noise_max_A,
-                                    p.noise_seed if seed is None else seed,
-                                    initial_s=p.initial_s), None
-        if exp.kind == "sweep":
-            return PiecewiseProgram(sweep_knots(p.start_C, p.turning_points_C, p.rate_C_per_s,
-                                                p.hold_s, p.settle_s), mode="temperature"), None
-        return PiecewiseProgram(current_steps_knots(p.currents_A, p.hold_s, p.rest_s),
-                                mode="current"), None
 
     def _sensing_meta(self) -> dict[str, Any] | None:
         if self.models is None:
@@ -257,23 +187,9 @@ class Bench:
         try:
             data = load_run(writer.run_dir)
             n = len(data)
-            program = prepared.run.program
-            if n and program.mode == "deflection":
-                # metrics over the scored part: from the program's scored_from_s to its end
-                t = data["t_s"] - prepared.run.t_start_s
-                t0 = getattr(program, "scored_from_s", 0.0)
-                keep = (t >= t0 - 1e-9) & (t < program.duration_s)
-                prepared.metrics = run_metrics(
-                    t[keep] - t0, data["reference"][keep], data["deflection_actual_um"][keep],
-                    data["deflection_self_um"][keep], data["controller_A"][keep],
-                    prepared.step_info)
-                prepared.metrics["scored_from_s"] = t0
-            elif n and program.mode == "current":
-                # the commanded steps (the reference), not the slew-limited applied current
-                fits = fit_steps(data["t_s"], data["reference"], data["temperature_C"])
-                prepared.metrics = {"steps": [f.as_dict() for f in fits]}
-            else:
-                prepared.metrics = {}
+            score = defs.KINDS[prepared.experiment.kind].score
+            prepared.metrics = (score(data, prepared.run, prepared.experiment.params)
+                                if n and score is not None else {})
             prepared.metrics["ticks"] = n
             writer.write_metrics(prepared.metrics)
         except Exception as exc:  # metrics must never keep the record from being finalised

@@ -64,8 +64,12 @@ class Estimator(Protocol):
 class Program(Protocol):
     """What an experiment asks of the loop: a mode, a reference and a disturbance in time."""
 
-    mode: str  # "deflection" (um), "temperature" (C) or "current" (A, open loop)
-    duration_s: float
+    @property
+    def mode(self) -> str:
+        """"deflection" (um), "temperature" (C) or "current" (A, open loop)."""
+
+    @property
+    def duration_s(self) -> float: ...
 
     def reference(self, t_s: float) -> float: ...
 

@@ -1,0 +1,49 @@
+"""The experiment-kind registry: every kind has its schema, a program and (if scored) a scorer."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+import numpy as np
+import pytest
+
+from vo2rig.experiments import definitions as defs
+from vo2rig.loop.cycle import ActiveRun
+
+
+def test_the_definition_file_accepts_exactly_the_registered_kinds() -> None:
+    kind_type = typing.get_type_hints(defs.ExperimentFile)["kind"]
+    assert set(typing.get_args(kind_type)) == set(defs.KINDS)
+    assert {name: k.params for name, k in defs.KINDS.items()} == defs.PARAMS
+
+
+@pytest.mark.parametrize("name", sorted(defs.KINDS))
+def test_each_kind_builds_its_program_from_default_parameters(name: str) -> None:
+    kind = defs.KINDS[name]
+    program = kind.program(kind.params(), 0.125, None)
+    assert program.mode in ("deflection", "temperature", "current")
+    assert program.duration_s > 0
+    assert np.isfinite(program.reference(0.0)) and np.isfinite(program.reference(1e9))
+    # deflection programs are scored on tracking, the current steps by their fit
+    assert (kind.score is not None) == (program.mode != "temperature")
+
+
+def test_a_kind_scores_its_record() -> None:
+    """A step record with zero error scores zero RMSE over the scored part only."""
+    kind = defs.KINDS["step"]
+    params = dataclasses.replace(kind.params(), initial_s=2.0, hold_s=3.0, settle_s=1.0,
+                                 setpoints_um=(20.0, 40.0))
+    program = kind.program(params, 0.125, None)
+    t = np.arange(0.0, program.duration_s, 0.125)
+    ref = np.array([program.reference(x) for x in t])
+    actual = ref.copy()
+    actual[t < params.initial_s] += 5.0  # the unscored hold may err
+    # the scorer reads columns by name, as from a RunData
+    data = {"t_s": t, "reference": ref, "deflection_actual_um": actual,
+            "deflection_self_um": actual, "controller_A": np.zeros_like(t)}
+    assert kind.score is not None
+    metrics = kind.score(data, ActiveRun(program=program), params)  # type: ignore[arg-type]
+    assert metrics["scored_from_s"] == params.initial_s
+    assert metrics["rmse_um"] == pytest.approx(0.0, abs=1e-12)
+    assert metrics["steady_state_error_um"] == pytest.approx(0.0, abs=1e-12)
