@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import typing
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from vo2rig.config.schema import ConfigError
 from vo2rig.experiments import definitions as defs
 from vo2rig.loop.cycle import ActiveRun
 
@@ -47,3 +49,13 @@ def test_a_kind_scores_its_record() -> None:
     assert metrics["scored_from_s"] == params.initial_s
     assert metrics["rmse_um"] == pytest.approx(0.0, abs=1e-12)
     assert metrics["steady_state_error_um"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_an_unknown_experiment_carries_its_kind(tmp_path: Path) -> None:
+    (tmp_path / "step.yaml").write_text("kind: step\n")
+    with pytest.raises(defs.UnknownExperiment, match="unknown experiment 'nope'") as exc:
+        defs.load_experiment(tmp_path, "nope")
+    assert isinstance(exc.value, ConfigError) and exc.value.kind == "unknown_experiment"
+    with pytest.raises(ConfigError) as bad:  # a bad parameter is not an unknown experiment
+        defs.load_experiment(tmp_path, "step", {"hold_s": -1})
+    assert getattr(bad.value, "kind", None) is None

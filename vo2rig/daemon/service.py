@@ -33,6 +33,7 @@ from vo2rig.experiments.controllers import UnknownController
 from vo2rig.experiments.session import PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
 from vo2rig.loop.realtime import realtime_setup
+from vo2rig.loop.status import StatusPublisher
 
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
@@ -51,6 +52,8 @@ class Daemon:
                            background_finalise=True)
         self.cycle = self.bench.cycle
         self.runner = self.bench.runner
+        # Other threads read the loop only through this snapshot (see vo2rig.loop.status).
+        self.loop_status = StatusPublisher(self.cycle)
         self.socket_path = socket_path
         self.notifier = Notifier()
         self.server: ControlServer | None = None
@@ -67,6 +70,7 @@ class Daemon:
         self.bench.open()
         try:
             self.server = ControlServer(self.socket_path, self.handle, self.log)
+            self.cycle.listeners.append(self.loop_status)
             self.cycle.listeners.append(self._publish)
             self._loop_thread = threading.Thread(target=self._loop, name="vo2rig-loop")
             self._loop_thread.start()
@@ -163,8 +167,7 @@ class Daemon:
         if not request.done.wait(_REQUEST_TIMEOUT_S):
             return protocol.error("internal", "the loop did not answer")
         if request.error:
-            code = "not_running" if cmd in ("stop", "abort") else "bad_request"
-            return protocol.error(code, request.error)
+            return protocol.error(request.code or "bad_request", request.error)
         return protocol.ok(state=self.cycle.state)
 
     def _start(self, req: dict[str, Any]) -> bytes:
@@ -177,17 +180,16 @@ class Daemon:
         try:
             prepared = self.bench.prepare(req["experiment"], req.get("controller"),
                                           req.get("set") or None, req.get("seed"))
-        except UnknownController as exc:
-            return protocol.error("unknown_controller", str(exc))
-        except ConfigError as exc:
-            code = ("unknown_experiment" if "unknown experiment" in str(exc)
-                    else "invalid_parameter")
-            return protocol.error(code, str(exc))
+        except (UnknownController, ConfigError) as exc:
+            # the error's kind is the reply code (unknown experiment or controller); any
+            # other config error is a bad parameter
+            return protocol.error(getattr(exc, "kind", "invalid_parameter"), str(exc))
         request = self.cycle.submit(Request("start", prepared.run))
         if not request.done.wait(_REQUEST_TIMEOUT_S) or request.error:
             prepared.writer.close()
             _discard(prepared)
-            return protocol.error("busy", request.error or "the loop did not answer")
+            return protocol.error(request.code or "busy", request.error or
+                                  "the loop did not answer")
         self.bench.current = prepared
         self.last_run_dir = str(prepared.run_dir)
         return protocol.ok(state=self.cycle.state, run_dir=str(prepared.run_dir),
@@ -195,46 +197,43 @@ class Daemon:
                            controller=prepared.binding.name)
 
     def status(self) -> dict[str, Any]:
-        cycle = self.cycle
-        rec = cycle.rec
+        """The daemon's state from the loop's last published snapshot (any thread)."""
+        snap = self.loop_status.latest
         prepared: PreparedRun | None = self.bench.current
-        run = cycle.run
-        elapsed = progress = None
-        if run is not None:
-            elapsed = max(0.0, rec.t_s - run.t_start_s)
-            progress = min(1.0, elapsed / run.program.duration_s)
+        running = prepared is not None and snap.run is not None
+        # the timing statistics are ring buffers of floats: read as they stand, at worst a tick
+        # behind (the percentiles are too costly to compute on the loop thread every tick)
         stats = self.runner.scheduler.stats.summary()
-        fault = cycle.fault
         return {
-            "state": cycle.state,
-            "experiment": prepared.experiment.name if prepared and run else None,
-            "controller": prepared.binding.name if prepared and run else None,
-            "run_dir": str(prepared.run_dir) if prepared and run else self.last_run_dir,
-            "elapsed_s": elapsed,
-            "progress": progress,
+            "state": snap.state,
+            "experiment": prepared.experiment.name if prepared and running else None,
+            "controller": prepared.binding.name if prepared and running else None,
+            "run_dir": str(prepared.run_dir) if prepared and running else self.last_run_dir,
+            "elapsed_s": snap.elapsed_s,
+            "progress": snap.progress,
             "last": {
-                "t_s": rec.t_s, "reference_um": _num(rec.reference),
-                "deflection_self_um": _num(rec.deflection_self_um),
-                "deflection_actual_um": _num(rec.deflection_actual_um),
-                "temperature_C": _num(rec.temperature_C),
-                "resistance_ohm": _num(rec.resistance_ohm), "current_A": rec.current_A,
+                "t_s": snap.t_s, "reference_um": _num(snap.reference),
+                "deflection_self_um": _num(snap.deflection_self_um),
+                "deflection_actual_um": _num(snap.deflection_actual_um),
+                "temperature_C": _num(snap.temperature_C),
+                "resistance_ohm": _num(snap.resistance_ohm), "current_A": snap.current_A,
             },
             "loop": {"lateness_p99_ms": stats["lateness_p99_ms"],
                      "compute_p99_ms": stats["compute_p99_ms"],
                      "driver_io_p99_ms": stats["io_p99_ms"],
                      "overruns": stats["overruns"], "ticks": stats["ticks"],
-                     "clamps": cycle.limiter.clamps},
-            "fault": fault.as_dict() if fault else None,
-            "driver": self.bench.driver.health().counters,
+                     "clamps": snap.clamps},
+            "fault": snap.fault.as_dict() if snap.fault else None,
+            "driver": dict(snap.driver),
         }
 
     def _status_line(self) -> str:
-        s = self.cycle.state
-        if s == FAULTED and self.cycle.fault:
-            return f"faulted: {self.cycle.fault.code}"
-        if s in (RUNNING, STOPPING) and self.cycle.run is not None:
-            return f"{s}: {self.cycle.run.name}"
-        return s
+        snap = self.loop_status.latest
+        if snap.state == FAULTED and snap.fault:
+            return f"faulted: {snap.fault.code}"
+        if snap.state in (RUNNING, STOPPING) and snap.run is not None:
+            return f"{snap.state}: {snap.run}"
+        return snap.state
 
 
 def _discard(prepared: PreparedRun) -> None:

@@ -23,7 +23,9 @@ if TYPE_CHECKING:
 
 
 class UnknownController(ValueError):
-    pass
+    """A controller the experiment does not run with; `kind` names the error for replies."""
+
+    kind = "unknown_controller"
 
 
 @dataclass

@@ -195,6 +195,12 @@ class Experiment:
         return {f.name: getattr(self.params, f.name) for f in dataclasses.fields(self.params)}
 
 
+class UnknownExperiment(ConfigError):
+    """No definition of that name; `kind` names the error for replies and exit codes."""
+
+    kind = "unknown_experiment"
+
+
 def experiments_dir(rig_config_path: Path) -> Path:
     return rig_config_path.parent / "experiments"
 
@@ -222,7 +228,8 @@ def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None
     path = directory / f"{name}.yaml"
     if not path.exists():
         names = ", ".join(available(directory)) or "none"
-        raise ConfigError(str(path), "", f"unknown experiment {name!r} (available: {names})")
+        raise UnknownExperiment(str(path), "",
+                                f"unknown experiment {name!r} (available: {names})")
     data, _ = read_yaml(path)
     source = str(path)
     spec = build(ExperimentFile, data if data is not None else {}, source)

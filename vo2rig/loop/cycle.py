@@ -115,6 +115,7 @@ class Request:
     run: ActiveRun | None = None
     done: threading.Event = field(default_factory=threading.Event)
     error: str | None = None
+    code: str | None = None  # with an error, its kind: "busy", "faulted", "not_running", ...
 
 
 class ControlCycle:
@@ -151,8 +152,10 @@ class ControlCycle:
         if req.kind == "start":
             if self.state == FAULTED:
                 req.error = f"rig faulted: {self.fault.message if self.fault else ''}"
+                req.code = "faulted"
             elif self.state != IDLE:
                 req.error = f"an experiment is already {self.state}"
+                req.code = "busy"
             else:
                 assert req.run is not None
                 self._begin(req.run, t_s)
@@ -161,6 +164,7 @@ class ControlCycle:
                 self._set_state(STOPPING, "stop requested")
             elif self.state != STOPPING:
                 req.error = f"nothing to stop (state {self.state})"
+                req.code = "not_running"
         elif req.kind == "abort":
             if self.state in (RUNNING, STOPPING):
                 self.driver.safe()
@@ -168,6 +172,7 @@ class ControlCycle:
                 self._end("aborted", None)
             else:
                 req.error = f"nothing to abort (state {self.state})"
+                req.code = "not_running"
         elif req.kind == "reset":
             if self.state == FAULTED:
                 try:
@@ -175,6 +180,7 @@ class ControlCycle:
                     self.driver.open()
                 except DriverError as exc:
                     req.error = f"cannot reset: the driver does not open again: {exc}"
+                    req.code = "bad_request"
                     req.done.set()
                     return
                 self.fault = None
@@ -183,8 +189,10 @@ class ControlCycle:
                 self._set_state(IDLE, "fault reset")
             else:
                 req.error = f"not faulted (state {self.state})"
+                req.code = "bad_request"
         else:
             req.error = f"unknown request {req.kind!r}"
+            req.code = "bad_request"
         req.done.set()
 
     # -- state changes -----------------------------------------------------------------------
