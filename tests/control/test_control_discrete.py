@@ -19,14 +19,13 @@ from vo2rig.control.lti import StateSpace, discretise, residualise, zpk_to_ss
 DT = 0.125
 
 
-@pytest.mark.parametrize("backend", ["python", "numpy"])
 @pytest.mark.parametrize("method", ["zoh", "tustin", "matched"])
-def test_law_matches_forced_response(cfg: ControlConfig, method: str, backend: str) -> None:
+def test_law_matches_forced_response(cfg: ControlConfig, method: str) -> None:
     Kd = discretise(paper_controller(cfg), DT, method)
     e = np.random.default_rng(4).normal(scale=5.0, size=400)
     e[0] = 0.0  # reset(0) with zero error starts from x = 0, as forced_response does
     ref = ct.forced_response(ct.ss(Kd.A, Kd.B, Kd.C, Kd.D, DT), T=np.arange(e.size) * DT, U=e)
-    law = StateSpaceLaw("hinf-paper", Kd, Limits(), backend=backend)
+    law = StateSpaceLaw("hinf-paper", Kd, Limits())
     law.reset(0.0)
     got = np.empty(e.size)
     for k, ek in enumerate(e):

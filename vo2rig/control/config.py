@@ -144,8 +144,6 @@ class PidConfig:
 class StateSpaceLawConfig:
     # Observer-form anti-windup: the state tracks the current actually applied.
     anti_windup: bool = True
-    # Per-tick arithmetic: plain Python floats or numpy; "auto" picks by order.
-    backend: Literal["auto", "python", "numpy"] = "auto"
 
 
 @dataclass(frozen=True)

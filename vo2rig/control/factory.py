@@ -6,10 +6,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vo2rig.config.schema import ConfigError
+from vo2rig.control.base import NO_LIMITS, Law, Limits
 from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
 from vo2rig.control.controllers import controller_models, pid_law
 from vo2rig.control.feedforward import FeedforwardLaw, feedforward_from_config
-from vo2rig.control.laws import NO_LIMITS, Law, Limits, StateSpaceLaw
+from vo2rig.control.laws import StateSpaceLaw
 
 
 def make_law(
@@ -47,10 +48,7 @@ def make_law(
         law = pid_law(cfg, dt_s, inner_limits)
     else:
         _, disc, _ = controller_models(name, cfg, dt_s, controllers_dir)
-        law = StateSpaceLaw(
-            name, disc, inner_limits,
-            anti_windup=cfg.state_space.anti_windup, backend=cfg.state_space.backend,
-        )
+        law = StateSpaceLaw(name, disc, inner_limits, anti_windup=cfg.state_space.anti_windup)
     if cfg.feedforward.enabled:
         try:
             ff = feedforward_from_config(cfg, branch_curve)

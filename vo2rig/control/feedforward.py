@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from vo2rig.control.base import NO_LIMITS, Law, LawOutput, Limits
 from vo2rig.control.config import ControlConfig, PeltierMapConfig
-from vo2rig.control.laws import NO_LIMITS, Law, Limiter, Limits
 
 
 class PeltierMap:
@@ -123,32 +123,27 @@ class FeedforwardLaw:
         self.ff = ff
         self.name = inner.name
         self.limits = limits
-        self._lim = Limiter(limits, dt_s)
+        self._out = LawOutput(limits, dt_s)
         self._uff = 0.0
-        self._u_cmd = 0.0
-        self._pending: float | None = 0.0
 
     def reset(self, u0_A: float = 0.0) -> None:
-        self._pending = float(u0_A)
-        self._lim.prev = float(u0_A)
+        self._out.reset(u0_A)
 
     def step(self, error_um: float, measurement_um: float) -> float:
         uff = self.ff(error_um + measurement_um)
-        if self._pending is not None:
-            self.inner.reset(self._pending - uff)
-            self._pending = None
+        out = self._out
+        if out.pending is not None:
+            self.inner.reset(out.start() - uff)
         u = uff + self.inner.step(error_um, measurement_um)
-        ul = self._lim(u)
+        ul = out.limit(u)
         if ul != u:
             self.inner.applied(ul - uff)
         self._uff = uff
-        self._u_cmd = ul
         return ul
 
     def applied(self, current_A: float) -> None:
         self.inner.applied(current_A - self._uff)
-        self._u_cmd = current_A
-        self._lim.prev = current_A
+        self._out.applied(current_A)
 
     @property
     def last_feedforward_A(self) -> float:

@@ -1,84 +1,27 @@
 """Run-time control laws: what the 8 Hz loop calls every tick.
 
-Every law takes the tracking error e = reference - self-sensed deflection (um)
-and the self-sensed deflection itself, and returns the Peltier current command
-in A *as applied to the rig* (negative heats; see `conventions`). All
-coefficients are computed at construction; `step` and `applied` do a fixed
-number of float operations and allocate no arrays.
-
-Tick protocol, as the loop runs it::
-
-    law.reset(u0_A)                  # once, with the current being applied now
-    each tick: u = law.step(e_um, y_um); ...loop limits u...; law.applied(u_applied)
+The interface (`Law`), the limits and the output bookkeeping every law shares
+(`LawOutput`: bumpless start, clamp and slew limit, last command) are in
+`vo2rig.control.base`. Every law here takes the tracking error e = reference -
+self-sensed deflection (um) and the self-sensed deflection itself, and returns
+the Peltier current command in A *as applied to the rig* (negative heats; see
+`conventions`). All coefficients are computed at construction; `step` and
+`applied` do a fixed number of float operations and allocate no arrays.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 
+from vo2rig.control.base import NO_LIMITS, Law, LawOutput, Limits
 from vo2rig.control.conventions import PLANT_SIGN
 from vo2rig.control.lti import DiscreteController
 
-
-@runtime_checkable
-class Law(Protocol):
-    name: str
-
-    def reset(self, u0_A: float = 0.0) -> None:
-        """Bumpless (re)start: the first `step` afterwards returns u0_A (within limits)."""
-
-    def step(self, error_um: float, measurement_um: float) -> float:
-        """One tick: the current command in A, sign as applied to the rig."""
-
-    def applied(self, current_A: float) -> None:
-        """The current the loop actually applied after its own limits this tick."""
-
-    def describe(self) -> dict[str, Any]:
-        """Coefficients and settings, JSON-serialisable, for run records."""
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Output clamp and slew limit a law applies (and winds up against) itself."""
-
-    min_A: float = -math.inf
-    max_A: float = math.inf
-    slew_A_per_s: float | None = None
-
-    @classmethod
-    def from_config(cls, cfg: Any) -> Limits:
-        return cls(cfg.min_A, cfg.max_A, cfg.slew_A_per_s)
-
-    def describe(self) -> dict[str, Any]:
-        def f(v: float) -> float | None:
-            return None if math.isinf(v) else v
-
-        return {"min_A": f(self.min_A), "max_A": f(self.max_A), "slew_A_per_s": self.slew_A_per_s}
-
-
-NO_LIMITS = Limits()
-
-
-class Limiter:
-    """Clamp and slew limit with python floats (shared by the laws)."""
-
-    __slots__ = ("lo", "hi", "dmax", "prev")
-
-    def __init__(self, limits: Limits, dt_s: float) -> None:
-        self.lo = float(limits.min_A)
-        self.hi = float(limits.max_A)
-        self.dmax = math.inf if limits.slew_A_per_s is None else limits.slew_A_per_s * dt_s
-        self.prev = 0.0
-
-    def __call__(self, u: float) -> float:
-        lo = max(self.lo, self.prev - self.dmax)
-        hi = min(self.hi, self.prev + self.dmax)
-        return lo if u < lo else hi if u > hi else u
+__all__ = ["NO_LIMITS", "Law", "LawOutput", "Limits", "PidLaw", "StateSpaceLaw"]
 
 
 def _aw_gain(A: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -154,12 +97,10 @@ class StateSpaceLaw:
     allows: an integrating law then holds u0 exactly; one without integral
     action can only relax towards K(1) e, and does so along its slowest mode.
 
-    Backends: "python" keeps the state in a list of floats and loops over the
-    non-zero entries of the (quasi-triangular) A; "numpy" uses preallocated
-    arrays with `out=`. Each numpy call costs about a microsecond of overhead,
-    so Python floats win for small orders: step + applied measured 1.3 us vs
-    2.3 us at order 3, even at order 8, numpy ahead from order 9 (~3 us).
-    "auto" picks Python up to order 8; the controllers here have order <= 5.
+    The state is a list of Python floats and the update loops over the
+    non-zero entries of the (quasi-triangular) A: for the orders used here
+    (<= 5) that is faster than numpy, whose per-call overhead (about a
+    microsecond) dominates below order 9.
     """
 
     def __init__(
@@ -169,7 +110,6 @@ class StateSpaceLaw:
         limits: Limits = NO_LIMITS,
         *,
         anti_windup: bool = True,
-        backend: str = "auto",
     ) -> None:
         self.name = name
         self.ctrl = ctrl
@@ -178,15 +118,10 @@ class StateSpaceLaw:
         A, B, C, D = ctrl.A, ctrl.B[:, 0], ctrl.C[0, :], float(ctrl.D[0, 0])
         n = A.shape[0]
         self._n = n
-        if backend == "auto":
-            backend = "python" if n <= 8 else "numpy"
-        if backend not in ("python", "numpy"):
-            raise ValueError(f"unknown backend {backend!r}")
-        self.backend = backend
         self._L = _aw_gain(A, ctrl.C) if anti_windup else np.zeros(n)
         # Bumpless start: x0 = u0 * hold_u + e0 * hold_e (see _bumpless_basis).
         self._hold_u, self._hold_e = _bumpless_basis(A, ctrl.B, ctrl.C, D)
-        self._lim = Limiter(limits, ctrl.sample_time_s)
+        self._out = LawOutput(limits, ctrl.sample_time_s)
         # Python-float copies of everything the tick touches.
         self._rows = tuple(
             tuple((j, float(A[i, j])) for j in range(n) if A[i, j] != 0.0) for i in range(n)
@@ -199,46 +134,30 @@ class StateSpaceLaw:
         self._he = [float(v) for v in self._hold_e]
         self._x = [0.0] * n
         self._xn = [0.0] * n
-        # numpy backend buffers
-        self._Anp = np.ascontiguousarray(A)
-        self._Bnp = np.ascontiguousarray(B)
-        self._Cnp = np.ascontiguousarray(C)
-        self._Lnp = np.ascontiguousarray(self._L)
-        self._xa = np.zeros(n)
-        self._xb = np.zeros(n)
-        self._tmp = np.zeros(n)
-        self._u_cmd = 0.0
-        self._pending: float | None = 0.0
 
     # -- lifecycle -------------------------------------------------------------------------
     def reset(self, u0_A: float = 0.0) -> None:
-        self._pending = float(u0_A)
-        self._lim.prev = float(u0_A)
-        self._u_cmd = float(u0_A)
+        self._out.reset(u0_A)
 
     def _start(self, e: float) -> None:
-        u0 = self._pending
-        assert u0 is not None
-        self._pending = None
+        u0 = self._out.start()
         x = self._x
         for i in range(self._n):
             x[i] = u0 * self._hu[i] + e * self._he[i]
-        self._xa[:] = x
 
     # -- tick ------------------------------------------------------------------------------
     def step(self, error_um: float, measurement_um: float) -> float:
         e = float(error_um)
-        if self._pending is not None:
+        out = self._out
+        if out.pending is not None:
             self._start(e)
-        if self.backend == "numpy":
-            return self._step_numpy(e)
         x = self._x
         xn = self._xn
         c = self._c
         u = self._d * e
         for j in range(self._n):
             u += c[j] * x[j]
-        ul = self._lim(u)
+        ul = out.limit(u)
         corr = ul - u
         b = self._b
         lg = self._l
@@ -248,41 +167,19 @@ class StateSpaceLaw:
                 acc += a * x[j]
             xn[i] = acc
         self._x, self._xn = xn, x
-        self._u_cmd = ul
-        return ul
-
-    def _step_numpy(self, e: float) -> float:
-        x, xn, tmp = self._xa, self._xb, self._tmp
-        u = self._d * e + float(np.dot(self._Cnp, x))
-        ul = self._lim(u)
-        np.dot(self._Anp, x, out=xn)
-        np.multiply(self._Bnp, e, out=tmp)
-        np.add(xn, tmp, out=xn)
-        if ul != u:
-            np.multiply(self._Lnp, ul - u, out=tmp)
-            np.add(xn, tmp, out=xn)
-        self._xa, self._xb = xn, x
-        self._u_cmd = ul
         return ul
 
     def applied(self, current_A: float) -> None:
-        ua = float(current_A)
-        corr = ua - self._u_cmd
+        corr = self._out.applied(current_A)
         if corr != 0.0:
-            if self.backend == "numpy":
-                np.multiply(self._Lnp, corr, out=self._tmp)
-                np.add(self._xa, self._tmp, out=self._xa)
-            else:
-                x = self._x
-                lg = self._l
-                for i in range(self._n):
-                    x[i] += lg[i] * corr
-            self._u_cmd = ua
-        self._lim.prev = ua
+            x = self._x
+            lg = self._l
+            for i in range(self._n):
+                x[i] += lg[i] * corr
 
     # -- introspection ---------------------------------------------------------------------
     def state(self) -> np.ndarray:
-        return np.array(self._xa if self.backend == "numpy" else self._x)
+        return np.array(self._x)
 
     def describe(self) -> dict[str, Any]:
         num, den = self.ctrl.tf()
@@ -303,7 +200,6 @@ class StateSpaceLaw:
             ],
             "anti_windup_gain": [float(v) for v in self._L],
             "limits": self.limits.describe(),
-            "backend": self.backend,
         }
 
 
@@ -364,33 +260,29 @@ class PidLaw:
         self._bd = self.kd / (self.tf + self.dt)
         self._kidt = self.ki * self.dt
         self._kb = min(1.0, self.dt / self.tt)
-        self._lim = Limiter(limits, dt_s)
+        self._out = LawOutput(limits, dt_s)
         self._i = 0.0
         self._d = 0.0
         self._prev = 0.0
         self._last_inc = 0.0
-        self._u_cmd = 0.0
-        self._pending: float | None = 0.0
 
     def reset(self, u0_A: float = 0.0) -> None:
-        self._pending = float(u0_A)
-        self._lim.prev = float(u0_A)
-        self._u_cmd = float(u0_A)
+        self._out.reset(u0_A)
 
     def step(self, error_um: float, measurement_um: float) -> float:
         e = float(error_um)
         s_in = -float(measurement_um) if self.on_measurement else e
-        if self._pending is not None:
+        out = self._out
+        if out.pending is not None:
             # Bumpless: integrator holds what the proportional part does not; no kick.
-            self._i = self._sign * self._pending - self.kp * e
+            self._i = self._sign * out.start() - self.kp * e
             self._d = 0.0
             self._prev = s_in
-            self._pending = None
         self._d = self._ad * self._d + self._bd * (s_in - self._prev)
         self._prev = s_in
         v = self.kp * e + self._i + self._d
         u = self._sign * v
-        ul = self._lim(u)
+        ul = out.limit(u)
         inc = self._kidt * e
         if self.anti_windup == "back-calculation":
             inc += self._kb * self._sign * (ul - u)
@@ -398,20 +290,16 @@ class PidLaw:
             inc = 0.0  # limited, and integrating would push further into the limit
         self._i += inc
         self._last_inc = inc
-        self._u_cmd = ul
         return ul
 
     def applied(self, current_A: float) -> None:
-        ua = float(current_A)
-        corr = ua - self._u_cmd
+        corr = self._out.applied(current_A)
         if corr != 0.0:
             if self.anti_windup == "back-calculation":
                 self._i += self._kb * self._sign * corr
             elif self.anti_windup == "conditional" and corr * self._sign * self._last_inc < 0:
                 self._i -= self._last_inc
                 self._last_inc = 0.0
-            self._u_cmd = ua
-        self._lim.prev = ua
 
     def discrete(self) -> DiscreteController:
         """The linear difference equations above as a DiscreteController (for analysis)."""

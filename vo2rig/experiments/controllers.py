@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, Any
 
 from vo2rig.control.factory import make_law
 from vo2rig.control.feedforward import PeltierMap
-from vo2rig.experiments.temperature import TemperatureLaw
+from vo2rig.control.temperature import TemperatureLaw
 
 if TYPE_CHECKING:
     from vo2rig.config.rig import RigConfig
-    from vo2rig.loop.cycle import Law
+    from vo2rig.control.base import Law
 
 
 class UnknownController(ValueError):

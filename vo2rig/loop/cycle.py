@@ -23,6 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from vo2rig.control.base import Law
 from vo2rig.drivers.base import FLAG_WATCHDOG_TRIPPED, Driver, DriverError
 from vo2rig.loop import safety as sf
 from vo2rig.loop.safety import Fault, OutputLimiter, Safety, SampleView
@@ -40,16 +41,6 @@ FLAG_SENSING_INVALID = 1 << 0  # the estimator clamped this sample
 FLAG_CLAMPED = 1 << 1  # the output limiter changed the command
 FLAG_TRIPPED = 1 << 2  # a fault tripped on this tick
 FLAG_BOARD = 1 << 3  # the board reported a status flag (see RawSample.flags)
-
-
-class Law(Protocol):
-    name: str
-
-    def reset(self, u0_A: float = 0.0) -> None: ...
-
-    def step(self, error: float, measurement: float) -> float: ...
-
-    def applied(self, current_A: float) -> None: ...
 
 
 class Estimator(Protocol):

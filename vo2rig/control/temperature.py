@@ -1,40 +1,46 @@
-"""Temperature control on the RTD (the paper's DAQ mode 1): the law."""
+"""Temperature control on the RTD (the paper's DAQ mode 1): the law.
+
+u = u_ff(T_ref) + PID(T_ref - T): the inverse static Peltier map supplies the
+steady current for the reference temperature, the PID the rest. Its config is
+`TemperatureControlConfig` (the rig config's `temperature_control:` section).
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
+from vo2rig.control.base import NO_LIMITS, LawOutput
 from vo2rig.control.config import TemperatureControlConfig
+from vo2rig.control.laws import PidLaw
 
 
 class TemperatureLaw:
     """u = u_ff(T_ref) + PID(T_ref - T), bumpless from the current at start."""
 
     def __init__(self, cfg: TemperatureControlConfig, peltier: Any, dt_s: float) -> None:
-        from vo2rig.control.laws import Limits, PidLaw  # the run-time law, not the config
-
         self.name = "temperature-pid"
         self.cfg = cfg
         self.peltier = peltier
         self.pid = PidLaw(self.name, cfg.kp, cfg.ki, cfg.kd, dt_s,
                           derivative_filter_s=cfg.derivative_filter_s,
-                          derivative_on_measurement=True, limits=Limits())
-        self._u0: float | None = 0.0
+                          derivative_on_measurement=True, limits=NO_LIMITS)
+        self._out = LawOutput(NO_LIMITS, dt_s)  # the bumpless start; the PID limits nothing
         self._ff = 0.0
 
     def reset(self, u0_A: float = 0.0) -> None:
-        self._u0 = u0_A
+        self._out.reset(u0_A)
 
     def step(self, error: float, measurement: float) -> float:
         ref = error + measurement
         self._ff = float(self.peltier.current(ref)) if self.peltier is not None else 0.0
-        if self._u0 is not None:
-            self.pid.reset(self._u0 - self._ff)
-            self._u0 = None
-        return self._ff + self.pid.step(error, measurement)
+        out = self._out
+        if out.pending is not None:
+            self.pid.reset(out.start() - self._ff)
+        return out.limit(self._ff + self.pid.step(error, measurement))
 
     def applied(self, current_A: float) -> None:
         self.pid.applied(current_A - self._ff)
+        self._out.applied(current_A)
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "mode": "temperature", "kp": self.cfg.kp,
