@@ -59,3 +59,19 @@ def test_an_unknown_experiment_carries_its_kind(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as bad:  # a bad parameter is not an unknown experiment
         defs.load_experiment(tmp_path, "step", {"hold_s": -1})
     assert getattr(bad.value, "kind", None) is None
+
+
+def test_controller_names_come_from_one_registry() -> None:
+    from vo2rig.control.config import CONTROLLER_NAMES
+    from vo2rig.experiments import reproduce
+    from vo2rig.experiments.controllers import CONTROLLERS, UnknownController, bind_controller
+
+    deflection = tuple(n for n, c in CONTROLLERS.items() if c.mode == "deflection")
+    assert deflection == CONTROLLER_NAMES == defs.DEFLECTION_CONTROLLERS == reproduce.CONTROLLERS
+    assert {c.mode for c in CONTROLLERS.values()} == {"deflection", "temperature", "current"}
+    from vo2rig.config.rig import RigConfig
+
+    with pytest.raises(UnknownController, match="temperature programs run with temperature-pid"):
+        bind_controller("pid", "temperature", RigConfig(), Path("controllers"))
+    binding = bind_controller("open-loop", "current", RigConfig(), Path("controllers"))
+    assert binding.law is None and binding.describe["mode"] == "current"

@@ -8,8 +8,9 @@ from pathlib import Path
 
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import load_config
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver, Injection
-from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+from vo2rig.drivers.sim import SimDriver
 from vo2rig.loop.cycle import ActiveRun, ControlCycle
 from vo2rig.loop.runner import LoopRunner
 from vo2rig.loop.safety import OutputLimiter, Safety, SafetyConfig

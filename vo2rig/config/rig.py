@@ -15,7 +15,7 @@ from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
 from vo2rig.control.config import ControlConfig, TemperatureControlConfig
-from vo2rig.drivers.sim import SimDriverConfig
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.loop.safety import SafetyConfig
 from vo2rig.loop.scheduler import SchedulerConfig
 from vo2rig.plant.config import PlantConfig

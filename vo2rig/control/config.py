@@ -12,14 +12,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
 
+# The deflection controllers, the one list of their names (the experiments' controller
+# registry, `vo2rig.experiments.controllers.CONTROLLERS`, adds the temperature PID and open loop).
 ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral"]
-CONTROLLER_NAMES: tuple[str, ...] = ("pid", "hinf-paper", "hinf", "hinf-integral")
-SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")
+CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
+SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")  # synthesised offline, loaded from files
 
 
 @dataclass(frozen=True)

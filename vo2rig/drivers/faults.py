@@ -1,46 +1,19 @@
 """A driver wrapper that injects faults on a schedule, for tests and drills.
 
-Wraps any Driver. Each `Injection` names a fault kind, the read number at
-which it starts and how many reads it lasts:
-
-    drop        the read times out (DriverError)
-    delay       the read blocks for `delay_s` first (on the wrapper's clock)
-    nan         the film voltage is NaN
-    open        the film reads as an open circuit (divider at its excitation)
-    short       the film reads as a short (0 V)
-    stuck       every channel repeats the last good sample bit for bit
-    error       the read raises DriverError("injected driver error")
-    disconnect  every read and write from then on raises DriverError
-    hot         the RTD reads as `value` ohms (e.g. an over-temperature)
-    watchdog    the board's watchdog flag is set in the sample
+Wraps any Driver. Each injection (`FaultConfig`, the same object the rig
+config's `driver.faults` entries build) names a `FaultKind`, the read number
+at which it starts and how many reads it lasts; the kinds and what each does
+are listed once, in `vo2rig.drivers.config.FaultKind`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 from vo2rig.drivers.base import FLAG_WATCHDOG_TRIPPED, Driver, DriverError, Health, RawSample
+from vo2rig.drivers.config import FaultConfig, FaultKind
 
-KINDS = ("drop", "delay", "nan", "open", "short", "stuck", "error", "disconnect", "hot",
-         "watchdog")
-
-
-@dataclass(frozen=True)
-class Injection:
-    kind: str
-    at_read: int  # 0-based index of the first affected read
-    reads: int = 1
-    delay_s: float = 0.0
-    value: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"unknown fault kind {self.kind!r}; expected one of {KINDS}")
-
-    def active(self, n: int) -> bool:
-        return self.at_read <= n < self.at_read + self.reads
-
+Injection = FaultConfig  # a scheduled fault, from a config or built directly by a test
 
 class FaultInjectingDriver:
     def __init__(self, inner: Driver, injections: Sequence[Injection],
@@ -69,36 +42,36 @@ class FaultInjectingDriver:
         n = self.reads
         self.reads += 1
         active = [i for i in self.injections if i.active(n) or (
-            i.kind == "disconnect" and n >= i.at_read)]
+            i.kind == FaultKind.DISCONNECT and n >= i.at_read)]
         kinds = {i.kind for i in active}
-        if "disconnect" in kinds:
+        if FaultKind.DISCONNECT in kinds:
             self.disconnected = True
         if self.disconnected:
             raise DriverError("injected disconnect: port gone")
         for inj in active:
-            if inj.kind == "delay":
+            if inj.kind == FaultKind.DELAY:
                 self.sleep(inj.delay_s)
-        if "drop" in kinds:
+        if FaultKind.DROP in kinds:
             raise DriverError("injected timeout: no reply")
-        if "error" in kinds:
+        if FaultKind.ERROR in kinds:
             raise DriverError("injected driver error")
         sample = self.inner.read()
         out = self._out
-        if "stuck" in kinds:
+        if FaultKind.STUCK in kinds:
             self._copy(self._last_good, out)
             return out
         self._copy(sample, out)
         self._copy(sample, self._last_good)
         for inj in active:
-            if inj.kind == "nan":
+            if inj.kind == FaultKind.NAN:
                 out.film_V = float("nan")
-            elif inj.kind == "open":
+            elif inj.kind == FaultKind.OPEN:
                 out.film_V = self.excitation_V
-            elif inj.kind == "short":
+            elif inj.kind == FaultKind.SHORT:
                 out.film_V = 0.0
-            elif inj.kind == "hot":
+            elif inj.kind == FaultKind.HOT:
                 out.rtd_ohm = inj.value
-            elif inj.kind == "watchdog":
+            elif inj.kind == FaultKind.WATCHDOG:
                 out.flags |= FLAG_WATCHDOG_TRIPPED
         return out
 

@@ -19,8 +19,9 @@ from typing import Any
 from vo2rig.clock import Clock, VirtualClock
 from vo2rig.config.rig import LoadedConfig, RigConfig
 from vo2rig.drivers.base import Driver
-from vo2rig.drivers.faults import FaultInjectingDriver, Injection
-from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.drivers.faults import FaultInjectingDriver
+from vo2rig.drivers.sim import SimDriver
 from vo2rig.experiments.session import PreparedRun, Session, resolve_runs_dir
 from vo2rig.loop.cycle import ControlCycle, Estimator
 from vo2rig.loop.runner import LoopRunner
@@ -56,10 +57,8 @@ def make_driver(rig: RigConfig, clock: Clock, seed: int | None = None,
             cfg = replace(cfg, seed=seed)
         driver: Driver = SimDriver(cfg, plant, rig.channels, clock)
         if cfg.faults:
-            injections = [Injection(f.kind, f.at_read, f.reads, f.delay_s, f.value)
-                          for f in cfg.faults]
             sleep = clock.advance if isinstance(clock, VirtualClock) else time.sleep
-            driver = FaultInjectingDriver(driver, injections, sleep=sleep,
+            driver = FaultInjectingDriver(driver, cfg.faults, sleep=sleep,
                                           excitation_V=rig.channels.divider.excitation_V)
         return driver
     from vo2rig.bridge.config import SerialDriverConfig

@@ -1,4 +1,4 @@
-"""Controllers by name, bound to a bench for one run.
+"""Controllers by name (`CONTROLLERS`, the one registry), bound to a rig for one run.
 
 - deflection: pid, hinf-paper, hinf, hinf-integral (`vo2rig.control.factory.make_law`,
   feedforward from the self-sensing calibration's branch-average curve when enabled);
@@ -9,10 +9,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vo2rig.control.config import CONTROLLER_NAMES
 from vo2rig.control.factory import make_law
 from vo2rig.control.feedforward import PeltierMap
 from vo2rig.control.temperature import TemperatureLaw
@@ -35,27 +37,51 @@ class Binding:
     describe: dict[str, Any]
 
 
+def _deflection_law(name: str, rig: RigConfig, controllers_dir: Path,
+                    branch_curve: tuple[Any, Any] | None) -> Binding:
+    law = make_law(name, rig.control, rig.loop.period_s, branch_curve=branch_curve,
+                   controllers_dir=controllers_dir)
+    return Binding(name, law, {"name": name, **law.describe()})
+
+
+def _temperature_law(name: str, rig: RigConfig, controllers_dir: Path,
+                     branch_curve: tuple[Any, Any] | None) -> Binding:
+    tc = rig.temperature_control
+    peltier = PeltierMap(rig.control.feedforward.peltier) if tc.feedforward else None
+    law = TemperatureLaw(tc, peltier, rig.loop.period_s)
+    return Binding(name, law, law.describe())
+
+
+def _open_loop(name: str, rig: RigConfig, controllers_dir: Path,
+               branch_curve: tuple[Any, Any] | None) -> Binding:
+    return Binding(name, None, {"name": "open-loop", "mode": "current"})
+
+
+@dataclass(frozen=True)
+class Controller:
+    mode: str  # the program mode it runs: "deflection", "temperature" or "current"
+    bind: Callable[[str, RigConfig, Path, tuple[Any, Any] | None], Binding]
+
+
+# Every controller by name: the deflection laws of `vo2rig.control` (their names are
+# `CONTROLLER_NAMES`), the temperature PID and open loop.
+CONTROLLERS: dict[str, Controller] = {
+    **{name: Controller("deflection", _deflection_law) for name in CONTROLLER_NAMES},
+    "temperature-pid": Controller("temperature", _temperature_law),
+    "open-loop": Controller("current", _open_loop),
+}
+
+
 def bind_controller(name: str, mode: str, rig: RigConfig, controllers_dir: Path,
-                    branch_curve: tuple[Any, Any] | None = None,
-                    ) -> Binding:
+                    branch_curve: tuple[Any, Any] | None = None) -> Binding:
     """The law for controller `name` on a program of `mode`.
 
     `controllers_dir` is resolved against the rig config's directory;
     `branch_curve` is the self-sensing calibration's (deflection_um,
     temperature_C) curve for the feedforward (two 1-D arrays), None without a model.
     """
-    dt = rig.loop.period_s
-    if mode == "deflection":
-        law = make_law(name, rig.control, dt, branch_curve=branch_curve,
-                       controllers_dir=controllers_dir)
-        return Binding(name, law, {"name": name, **law.describe()})
-    if mode == "temperature":
-        if name != "temperature-pid":
-            raise UnknownController(f"temperature programs run with temperature-pid, not {name!r}")
-        tc = rig.temperature_control
-        peltier = PeltierMap(rig.control.feedforward.peltier) if tc.feedforward else None
-        law = TemperatureLaw(tc, peltier, dt)
-        return Binding(name, law, law.describe())
-    if name != "open-loop":
-        raise UnknownController(f"current programs run open-loop, not {name!r}")
-    return Binding(name, None, {"name": "open-loop", "mode": "current"})
+    controller = CONTROLLERS.get(name)
+    if controller is None or controller.mode != mode:
+        names = ", ".join(n for n, c in CONTROLLERS.items() if c.mode == mode)
+        raise UnknownController(f"{mode} programs run with {names}, not {name!r}")
+    return controller.bind(name, rig, controllers_dir, branch_curve)

@@ -21,12 +21,13 @@ import yaml
 
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
+from vo2rig.control.config import CONTROLLER_NAMES
 
 if TYPE_CHECKING:
     from vo2rig.loop.cycle import ActiveRun, Program
     from vo2rig.recording import RunData
 
-DEFLECTION_CONTROLLERS = ("pid", "hinf-paper", "hinf", "hinf-integral")
+DEFLECTION_CONTROLLERS = CONTROLLER_NAMES  # what a deflection experiment runs with by default
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,11 @@ from typing import Any
 import yaml
 
 from vo2rig.config.rig import LoadedConfig, RigConfig
+from vo2rig.control.config import CONTROLLER_NAMES
 from vo2rig.experiments.simulate import simulate
 
 EXPERIMENTS = ("step", "multisine", "multisine-noise")
-CONTROLLERS = ("pid", "hinf-paper", "hinf", "hinf-integral")
+CONTROLLERS = CONTROLLER_NAMES  # the four deflection controllers, as in Tables II-IV
 # Which metrics each of the paper's tables reports.
 TABLE_METRICS = {
     "step": ("rmse_um", "steady_state_error_um"),

@@ -2,7 +2,8 @@
 
 `ControlCycle.tick` is the whole tick path, the same on the wall clock (daemon,
 hardware) and on a virtual clock (simulation). It also owns the run state
-machine, because states change only at tick boundaries:
+machine, because states change only at tick boundaries; its states and
+transitions are data (`TRANSITIONS`, `REQUESTS` below):
 
     idle --start--> running --(program ends)--> idle       outcome "completed"
                     running --stop--> stopping --(current ramped to 0)--> idle  "stopped"
@@ -35,6 +36,33 @@ from vo2rig.sensing.channels import (
 )
 
 IDLE, RUNNING, STOPPING, FAULTED = "idle", "running", "stopping", "faulted"
+STATES = (IDLE, RUNNING, STOPPING, FAULTED)
+
+# The states each state may change to; any other change is a bug and raises.
+TRANSITIONS: dict[str, frozenset[str]] = {
+    IDLE: frozenset({RUNNING, FAULTED}),  # start; a fault while idle (the interlocks are live)
+    RUNNING: frozenset({IDLE, STOPPING, FAULTED}),  # completed or aborted; stop; fault
+    STOPPING: frozenset({IDLE, FAULTED}),  # ramped to zero or aborted; fault
+    FAULTED: frozenset({IDLE}),  # reset
+}
+
+
+def _refuse(code: str, message: str, *states: str) -> dict[str, tuple[str, str] | None]:
+    return dict.fromkeys(states, (code, message))
+
+
+# Each request, in each state: None if it is accepted there, else (reply code, message);
+# the message may name {state} and {fault}.
+REQUESTS: dict[str, dict[str, tuple[str, str] | None]] = {
+    "start": {IDLE: None, FAULTED: ("faulted", "rig faulted: {fault}"),
+              **_refuse("busy", "an experiment is already {state}", RUNNING, STOPPING)},
+    "stop": {RUNNING: None, STOPPING: None,
+             **_refuse("not_running", "nothing to stop (state {state})", IDLE, FAULTED)},
+    "abort": {RUNNING: None, STOPPING: None,
+              **_refuse("not_running", "nothing to abort (state {state})", IDLE, FAULTED)},
+    "reset": {FAULTED: None,
+              **_refuse("bad_request", "not faulted (state {state})", IDLE, RUNNING, STOPPING)},
+}
 
 # Per-tick flags in the record.
 FLAG_SENSING_INVALID = 1 << 0  # the estimator clamped this sample
@@ -140,56 +168,43 @@ class ControlCycle:
         return request
 
     def _apply(self, req: Request, t_s: float) -> None:
-        if req.kind == "start":
-            if self.state == FAULTED:
-                req.error = f"rig faulted: {self.fault.message if self.fault else ''}"
-                req.code = "faulted"
-            elif self.state != IDLE:
-                req.error = f"an experiment is already {self.state}"
-                req.code = "busy"
-            else:
-                assert req.run is not None
-                self._begin(req.run, t_s)
+        table = REQUESTS.get(req.kind)
+        refusal = table[self.state] if table is not None else ("bad_request",
+                                                                f"unknown request {req.kind!r}")
+        if refusal is not None:
+            req.code = refusal[0]
+            req.error = refusal[1].format(state=self.state,
+                                          fault=self.fault.message if self.fault else "")
+        elif req.kind == "start":
+            assert req.run is not None
+            self._begin(req.run, t_s)
         elif req.kind == "stop":
-            if self.state == RUNNING:
-                self._set_state(STOPPING, "stop requested")
-            elif self.state != STOPPING:
-                req.error = f"nothing to stop (state {self.state})"
-                req.code = "not_running"
+            self._set_state(STOPPING, "stop requested")  # (stopping already: no change)
         elif req.kind == "abort":
-            if self.state in (RUNNING, STOPPING):
-                self.driver.safe()
-                self.limiter.reset(0.0)
-                self._end("aborted", None)
-            else:
-                req.error = f"nothing to abort (state {self.state})"
-                req.code = "not_running"
-        elif req.kind == "reset":
-            if self.state == FAULTED:
-                try:
-                    # re-open: a board re-configures and clears its latched watchdog trip
-                    self.driver.open()
-                except DriverError as exc:
-                    req.error = f"cannot reset: the driver does not open again: {exc}"
-                    req.code = "bad_request"
-                    req.done.set()
-                    return
-                self.fault = None
-                self.safety.reset()
-                self.estimator.reset()
-                self._set_state(IDLE, "fault reset")
-            else:
-                req.error = f"not faulted (state {self.state})"
+            self.driver.safe()
+            self.limiter.reset(0.0)
+            self._end("aborted", None)
+        else:  # reset
+            try:
+                # re-open: a board re-configures and clears its latched watchdog trip
+                self.driver.open()
+            except DriverError as exc:
+                req.error = f"cannot reset: the driver does not open again: {exc}"
                 req.code = "bad_request"
-        else:
-            req.error = f"unknown request {req.kind!r}"
-            req.code = "bad_request"
+                req.done.set()
+                return
+            self.fault = None
+            self.safety.reset()
+            self.estimator.reset()
+            self._set_state(IDLE, "fault reset")
         req.done.set()
 
     # -- state changes -----------------------------------------------------------------------
 
     def _set_state(self, state: str, reason: str) -> None:
         if state != self.state:
+            if state not in TRANSITIONS[self.state]:
+                raise RuntimeError(f"run state {self.state} cannot change to {state} ({reason})")
             self.log("state", old=self.state, new=state, reason=reason)
             self.state = state
 
