@@ -22,7 +22,7 @@ from vo2rig.cli.errors import EXIT_RECORD_IO
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import load_config
 from vo2rig.drivers.sim import SimDriver
-from vo2rig.experiments.session import Bench
+from vo2rig.experiments.bench import Bench
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request, TickRecord
 from vo2rig.loop.safety import Fault

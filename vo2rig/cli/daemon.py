@@ -8,9 +8,9 @@ import json
 import sys
 from typing import Any
 
-from vo2rig.cli.errors import EXIT_DAEMON_DOWN, CliError
+from vo2rig.cli.errors import CliError
 from vo2rig.config.schema import ConfigError
-from vo2rig.daemon.client import Client
+from vo2rig.daemon.client import DAEMON_DOWN, Client, ClientError
 from vo2rig.daemon.paths import resolve_socket
 
 
@@ -156,8 +156,8 @@ def cmd_runs(args: argparse.Namespace) -> int:
     else:
         try:
             client = _client(args)
-        except CliError as exc:
-            if exc.exit_code != EXIT_DAEMON_DOWN:
+        except ClientError as exc:
+            if exc.code != DAEMON_DOWN:
                 raise
             runs = _offline_runs(args)
         else:

@@ -12,8 +12,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-from vo2rig.cli.errors import EXIT_RECORD_IO, CliError
+from vo2rig.cli.errors import EXIT_FAILURE, EXIT_FOR_CODE, EXIT_RECORD_IO, CliError
 from vo2rig.config.schema import ConfigError
+from vo2rig.daemon.client import ClientError
 from vo2rig.drivers.base import DriverError
 from vo2rig.recording.writer import RecordError
 
@@ -27,7 +28,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",
     "vo2rig.cli.daemon",
-    "vo2rig.bridge.cli",
+    "vo2rig.cli.bridge_emulator",
 )
 
 
@@ -56,6 +57,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # no space (or no write access) for the run record: the run was not started
         print(f"vo2rig: {exc}", file=sys.stderr)
         return EXIT_RECORD_IO
+    except ClientError as exc:  # the daemon's answer (or its absence), by its error code
+        print(f"vo2rig: {exc}", file=sys.stderr)
+        return EXIT_FOR_CODE.get(exc.code, EXIT_FAILURE)
     except DriverError as exc:
         # the rig cannot be reached (port missing, board silent or incompatible)
         print(f"vo2rig: {exc}", file=sys.stderr)

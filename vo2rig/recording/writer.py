@@ -55,6 +55,8 @@ _RESERVE_MARGIN = 16 * 1024  # the final meta.json adds end time, outcome and fa
 class RecordError(Exception):
     """A run record could not be created or written (full disk, I/O error, permissions)."""
 
+    kind = "record_io"  # the reply code and fault code it maps to
+
 
 def _fsync_dir(path: Path) -> None:
     dir_fd = os.open(path, os.O_RDONLY)
