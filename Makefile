@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint venv clean
+.PHONY: demo test lint venv clean service-deps
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,9 +18,22 @@ demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
 	$(BIN)/vo2rig reproduce --out out/reproduce
 
-test: $(STAMP)
+test: $(STAMP) service-deps
 	$(BIN)/ruff check vo2rig tests bench
 	$(BIN)/python -m pytest
+
+# The service tier (tests/service) boots the unit under systemd in a container: it needs root,
+# debootstrap and systemd-nspawn (package systemd-container). As root they are installed here;
+# otherwise the tier is reported NOT RUN at the end of the test output (and fails under CI=true).
+service-deps:
+	@if [ "$$(id -u)" = 0 ]; then \
+	  if ! command -v debootstrap >/dev/null || ! command -v systemd-nspawn >/dev/null; then \
+	    apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap systemd-container; \
+	  fi; \
+	else \
+	  echo "service-deps: not root: the service tier (tests/service) will be NOT RUN"; \
+	fi
 
 clean:
 	rm -rf $(VENV) out
