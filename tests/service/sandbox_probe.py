@@ -1,7 +1,8 @@
 """Run inside the service's sandbox (systemd-run with the unit's properties): what it can reach.
 
-Prints one JSON object: for each path whether a file could be created there, for each address
-family whether a socket could be opened, and for each device whether it could be opened.
+Arguments: directories (can a file be created there?), `open:DEVICE` (can it be opened
+read-write?), `list:DIRECTORY` (what is in it). Prints one JSON object with the answers (ok or
+the errno name), and which address families a socket can be opened in.
 """
 
 from __future__ import annotations
@@ -41,10 +42,22 @@ def _can_open(dev: str) -> str:
     return "ok"
 
 
+def _list(directory: str) -> list[str] | str:
+    try:
+        return sorted(os.listdir(directory))
+    except OSError as exc:
+        return errno.errorcode.get(exc.errno or 0, str(exc.errno))
+
+
 def main(argv: list[str]) -> int:
-    dirs, devs = [], []
+    dirs, devs, listed = [], [], []
     for a in argv:
-        (devs if a.startswith("/dev/") else dirs).append(a)
+        if a.startswith("list:"):
+            listed.append(a[5:])
+        elif a.startswith("open:"):
+            devs.append(a[5:])
+        else:
+            dirs.append(a)
     families = {"AF_UNIX": (socket.AF_UNIX, socket.SOCK_STREAM),
                 "AF_INET": (socket.AF_INET, socket.SOCK_STREAM),
                 "AF_INET6": (socket.AF_INET6, socket.SOCK_DGRAM),
@@ -55,7 +68,8 @@ def main(argv: list[str]) -> int:
         "write": {d: _can_write(d) for d in dirs},
         "socket": {name: _can_socket(*fk) for name, fk in families.items()},
         "open": {d: _can_open(d) for d in devs},
-        "home": sorted(os.listdir("/home")) if os.path.isdir("/home") else None,
+        "home": _list("/home"),
+        "list": {d: _list(d) for d in listed},
     }))
     return 0
 

@@ -59,8 +59,9 @@ class Board:
 
     def status_after(self, t: float, timeout_s: float = 5.0) -> dict[str, Any]:
         """The first status line printed after monotonic time t."""
+        time.sleep(max(0.0, t - time.monotonic()))
         n = len(self.statuses)
-        deadline = max(t, time.monotonic()) + timeout_s
+        deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if len(self.statuses) > n:
                 return self.statuses[-1]
@@ -97,8 +98,13 @@ class Service:
         return self.c.run(command, user=user, timeout=timeout, check=check)
 
     def show(self, *props: str) -> dict[str, str]:
-        out = self.sh("systemctl show vo2rig -p " + ",".join(props)).stdout
-        return dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
+        """Unit properties; one that is listed several times is joined with newlines."""
+        out: dict[str, str] = {}
+        for line in self.sh("systemctl show vo2rig -p " + ",".join(props)).stdout.splitlines():
+            key, sep, value = line.partition("=")
+            if sep:
+                out[key] = f"{out[key]}\n{value}" if key in out else value
+        return out
 
     def vo2rig(self, args: str, user: str = LAB_USER, check: bool = True,
                timeout: float = 60.0) -> subprocess.CompletedProcess[str]:

@@ -20,7 +20,7 @@ from typing import Any
 import pytest
 
 from readme_install import install_block
-from servicefixture import DAQ, LAB_USER, OTHER_USER, REPO, Service
+from servicefixture import ARTIFACTS, DAQ, LAB_USER, OTHER_USER, REPO, Service
 
 UNIT = "/etc/systemd/system/vo2rig.service"
 RUNS = "/var/lib/vo2rig/runs"
@@ -79,10 +79,15 @@ def _ensure_active(svc: Service) -> None:
     if svc.show("ActiveState")["ActiveState"] != "active":
         svc.sh("systemctl start vo2rig", timeout=120)
     svc.wait_answering(60)
-    s = svc.status()
-    if s["state"] == "faulted":
-        svc.vo2rig("reset")
-    svc.wait_state("idle", 30)
+    # a latched fault (e.g. the board's watchdog after a stall of the loop) is cleared the way
+    # an operator does it; every reset is logged in the journal and the test output
+    deadline = time.monotonic() + 30
+    while (s := svc.status())["state"] != "idle":
+        assert time.monotonic() < deadline, s
+        if s["state"] == "faulted":
+            print(f"fault before the test: {s['fault']}, loop {s['loop']}: vo2rig reset")
+            svc.vo2rig("reset")
+        time.sleep(0.5)
 
 
 def _last_current(svc: Service, run_dir: str) -> float:
@@ -268,6 +273,8 @@ def test_security_exposure_is_what_the_readme_states(service: Service) -> None:
     stated = re.search(r"on the running unit gives an exposure of \*\*(\d+\.\d) (\w+)\*\*",
                        readme)
     assert stated, "README: the running unit's exposure is not stated"
+    (ARTIFACTS / "security.txt").write_text(out)
+    print(f"systemd-analyze security on the running unit: {m.group(1)} {m.group(2)}")
     assert (m.group(1), m.group(2)) == stated.groups(), out[-3000:]
 
 
@@ -293,38 +300,63 @@ def test_the_sandbox_holds(service: Service) -> None:
                     (Path(__file__).parent / "sandbox_probe.py").read_text())
     props = " ".join(f"-p {shlex.quote(p)}" for p in _sandbox_properties(service))
     writable = ["/var/lib/vo2rig", f"{RUNS}", "/run/vo2rig"]
-    denied = ["/etc/vo2rig", "/etc", "/opt/vo2rig", "/usr/local/bin", "/var/tmp", "/var/log",
-              "/var/lib", "/root", f"/home/{LAB_USER}", "/dev/shm", "/run"]
+    private = ["/tmp", "/var/tmp"]  # PrivateTmp: writable, but the service's own
+    denied = ["/etc/vo2rig", "/etc", "/opt/vo2rig", "/usr/local/bin", "/var/log",
+              "/var/lib", "/root", f"/home/{LAB_USER}", "/dev/shm", "/dev/mqueue", "/run",
+              "/dev"]
+    for d in private:
+        service.sh(f"touch {d}/outside-marker")
     r = service.sh(f"systemd-run --quiet --wait --pipe --collect {props} "
                    "/opt/vo2rig/venv/bin/python /usr/local/lib/vo2rig-sandbox-probe.py "
-                   + " ".join(writable + denied + [DAQ, "/dev/null"]), timeout=60)
+                   + " ".join(writable + private + denied + [f"open:{DAQ}", "open:/dev/null"]
+                              + [f"list:{d}" for d in private]), timeout=60)
     probe = json.loads(r.stdout)
     assert probe["uid"] == int(service.sh("id -u vo2rig").stdout)
-    for d in writable:
+    for d in writable + private:
         assert probe["write"][d] == "ok", (d, probe)
+    for d in private:
+        assert "outside-marker" not in probe["list"][d], probe
     for d in denied:
         assert probe["write"][d] in ("EROFS", "EACCES", "EPERM", "ENOENT"), (d, probe)
     assert probe["socket"]["AF_UNIX"] == "ok"
     for fam in ("AF_INET", "AF_INET6", "AF_NETLINK", "AF_PACKET"):
         assert probe["socket"][fam] == "EAFNOSUPPORT", (fam, probe)
-    assert probe["home"] in ([], None), probe
+    assert probe["home"] in ([], "EACCES", "ENOENT"), probe  # ProtectHome: nothing to see
     # the board's port is admitted (the daemon opens it), and so are /dev/null and friends
     assert probe["open"][DAQ] == "ok" and probe["open"]["/dev/null"] == "ok", probe
 
 
 def test_the_device_list_admits_the_board_and_nothing_else(service: Service) -> None:
-    major = int(service.sh(f"stat -L -c '%t' {DAQ}").stdout.strip(), 16)
-    devices = service.sh("cat /proc/devices").stdout.split("Block devices:")[0]
-    names = {int(n): name for n, name in re.findall(r"^\s*(\d+) (\S+)$", devices, re.M)}
-    allow = service.show("DeviceAllow")["DeviceAllow"]
-    assert f"char-{names[major]} rw" in allow, (names[major], allow)
-    # the list is enforced: the same sandbox without the board's entry cannot open it
-    props = " ".join(f"-p {shlex.quote(p)}" for p in _sandbox_properties(service)
-                     if not p.startswith("DeviceAllow=char-" + names[major]))
+    """DevicePolicy=closed with the unit's DeviceAllow list, enforced (cgroup BPF) in the sandbox.
+
+    Device nodes without hardware behind them tell the two apart: a node the list admits
+    fails to open with ENXIO/ENODEV (no device), one it refuses with EPERM.
+    """
+    nodes = {"/dev/probe-ttyACM0": (166, 0), "/dev/probe-ttyUSB0": (188, 0),
+             "/dev/probe-ttyS0": (4, 64), "/dev/probe-sda": (8, 0)}
+    for path, (major, minor) in nodes.items():
+        kind = "b" if path.endswith("sda") else "c"
+        service.sh(f"rm -f {path} && mknod -m 0666 {path} {kind} {major} {minor}")
+    allow = service.show("DeviceAllow")["DeviceAllow"].splitlines()
+    assert {"char-ttyACM rw", "char-ttyUSB rw"} <= set(allow), allow
+    props = " ".join(f"-p {shlex.quote(p)}" for p in _sandbox_properties(service))
     r = service.sh(f"systemd-run --quiet --wait --pipe --collect {props} "
-                   f"/opt/vo2rig/venv/bin/python /usr/local/lib/vo2rig-sandbox-probe.py {DAQ}",
-                   timeout=60)
-    assert json.loads(r.stdout)["open"][DAQ] == "EPERM", r.stdout
+                   "/opt/vo2rig/venv/bin/python /usr/local/lib/vo2rig-sandbox-probe.py "
+                   + " ".join(f"open:{d}" for d in [DAQ, *nodes]), timeout=60)
+    opened = json.loads(r.stdout)["open"]
+    # the board's port: the emulator's pty, admitted as every /dev/pts/* is under
+    # DevicePolicy=closed; a real board is a ttyACM (or a ttyUSB behind an adapter)
+    major = int(service.sh(f"stat -L -c '%t' {DAQ}").stdout.strip(), 16)
+    assert major == 136 and opened[DAQ] == "ok", opened
+    # char-ttyACM/char-ttyUSB are resolved through /proc/devices when the unit starts: once
+    # the driver is loaded (a board was plugged in) they admit the port; before, nothing
+    # (the daemon then exits for the missing port and its restart resolves them again)
+    drivers = set(service.sh("cat /proc/devices").stdout.split())
+    for name in ("ttyACM", "ttyUSB"):
+        expected = ("ENXIO", "ENODEV") if name in drivers else ("EPERM",)
+        assert opened[f"/dev/probe-{name}0"] in expected, (name, drivers, opened)
+    for refused in ("/dev/probe-ttyS0", "/dev/probe-sda"):
+        assert opened[refused] == "EPERM", (refused, opened)
 
 
 @pytest.fixture(scope="module", autouse=True)
