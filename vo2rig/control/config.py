@@ -12,14 +12,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num
 
+# The deflection controllers, the one list of their names (the experiments' controller
+# registry, `vo2rig.experiments.controllers.CONTROLLERS`, adds the temperature PID and open loop).
 ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral"]
-CONTROLLER_NAMES: tuple[str, ...] = ("pid", "hinf-paper", "hinf", "hinf-integral")
-SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")
+CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
+SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")  # synthesised offline, loaded from files
 
 
 @dataclass(frozen=True)
@@ -144,8 +146,6 @@ class PidConfig:
 class StateSpaceLawConfig:
     # Observer-form anti-windup: the state tracks the current actually applied.
     anti_windup: bool = True
-    # Per-tick arithmetic: plain Python floats or numpy; "auto" picks by order.
-    backend: Literal["auto", "python", "numpy"] = "auto"
 
 
 @dataclass(frozen=True)
@@ -240,6 +240,20 @@ class ControlConfig:
 
     def nyquist_rad_s(self, dt_s: float | None = None) -> float:
         return math.pi / (self.sample_time_s if dt_s is None else dt_s)
+
+
+@dataclass(frozen=True)
+class TemperatureControlConfig:
+    """The `temperature_control:` section: PID on the RTD temperature.
+
+    Gains in A/C, A/(C s), A s/C; the plant sign is applied inside the law.
+    """
+
+    kp: float = num(0.1, ge=0)
+    ki: float = num(0.004, ge=0)
+    kd: float = num(0.0, ge=0)
+    derivative_filter_s: float = num(1.0, gt=0)
+    feedforward: bool = True  # add the inverse static Peltier map's current for the reference
 
 
 def build_control_config(data: Any, source: str, path: str = "control") -> ControlConfig:
