@@ -127,9 +127,9 @@ def test_active_only_after_ready(service: Service) -> None:
     # the daemon's process ran for a while (opening the board, first ticks) before systemd
     # called the unit started: Type=notify waits for READY=1
     assert any(a == "activating" and s == "start" and pid != "0" for a, s, pid in seen), seen
-    p = service.sh("systemctl show vo2rig --timestamp=us+utc -p ExecMainStartTimestamp "
-                   "-p ActiveEnterTimestamp -p InvocationID").stdout
-    props = dict(line.split("=", 1) for line in p.splitlines())
+    shown = service.sh("systemctl show vo2rig --timestamp=us+utc -p ExecMainStartTimestamp "
+                       "-p ActiveEnterTimestamp -p InvocationID").stdout
+    props = dict(line.split("=", 1) for line in shown.splitlines())
     exec_t, active_t = _ts(props["ExecMainStartTimestamp"]), _ts(props["ActiveEnterTimestamp"])
     events = _events(_journal(service, f"_SYSTEMD_INVOCATION_ID={props['InvocationID']}"))
     ready = [e for e in events if e.get("event") == "ready"]
