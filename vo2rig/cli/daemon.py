@@ -8,6 +8,7 @@ import json
 import sys
 from typing import Any
 
+from vo2rig.cli.errors import CliError
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon.client import Client
 from vo2rig.daemon.paths import resolve_socket
@@ -63,13 +64,17 @@ def _client(args: argparse.Namespace) -> Client:
 
 def run_daemon(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
+    from vo2rig.daemon.server import SocketPathError
     from vo2rig.daemon.service import Daemon
     from vo2rig.logs import event_logger
 
     loaded = load_config(args.config)
     daemon = Daemon(loaded, resolve_socket(loaded, args.socket), args.runs_dir,
                     event_logger("daemon"))
-    return daemon.run()
+    try:
+        return daemon.run()
+    except SocketPathError as exc:  # refused before the driver was opened; nothing removed
+        raise CliError(str(exc), exc.exit_code) from None
 
 
 def cmd_start(args: argparse.Namespace) -> int:
@@ -119,7 +124,7 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def cmd_runs(args: argparse.Namespace) -> int:
-    runs = _client(args).request("runs", limit=args.limit)["runs"]
+    runs = _client(args).runs(args.limit)
     if args.json:
         print(json.dumps(runs))
         return 0

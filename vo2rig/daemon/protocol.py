@@ -8,22 +8,39 @@ Commands and their arguments:
                                     progress, last {...}, loop {...}, fault
     start   experiment: str, controller: str | null, set: {key: value} | null, seed: int | null
     stop | abort | reset         -> state
-    runs    limit: int | null    -> runs: [{run_dir, experiment, controller, outcome, ...}]
+    runs    limit: int 1-RUNS_PAGE_MAX | null (RUNS_PAGE_DEFAULT), offset: int >= 0 | null
+                                 -> runs: [{run_dir, experiment, controller, outcome, ...}],
+                                    offset, next_offset (null on the last page)
     subscribe                    -> {"ok": true, "subscribed": true}, then one line per tick:
                                     {"t_s", "reference", "deflection_self_um",
                                      "deflection_actual_um", "temperature_C", "current_A",
                                      "state"} until the client disconnects
 
+Every bound is checked on the raw bytes BEFORE the JSON parser sees them, so no
+request can make the parser recurse, build a huge integer or run long: a line
+over MAX_REQUEST_BYTES, nesting deeper than MAX_DEPTH or a number written with
+more than MAX_NUMBER_CHARS characters is `too_large` (both counted on the raw
+bytes, inside strings too). Duplicate keys, NaN and
+Infinity, and text that is not UTF-8 are `bad_request`.
+
 Error codes: bad_request, too_large, unknown_command, unknown_experiment,
-unknown_controller, invalid_parameter, busy, faulted, not_running, internal.
+unknown_controller, invalid_parameter, busy, faulted, not_running, too_many_clients,
+internal.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from typing import Any
 
-MAX_REQUEST_BYTES = 16 * 1024
+import numpy as np
+
+MAX_REQUEST_BYTES = 4 * 1024  # a start with a dozen overrides is under 1 KiB
+MAX_DEPTH = 16  # nesting of objects and arrays, the request object itself counts 1
+MAX_NUMBER_CHARS = 64  # a float's repr is at most 24; a seed at most 20 digits
+RUNS_PAGE_DEFAULT = 50
+RUNS_PAGE_MAX = 200
 
 COMMANDS: dict[str, dict[str, tuple[type, ...]]] = {
     "status": {},
@@ -32,10 +49,22 @@ COMMANDS: dict[str, dict[str, tuple[type, ...]]] = {
     "stop": {},
     "abort": {},
     "reset": {},
-    "runs": {"limit": (int, type(None))},
+    "runs": {"limit": (int, type(None)), "offset": (int, type(None))},
     "subscribe": {},
 }
 REQUIRED = {"start": ("experiment",)}
+RANGES: dict[tuple[str, str], tuple[int, int]] = {
+    ("runs", "limit"): (1, RUNS_PAGE_MAX),
+    ("runs", "offset"): (0, 10**9),
+    ("start", "seed"): (0, 2**63 - 1),
+}
+
+# The depth and number bounds are counted on the raw bytes, strings included (one C-speed
+# pass each, whatever the input): no request of this protocol has 65 digits in a row or
+# brackets nested 17 deep, even inside a string.
+_LONG_NUMBER = re.compile(rb"[-+0-9.eE]{%d,}" % (MAX_NUMBER_CHARS + 1))
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
+_DELTA = bytes.maketrans(b"[{]}", bytes([1, 1, 255, 255]))  # int8: +1 open, -1 close
 
 
 class ProtocolError(Exception):
@@ -45,30 +74,67 @@ class ProtocolError(Exception):
         self.message = message
 
 
-def parse_request(line: bytes) -> dict[str, Any]:
+def check_bounds(line: bytes | bytearray) -> None:
+    """Raise `too_large` if the line is over a size, depth or number-length bound."""
     if len(line) > MAX_REQUEST_BYTES:
         raise ProtocolError("too_large", f"request over {MAX_REQUEST_BYTES} bytes")
+    if _LONG_NUMBER.search(line):
+        raise ProtocolError("too_large", f"a number longer than {MAX_NUMBER_CHARS} characters")
+    brackets = bytes(line).translate(None, _NOT_BRACKETS)
+    if brackets.count(b"[") + brackets.count(b"{") > MAX_DEPTH:
+        depth = np.frombuffer(brackets.translate(_DELTA), dtype=np.int8).cumsum()
+        if int(depth.max()) > MAX_DEPTH:
+            raise ProtocolError("too_large", f"nesting deeper than {MAX_DEPTH}")
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ProtocolError("bad_request", f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+def _no_constant(name: str) -> None:
+    raise ProtocolError("bad_request", f"{name} is not a JSON number")
+
+
+def parse_request(line: bytes | bytearray) -> dict[str, Any]:
+    check_bounds(line)
     try:
-        req = json.loads(line)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = bytes(line).decode("utf-8")
+    except UnicodeDecodeError:
+        raise ProtocolError("bad_request", "not UTF-8 text") from None
+    try:
+        req = json.loads(text, object_pairs_hook=_no_duplicates, parse_constant=_no_constant)
+    except json.JSONDecodeError as exc:
         raise ProtocolError("bad_request", f"not JSON: {exc}") from None
+    except (ValueError, RecursionError) as exc:  # bounded above; kept as a second line
+        raise ProtocolError("bad_request", f"not a valid request: {type(exc).__name__}") from None
     if not isinstance(req, dict):
         raise ProtocolError("bad_request", "expected a JSON object")
     cmd = req.get("cmd")
     if not isinstance(cmd, str):
         raise ProtocolError("bad_request", "missing 'cmd' (a string)")
     if cmd not in COMMANDS:
+        shown = cmd if len(cmd) <= 40 else cmd[:40] + "..."
         raise ProtocolError("unknown_command",
-                            f"unknown command {cmd!r} (expected one of {', '.join(COMMANDS)})")
+                            f"unknown command {shown!r} (expected one of {', '.join(COMMANDS)})")
     spec = COMMANDS[cmd]
     for key, value in req.items():
         if key == "cmd":
             continue
         if key not in spec:
-            raise ProtocolError("bad_request", f"{cmd}: unknown argument {key!r}")
+            shown = key if len(key) <= 40 else key[:40] + "..."
+            raise ProtocolError("bad_request", f"{cmd}: unknown argument {shown!r}")
         if isinstance(value, bool) and bool not in spec[key] or not isinstance(value, spec[key]):
             names = " or ".join("null" if t is type(None) else t.__name__ for t in spec[key])
             raise ProtocolError("bad_request", f"{cmd}: {key} must be {names}")
+        bounds = RANGES.get((cmd, key))
+        if bounds is not None and isinstance(value, int) and not bounds[0] <= value <= bounds[1]:
+            raise ProtocolError("bad_request",
+                                f"{cmd}: {key} must be between {bounds[0]} and {bounds[1]}")
     for key in REQUIRED.get(cmd, ()):
         if req.get(key) is None:
             raise ProtocolError("bad_request", f"{cmd}: missing {key!r}")

@@ -9,7 +9,14 @@ only queue requests to the loop; they never touch the driver.
 Shutdown (SIGTERM, SIGINT): stop the experiment (ramp to zero within the slew
 limit, finalise the record), end the loop, leave the driver safe, exit 0. A
 crash of the loop thread: safe state, the fault recorded, exit 1 so systemd
-restarts the service.
+restarts the service. A death of the control thread (which the server is built
+never to suffer) is treated the same way: the watchdog pings stop at once, the
+run is stopped (ramp to zero), exit 1.
+
+The control thread never blocks on the loop or the disk: `stop`/`abort`/`reset`
+are queued to the loop and their reply is polled (`Waiting`); `start` (loading
+and preparing the run) and `runs` (reading the records) run on the server's
+worker thread (`Offload`).
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -27,7 +35,7 @@ from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon import protocol
 from vo2rig.daemon.notify import Notifier, watchdog_interval_s
-from vo2rig.daemon.server import ControlServer
+from vo2rig.daemon.server import ControlServer, Offload, Reply, Waiting
 from vo2rig.experiments.controllers import UnknownController
 from vo2rig.experiments.session import Bench, PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
@@ -36,6 +44,9 @@ from vo2rig.loop.realtime import realtime_setup
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
 _READY_TICKS = 3
+# How long a thread may hold the interpreter while another wants it (CPython's default is
+# 5 ms): the loop thread waking for its tick waits at most this for the control thread.
+_SWITCH_INTERVAL_S = 0.001
 
 
 def _num(x: float) -> float | None:
@@ -54,6 +65,7 @@ class Daemon:
         self.notifier = Notifier()
         self.server: ControlServer | None = None
         self.loop_error: BaseException | None = None
+        self.control_error: BaseException | None = None
         self.shutdown = threading.Event()
         self.last_run_dir: str | None = None
         self._loop_thread: threading.Thread | None = None
@@ -63,9 +75,13 @@ class Daemon:
     def run(self) -> int:
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda signum, frame: self.shutdown.set())
-        self.bench.open()
+        sys.setswitchinterval(_SWITCH_INTERVAL_S)
+        # the socket first: a path that is not ours to take refuses the start before the
+        # driver is touched (SocketPathError, nothing removed)
+        self.server = ControlServer(self.socket_path, self.handle, self.log,
+                                    on_crash=self._control_died)
         try:
-            self.server = ControlServer(self.socket_path, self.handle, self.log)
+            self.bench.open()
             self.cycle.listeners.append(self._publish)
             self._loop_thread = threading.Thread(target=self._loop, name="vo2rig-loop")
             self._loop_thread.start()
@@ -90,6 +106,10 @@ class Daemon:
                 self.log("loop_crashed", error=f"{type(exc).__name__}: {exc}")
                 self.shutdown.set()
 
+    def _control_died(self, exc: BaseException) -> None:
+        self.control_error = exc
+        self.shutdown.set()
+
     def _wait_ticks(self, n: int, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while self.runner.ticks < n:
@@ -102,6 +122,9 @@ class Daemon:
         interval = watchdog_interval_s()
         last_tick, last_ping, last_status = -1, 0.0, ""
         while not self.shutdown.wait(min(0.1, interval or 0.1)):
+            if self.server is not None and not self.server.alive and self.control_error is None:
+                self.control_error = self.server.error or RuntimeError("control thread ended")
+                break
             now = time.monotonic()
             status = self._status_line()
             if status != last_status:
@@ -113,6 +136,11 @@ class Daemon:
             if interval is not None and tick != last_tick and now - last_ping >= interval:
                 self.notifier.watchdog()
                 last_tick, last_ping = tick, now
+        if self.control_error is not None:
+            # no more WATCHDOG=1 from here on: if the stop below hangs, systemd restarts us
+            self.log("control_lost", error=f"{type(self.control_error).__name__}: "
+                     f"{self.control_error}", action="watchdog stopped, run stopped, exit 1")
+            self.notifier.status("control socket failed: stopping")
 
     def _shutdown(self) -> int:
         self.notifier.stopping()
@@ -130,8 +158,9 @@ class Daemon:
         if self.server is not None:
             self.server.close()
         self.notifier.close()
-        self.log("exit", error=repr(self.loop_error) if self.loop_error else None)
-        return 1 if self.loop_error is not None else 0
+        error = self.loop_error or self.control_error
+        self.log("exit", error=repr(error) if error else None)
+        return 1 if error is not None else 0
 
     # -- live samples ------------------------------------------------------------------------
 
@@ -149,22 +178,35 @@ class Daemon:
 
     # -- requests (control thread) -----------------------------------------------------------
 
-    def handle(self, req: dict[str, Any], uid: int) -> bytes:
+    def handle(self, req: dict[str, Any], uid: int) -> Reply:
         cmd = req["cmd"]
         if cmd == "status":
             return protocol.ok(**self.status())
         if cmd == "runs":
-            return protocol.ok(runs=list_runs(self.bench.runs_dir, req.get("limit")))
+            return Offload(lambda: self._runs_page(req.get("limit"), req.get("offset")))
         self.log("command", cmd=cmd, uid=uid, args={k: v for k, v in req.items() if k != "cmd"})
         if cmd == "start":
-            return self._start(req)
+            return Offload(lambda: self._start(req))
         request = self.cycle.submit(Request(cmd))
-        if not request.done.wait(_REQUEST_TIMEOUT_S):
-            return protocol.error("internal", "the loop did not answer")
-        if request.error:
-            code = "not_running" if cmd in ("stop", "abort") else "bad_request"
-            return protocol.error(code, request.error)
-        return protocol.ok(state=self.cycle.state)
+
+        def reply(done: bool) -> bytes:
+            if not done:
+                return protocol.error("internal", "the loop did not answer")
+            if request.error:
+                code = "not_running" if cmd in ("stop", "abort") else "bad_request"
+                return protocol.error(code, request.error)
+            return protocol.ok(state=self.cycle.state)
+
+        return Waiting(request.done, reply, _REQUEST_TIMEOUT_S)
+
+    def _runs_page(self, limit: int | None, offset: int | None) -> bytes:
+        """One page of the run list, newest first (worker thread)."""
+        limit = limit or protocol.RUNS_PAGE_DEFAULT
+        offset = offset or 0
+        runs = list_runs(self.bench.runs_dir, offset + limit + 1)
+        more = len(runs) > offset + limit
+        return protocol.ok(runs=runs[offset:offset + limit], offset=offset,
+                           next_offset=offset + limit if more else None)
 
     def _start(self, req: dict[str, Any]) -> bytes:
         if self.cycle.state == FAULTED:
