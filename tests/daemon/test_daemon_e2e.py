@@ -17,7 +17,8 @@ from vo2rig.recording import load_run
 
 from daemonfixture import env, make_config, running_daemon
 
-SHORT_STEP = ["--set", "hold_s=2", "--set", "initial_s=1", "--set", "settle_s=1"]
+# long enough that the CLI calls below (seconds each on a loaded machine) find it running
+SHORT_STEP = ["--set", "hold_s=60", "--set", "initial_s=1", "--set", "settle_s=1"]
 
 
 def test_start_status_watch_stop_runs(tmp_path: Path) -> None:
