@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -23,14 +24,29 @@ STATUS = b'{"cmd":"status"}\n'
 
 def test_oversized_line_is_too_large_then_the_next_line_is_answered(tmp_path: Path) -> None:
     with serving(tmp_path) as sv, sv.connect() as s:
-        s.sendall(b'{"cmd":"status","pad":"' + b"x" * 20000)  # over the bound, no newline yet
+        s.sendall(b'{"cmd":"status","pad":"' + b"x" * 6000)  # over the bound, no newline yet
         assert read_reply(s)["error"]["code"] == "too_large"
-        s.sendall(b"x" * 30000 + b'"}\n' + STATUS)  # the rest of that line is skipped
+        s.sendall(b"x" * 6000 + b'"}\n' + STATUS)  # the rest of that line is skipped
         reply = read_reply(s)
         assert reply["ok"] and reply["state"] == "running"
         s.sendall(b'{"cmd":"status","pad":"' + b"y" * 5000 + b'"}\n' + STATUS)  # whole line
         codes = [r.get("error", {}).get("code") for r in read_replies(s, 2)]
         assert codes == ["too_large", None]
+
+
+def test_an_endless_line_gets_too_large_and_the_connection_dropped(tmp_path: Path) -> None:
+    with serving(tmp_path) as sv, sv.connect() as s:
+        s.sendall(b"[" * 5000)
+        assert read_reply(s)["error"]["code"] == "too_large"
+        with contextlib.suppress(BrokenPipeError, ConnectionResetError):
+            for _ in range(100):
+                s.sendall(b"[" * 4096)
+        try:
+            rest = s.recv(4096)
+        except ConnectionResetError:
+            rest = b""
+        assert rest == b""  # dropped once the skipped part passed its bound
+        assert sv.ask(STATUS)["ok"]
 
 
 def test_hostile_lines_get_errors_and_the_connection_goes_on(tmp_path: Path) -> None:
@@ -49,8 +65,14 @@ def test_hostile_lines_get_errors_and_the_connection_goes_on(tmp_path: Path) -> 
     }
     with serving(tmp_path) as sv, sv.connect() as s:
         for line, code in cases.items():
-            s.sendall(line + b"\n")
-            reply = read_reply(s)
+            if len(line) > protocol.MAX_REQUEST_BYTES:  # may be dropped after the reply
+                with sv.connect() as big:
+                    with contextlib.suppress(BrokenPipeError, ConnectionResetError):
+                        big.sendall(line + b"\n")
+                    reply = read_reply(big)
+            else:
+                s.sendall(line + b"\n")
+                reply = read_reply(s)
             assert reply["error"]["code"] == code, (line[:60], reply)
             assert len(json.dumps(reply)) < 400  # nothing of a huge input is echoed
         s.sendall(STATUS)

@@ -24,6 +24,8 @@ Nothing a client sends or fails to read can take `stop` away from the others:
   The reply comes back through the selector in request order (one request in flight per client).
 - `accept()` failing (EMFILE when file descriptors run out) is logged and retried; one spare
   descriptor is kept to accept and refuse a connection politely meanwhile.
+- Near each of the loop's wake-ups (`quiet`) the thread keeps off the interpreter, so the loop
+  thread never waits for the interpreter lock held by a busy control thread.
 - If the thread dies anyway, `on_crash` tells the daemon, which treats it like a crash of the
   loop thread (ramp to zero, stop feeding the systemd watchdog, exit non-zero).
 
@@ -56,8 +58,8 @@ RESERVE_CLIENTS = 8  # further connections served `stop` and `abort` only
 _RESERVE_COMMANDS = ("stop", "abort")
 _RESERVE_GRACE_S = 2.0  # a reserve connection must have its request in within this
 _MAX_OUTPUT_BYTES = 128 * 1024  # unread reply/sample bytes before a client is disconnected
-_MAX_DISCARD_BYTES = 1024 * 1024  # one oversized line may run this long before a drop
-_READ_CHUNK = 16 * 1024  # bytes read from one client per pass
+_MAX_DISCARD_BYTES = 16 * 1024  # an oversized line is skipped this far, then dropped
+_READ_CHUNK = protocol.MAX_REQUEST_BYTES + 1  # bytes read from one client per pass
 _REQUESTS_PER_PASS = 4  # requests answered for one client per pass
 _REQUEST_RATE, _REQUEST_BURST = 64.0, 32.0  # per client: requests per second, bucket size
 _BYTE_RATE, _BYTE_BURST = 256.0 * 1024, 64.0 * 1024  # per client: bytes per second, bucket
@@ -206,11 +208,16 @@ _WAKER = "waker"
 
 class ControlServer:
     def __init__(self, path: Path, handler: Handler, log: Callable[..., None],
-                 on_crash: Callable[[BaseException], None] | None = None) -> None:
+                 on_crash: Callable[[BaseException], None] | None = None,
+                 quiet: Callable[[float], float] | None = None) -> None:
+        """`quiet(now)`: how long from `now` to keep off the interpreter (0: go ahead); the
+        daemon answers "until just after the loop's next wake-up" near a tick, so the loop
+        thread never waits for this one to let go of the interpreter lock."""
         self.path = path
         self.handler = handler
         self.log = log
         self.on_crash = on_crash
+        self.quiet = quiet
         self._listener = bind_socket(path)
         self._inode = os.stat(path).st_ino
         self._sel = selectors.DefaultSelector()
@@ -228,6 +235,7 @@ class ControlServer:
         self._listening = False
         self._listen_resume = 0.0
         self._last_sweep = 0.0
+        self._evicted = 0
         self._logged: dict[str, tuple[float, int]] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -308,7 +316,15 @@ class ControlServer:
             if self.on_crash is not None:
                 self.on_crash(exc)
 
+    def _hush(self) -> bool:
+        """True if the loop is about to wake: the rest of this pass waits for the next one."""
+        return self.quiet is not None and self.quiet(time.monotonic()) > 0.0
+
     def _pass(self) -> None:
+        if self.quiet is not None:
+            wait = self.quiet(time.monotonic())
+            if wait > 0.0:
+                time.sleep(wait)  # sleeping releases the interpreter to the loop thread
         if self._ready:
             timeout = 0.0
         elif self._waiting:
@@ -317,14 +333,19 @@ class ControlServer:
             timeout = _POLL_S
         events = self._sel.select(timeout)
         now = time.monotonic()
+        accept = False
         for key, mask in events:
+            if self._hush():
+                break  # level-triggered: whatever is left is reported again next pass
             if key.data is _LISTENER:
-                self._accept(now)
-            elif key.data is _WAKER:
+                accept = True  # after the reads: a request that arrived is read before
+            elif key.data is _WAKER:  # any new connection can take its slot
                 with contextlib.suppress(BlockingIOError):
                     self._wake_r.recv(4096)
             else:
                 self._guard(key.data, self._on_events, key.data, mask)
+        if accept:
+            self._accept(now)
         while self._results:
             c, reply = self._results.popleft()
             self._jobs_in_flight -= 1
@@ -334,6 +355,8 @@ class ControlServer:
             self._guard(c, self._check_waiting, c, now)
         # round robin; the reserve (a new client's stop) first
         for c in sorted(self._ready.values(), key=lambda c: not c.reserve):
+            if self._hush():
+                break
             if self._clients.get(c.fd) is c:
                 self._guard(c, self._process, c)
         if now - self._last_sweep >= _SWEEP_S:
@@ -375,7 +398,13 @@ class ControlServer:
             return None
 
     def _accept(self, now: float) -> None:
+        self._evicted = 0
         for _ in range(_ACCEPT_PER_PASS):
+            if self._hush():
+                return
+            if self._evicted >= RESERVE_CLIENTS // 2:
+                return  # the reserve turns over at most half per pass: a stop that came in
+                # during the last pass is read before it could be evicted
             try:
                 sock, _ = self._listener.accept()
             except (BlockingIOError, InterruptedError):
@@ -416,16 +445,18 @@ class ControlServer:
         reserve_count = sum(1 for c in self._clients.values() if c.reserve)
         reserve = len(self._clients) - reserve_count >= MAX_CLIENTS
         if reserve and reserve_count >= RESERVE_CLIENTS:
-            idle = [c for c in self._clients.values()
-                    if c.reserve and c.received == 0 and c.pending is None]
-            if not idle:
+            # the oldest reserve slot without a stop or abort in progress goes to the newcomer
+            open_slots = [c for c in self._clients.values()
+                          if c.reserve and c.pending is None and not c.closing]
+            if not open_slots:
                 self._warn("client_refused", reason="client limit", clients=len(self._clients))
                 self._refuse(sock, f"{MAX_CLIENTS + RESERVE_CLIENTS} clients connected; "
                                    "try again shortly")
                 return
-            victim = min(idle, key=lambda c: c.since)
-            self._warn("client_evicted", uid=victim.uid, reason="reserve slot idle")
+            victim = min(open_slots, key=lambda c: (c.received > 0, c.since))
+            self._warn("client_evicted", uid=victim.uid, reason="reserve slot taken over")
             self._refuse_client(victim)
+            self._evicted += 1
         sock.setblocking(False)
         c = _Client(sock, peer_uid(sock), reserve, now)
         self._clients[c.fd] = c
@@ -541,6 +572,7 @@ class ControlServer:
                     self.rejected += 1
                     c.inbuf.clear()
                     c.discarding, c.discarded = True, 0
+                    c.closing = c.reserve  # a reserve slot gets one reply
                     self._send(c, protocol.error(
                         "too_large", f"request over {protocol.MAX_REQUEST_BYTES} bytes"))
                 break

@@ -47,6 +47,11 @@ _READY_TICKS = 3
 # How long a thread may hold the interpreter while another wants it (CPython's default is
 # 5 ms): the loop thread waking for its tick waits at most this for the control thread.
 _SWITCH_INTERVAL_S = 0.001
+# The control thread keeps off the interpreter from this long before each tick's deadline to
+# this long after it: the loop wakes to a free interpreter lock (a `status` costs up to ~4 ms
+# of interpreter time on a loaded machine; a tick's compute is under 1 ms).
+_QUIET_BEFORE_S = 0.005
+_QUIET_AFTER_S = 0.002
 
 
 def _num(x: float) -> float | None:
@@ -66,6 +71,8 @@ class Daemon:
         self.server: ControlServer | None = None
         self.loop_error: BaseException | None = None
         self.control_error: BaseException | None = None
+        self._status_key: tuple[Any, ...] | None = None
+        self._status_reply = b""
         self.shutdown = threading.Event()
         self.last_run_dir: str | None = None
         self._loop_thread: threading.Thread | None = None
@@ -79,7 +86,7 @@ class Daemon:
         # the socket first: a path that is not ours to take refuses the start before the
         # driver is touched (SocketPathError, nothing removed)
         self.server = ControlServer(self.socket_path, self.handle, self.log,
-                                    on_crash=self._control_died)
+                                    on_crash=self._control_died, quiet=self._quiet_s)
         try:
             self.bench.open()
             self.cycle.listeners.append(self._publish)
@@ -105,6 +112,14 @@ class Daemon:
                 self.loop_error = exc
                 self.log("loop_crashed", error=f"{type(exc).__name__}: {exc}")
                 self.shutdown.set()
+
+    def _quiet_s(self, now: float) -> float:
+        """Seconds the control thread should stay off the interpreter from `now` (0: none)."""
+        sched = self.runner.scheduler
+        deadline = sched.t0 + sched.k * sched.period_s  # the tick running or slept for
+        if deadline - _QUIET_BEFORE_S <= now < deadline + _QUIET_AFTER_S:
+            return deadline + _QUIET_AFTER_S - now
+        return 0.0  # between ticks, or the loop is late: never starve the clients
 
     def _control_died(self, exc: BaseException) -> None:
         self.control_error = exc
@@ -180,8 +195,11 @@ class Daemon:
 
     def handle(self, req: dict[str, Any], uid: int) -> Reply:
         cmd = req["cmd"]
-        if cmd == "status":
-            return protocol.ok(**self.status())
+        if cmd == "status":  # computed once per tick however many clients ask
+            key = (self.runner.ticks, self.cycle.state, self.last_run_dir)
+            if key != self._status_key:
+                self._status_reply, self._status_key = protocol.ok(**self.status()), key
+            return self._status_reply
         if cmd == "runs":
             return Offload(lambda: self._runs_page(req.get("limit"), req.get("offset")))
         self.log("command", cmd=cmd, uid=uid, args={k: v for k, v in req.items() if k != "cmd"})
