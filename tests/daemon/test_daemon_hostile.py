@@ -91,6 +91,32 @@ def test_after_the_fuzz_the_daemon_still_runs_and_stops_an_experiment(daemon: Da
     assert "control_thread_died" not in events and "command" in events
 
 
+def test_vo2rig_stop_gets_through_with_every_slot_held(daemon: Daemon) -> None:
+    assert daemon.cli("start", "multisine", "--controller", "pid").returncode == 0
+    held = []
+    for _ in range(300):
+        s = socket.socket(socket.AF_UNIX)
+        s.settimeout(5.0)
+        try:
+            s.connect(str(daemon.socket))
+        except BlockingIOError:  # the backlog is full while the daemon refuses the excess
+            s.close()
+            time.sleep(0.01)
+            continue
+        held.append(s)
+    time.sleep(0.5)
+    try:
+        status = daemon.cli("status")
+        assert status.returncode == 4 and "too_many_clients" not in status.stderr
+        assert "only stop and abort" in status.stderr and "Traceback" not in status.stderr
+        r = daemon.cli("stop")
+        assert r.returncode == 0, r.stderr
+    finally:
+        for s in held:
+            s.close()
+    daemon.wait_state("idle")
+
+
 def test_runs_is_paged(daemon: Daemon) -> None:
     for i in range(450):
         d = daemon.runs / f"2000-01-01T00-00-{i:04d}_fake"
