@@ -196,7 +196,7 @@ class Daemon:
     def handle(self, req: dict[str, Any], uid: int) -> Reply:
         cmd = req["cmd"]
         if cmd == "status":  # computed once per tick however many clients ask
-            key = (self.runner.ticks, self.cycle.state, self.last_run_dir)
+            key = (self.runner.ticks, self.cycle.state, self.last_run_dir, id(self.bench.current))
             if key != self._status_key:
                 self._status_reply, self._status_key = protocol.ok(**self.status()), key
             return self._status_reply
