@@ -236,16 +236,15 @@ def test_cli_with_a_misbehaving_daemon_prints_one_message(tmp_path: Path, behavi
 
 
 def test_client_timeout_is_one_message(tmp_path: Path) -> None:
-    from vo2rig.cli.errors import CliError
-    from vo2rig.daemon.client import Client
+    from vo2rig.daemon.client import DAEMON_DOWN, Client, ClientError
 
     path = tmp_path / "mute.sock"
     lst = socket.socket(socket.AF_UNIX)
     lst.bind(str(path))
     lst.listen(4)
     c = Client(path, timeout_s=0.3)
-    with pytest.raises(CliError, match="did not answer in time") as err:
+    with pytest.raises(ClientError, match="did not answer in time") as err:
         c.request("status")
-    assert err.value.exit_code == 3
+    assert err.value.code == DAEMON_DOWN
     c.close()
     lst.close()

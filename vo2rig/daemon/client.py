@@ -1,8 +1,8 @@
 """Talking to a running daemon over its control socket.
 
 Every failure of the socket (no daemon, a full backlog, a timeout, a connection closed or reset,
-a reply that is not a JSON line) is a CliError with one message and the exit code for it; the
-CLI never shows a traceback for them.
+a reply that is not a JSON line) is a ClientError with one message and the code DAEMON_DOWN;
+the CLI turns it into one line and the exit code for it, never a traceback.
 """
 
 from __future__ import annotations
@@ -14,30 +14,20 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from vo2rig.cli.errors import (
-    EXIT_BUSY,
-    EXIT_DAEMON_DOWN,
-    EXIT_FAILURE,
-    EXIT_FAULTED,
-    EXIT_UNKNOWN,
-    EXIT_USAGE,
-    CliError,
-)
 from vo2rig.daemon import protocol
 
-EXIT_FOR_CODE = {
-    "busy": EXIT_BUSY,
-    "too_many_clients": EXIT_BUSY,
-    "faulted": EXIT_FAULTED,
-    "unknown_experiment": EXIT_UNKNOWN,
-    "unknown_controller": EXIT_UNKNOWN,
-    "invalid_parameter": EXIT_USAGE,
-    "bad_request": EXIT_USAGE,
-    "too_large": EXIT_USAGE,
-    "not_running": EXIT_FAILURE,
-}
+# The kind of a ClientError when no daemon answers (the others are the reply's error code).
+DAEMON_DOWN = "daemon_down"
 _BACKLOG_WAIT_S = 2.0  # a full listen backlog is retried this long before giving up
 _MAX_REPLY_BYTES = 16 * 1024 * 1024
+
+
+class ClientError(Exception):
+    """A request that did not succeed: `code` is the daemon's error code, or DAEMON_DOWN."""
+
+    def __init__(self, message: str, code: str) -> None:
+        super().__init__(message)
+        self.code = code
 
 
 class Client:
@@ -58,46 +48,46 @@ class Client:
             except BlockingIOError:  # EAGAIN: the daemon's listen backlog is full
                 sock.close()
                 if time.monotonic() >= give_up:
-                    raise CliError(f"the daemon on {path} is not accepting connections (its "
-                                   "backlog is full); try again", EXIT_DAEMON_DOWN) from None
+                    raise ClientError(f"the daemon on {path} is not accepting connections (its "
+                                   "backlog is full); try again", DAEMON_DOWN) from None
                 time.sleep(0.05)
             except (FileNotFoundError, ConnectionRefusedError):
                 sock.close()
-                raise CliError(f"no daemon is listening on {path} (start it with "
-                               "`vo2rig daemon`)", EXIT_DAEMON_DOWN) from None
+                raise ClientError(f"no daemon is listening on {path} (start it with "
+                               "`vo2rig daemon`)", DAEMON_DOWN) from None
             except PermissionError:
                 sock.close()
-                raise CliError(f"{path}: permission denied (join the service's group)",
-                               EXIT_DAEMON_DOWN) from None
+                raise ClientError(f"{path}: permission denied (join the service's group)",
+                               DAEMON_DOWN) from None
             except TimeoutError:
                 sock.close()
-                raise CliError(f"the daemon on {path} did not accept the connection in time",
-                               EXIT_DAEMON_DOWN) from None
+                raise ClientError(f"the daemon on {path} did not accept the connection in time",
+                               DAEMON_DOWN) from None
             except OSError as exc:
                 sock.close()
-                raise CliError(f"{path}: cannot connect: {exc.strerror or exc}",
-                               EXIT_DAEMON_DOWN) from None
+                raise ClientError(f"{path}: cannot connect: {exc.strerror or exc}",
+                               DAEMON_DOWN) from None
 
     def request(self, cmd: str, **args: Any) -> dict[str, Any]:
-        """Send one request; return the reply, or raise CliError with the daemon's message."""
+        """Send one request; return the reply, or raise ClientError with the daemon's message."""
         try:
             self.sock.sendall((json.dumps({"cmd": cmd, **args}) + "\n").encode())
         except TimeoutError:
-            raise CliError("the daemon did not take the request in time",
-                           EXIT_DAEMON_DOWN) from None
+            raise ClientError("the daemon did not take the request in time",
+                           DAEMON_DOWN) from None
         except OSError:
             pass  # closed on us: it may have said why (e.g. too many clients), read that
         reply = self._line()
         if not reply.get("ok"):
             err = reply.get("error") or {}
-            raise CliError(str(err.get("message", "request failed")),
-                           EXIT_FOR_CODE.get(str(err.get("code", "")), EXIT_FAILURE))
+            raise ClientError(str(err.get("message", "request failed")),
+                              str(err.get("code", "")))
         return reply
 
     def runs(self, limit: int | None = None) -> list[dict[str, Any]]:
         """The run list, newest first: every page (or the first `limit` runs)."""
         if limit is not None and limit < 1:
-            raise CliError("--limit must be at least 1", EXIT_USAGE)
+            raise ClientError("--limit must be at least 1", "bad_request")
         out: list[dict[str, Any]] = []
         offset = 0
         while True:
@@ -113,17 +103,17 @@ class Client:
         try:
             line = self._file.readline(_MAX_REPLY_BYTES)
         except TimeoutError:
-            raise CliError("the daemon did not answer in time", EXIT_DAEMON_DOWN) from None
+            raise ClientError("the daemon did not answer in time", DAEMON_DOWN) from None
         except OSError:
             line = b""
         if not line:
-            raise CliError("the daemon closed the connection", EXIT_DAEMON_DOWN)
+            raise ClientError("the daemon closed the connection", DAEMON_DOWN)
         try:
             reply = json.loads(line)
         except ValueError:
             reply = None
         if not isinstance(reply, dict):
-            raise CliError("the daemon sent a malformed reply", EXIT_DAEMON_DOWN)
+            raise ClientError("the daemon sent a malformed reply", DAEMON_DOWN)
         return reply
 
     def stream(self) -> Iterator[dict[str, Any]]:
