@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.set_defaults(func=cmd_status)
     c = client_parser("runs", "list run records (from the runs directory when no daemon is up)")
     c.add_argument("--json", action="store_true")
-    c.add_argument("--limit", type=_count, help="at most this many, newest first")
+    c.add_argument("--limit", type=_positive, help="at most this many, newest first")
     c.add_argument("--offset", type=_count, default=0, help="skip this many newest first")
     c.add_argument("--runs-dir", help="read this runs directory (no daemon needed)")
     c.set_defaults(func=cmd_runs)
@@ -66,13 +66,17 @@ def _client(args: argparse.Namespace) -> Client:
 
 def run_daemon(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
+    from vo2rig.daemon.server import SocketPathError
     from vo2rig.daemon.service import Daemon
     from vo2rig.logs import event_logger
 
     loaded = load_config(args.config)
     daemon = Daemon(loaded, resolve_socket(loaded, args.socket), args.runs_dir,
                     event_logger("daemon"))
-    return daemon.run()
+    try:
+        return daemon.run()
+    except SocketPathError as exc:  # refused before the driver was opened; nothing removed
+        raise CliError(str(exc), exc.exit_code) from None
 
 
 def cmd_start(args: argparse.Namespace) -> int:
@@ -121,14 +125,19 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
-def _count(text: str) -> int:
+def _count(text: str, least: int = 0) -> int:
     try:
-        n = int(text)
+        n = int(text) if len(text) <= 8 else -1
     except ValueError:
         n = -1
-    if not 0 <= n <= 1_000_000 or len(text) > 8:
-        raise argparse.ArgumentTypeError(f"expected a whole number 0..1000000, got {text!r}")
+    if not least <= n <= 1_000_000:
+        raise argparse.ArgumentTypeError(
+            f"expected a whole number {least}..1000000, got {text[:20]!r}")
     return n
+
+
+def _positive(text: str) -> int:
+    return _count(text, least=1)
 
 
 def _offline_runs(args: argparse.Namespace) -> list[dict[str, Any]]:
@@ -161,8 +170,7 @@ def cmd_runs(args: argparse.Namespace) -> int:
                 raise
             runs = _offline_runs(args)
         else:
-            args_ = {"limit": args.limit, **({"offset": args.offset} if args.offset else {})}
-            runs = client.request("runs", **args_)["runs"]
+            runs = client.runs(args.limit, args.offset)
     if args.json:
         print(json.dumps(runs))
         return 0
