@@ -130,9 +130,9 @@ def list_runs(runs_dir: Path, limit: int | None = None, offset: int = 0,
         d = runs_dir / name
         meta = None if skip else (pending or {}).get(name) or _read_meta(d)
         if skip or meta is None:
-            # a record has samples.csv from its creation on (an empty name reservation, a
-            # stray directory has none); records skipped by the offset are only checked so
-            if not (d / "samples.csv").exists():
+            # a record has meta.json or samples.csv (an empty name reservation, a stray
+            # directory has neither); records skipped by the offset are only checked so
+            if not ((d / "meta.json").exists() or (d / "samples.csv").exists()):
                 continue
             if skip:
                 skip -= 1
