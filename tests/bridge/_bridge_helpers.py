@@ -10,13 +10,14 @@ from pathlib import Path
 from typing import Any
 
 import serial
-from _bridge_fakes import FakeRig
 from hypothesis import strategies as st
 
 from vo2rig.bridge import protocol as p
 from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.bridge.emulator import PtyEmulator
 from vo2rig.bridge.serial_driver import SerialDriver
+
+from _bridge_fakes import FakeRig
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from _bridge_helpers import VECTORS, Bench, RawClient
 
 

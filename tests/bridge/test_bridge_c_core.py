@@ -12,6 +12,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
 from _bridge_helpers import REPO, VECTORS
 
 FW = REPO / "firmware_bridge"

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from _bridge_helpers import accept_for, frames, receive
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vo2rig.bridge import protocol as p
+
+from _bridge_helpers import accept_for, frames, receive
 
 Msg = tuple[str, int, tuple[Any, ...]]
 

@@ -14,12 +14,13 @@ import time
 from pathlib import Path
 
 import serial
-from _bridge_fakes import FakeRig
-from _bridge_helpers import HERE, REPO, Bench, RawClient
 
 from vo2rig.bridge import core
 from vo2rig.bridge import protocol as p
 from vo2rig.bridge.emulator import PtyEmulator
+
+from _bridge_fakes import FakeRig
+from _bridge_helpers import HERE, REPO, Bench, RawClient
 
 CONFIG = (1, 0, 500, 2_500_000, 10_240_000, 202_500_000, 1_000_000)
 

@@ -7,12 +7,13 @@ import importlib.util
 from typing import Any
 
 import pytest
-from _bridge_helpers import REPO, VECTORS, accept_for, frames, receive
 from hypothesis import given
 from hypothesis import strategies as st
 
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge import protocol as p
+
+from _bridge_helpers import REPO, VECTORS, accept_for, frames, receive
 
 
 def test_crc_is_ccitt_false_with_its_check_value(vectors: dict[str, Any]) -> None:

@@ -12,8 +12,6 @@ from typing import Any
 
 import pytest
 import serial
-from _bridge_fakes import FakeRig
-from _bridge_helpers import Bench
 
 from vo2rig.bridge import core
 from vo2rig.bridge import protocol as p
@@ -22,6 +20,9 @@ from vo2rig.bridge.emulator import EMULATOR_IDENTITY, DriverBoardIO, PtyEmulator
 from vo2rig.bridge.serial_driver import FLAG_STALE, SerialDriver
 from vo2rig.config.schema import ConfigError, build
 from vo2rig.drivers.base import FLAG_CURRENT_LIMITED, FLAG_WATCHDOG_TRIPPED, Driver, DriverError
+
+from _bridge_fakes import FakeRig
+from _bridge_helpers import Bench
 
 
 def tick(drv: SerialDriver, current_A: float) -> Any:

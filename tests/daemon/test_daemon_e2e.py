@@ -15,7 +15,7 @@ from pathlib import Path
 from vo2rig.cli.errors import EXIT_BUSY, EXIT_DAEMON_DOWN, EXIT_UNKNOWN, EXIT_USAGE
 from vo2rig.recording import load_run
 
-from daemonfixture import env, make_config, running_daemon
+from _daemon_helpers import env, make_config, running_daemon
 
 SHORT_STEP = ["--set", "hold_s=2", "--set", "initial_s=1", "--set", "settle_s=1"]
 
@@ -119,7 +119,7 @@ def test_bad_requests_get_errors_and_do_not_disturb_the_loop(tmp_path: Path) -> 
 
 
 def test_cli_exit_codes_without_traceback(tmp_path: Path) -> None:
-    from daemonfixture import cli
+    from _daemon_helpers import cli
 
     down = cli("status", "--socket", str(tmp_path / "none.sock"))
     assert down.returncode == EXIT_DAEMON_DOWN and "no daemon" in down.stderr

@@ -16,7 +16,7 @@ from vo2rig.loop.safety import SafetyConfig
 from vo2rig.loop.scheduler import SchedulerConfig
 from vo2rig.sensing.channels import rtd_resistance
 
-from loophelpers import RIG, ConstantProgram, TestPI, harness
+from _loop_helpers import RIG, ConstantProgram, TestPI, harness
 
 
 def test_virtual_clock_ticks_are_exact() -> None:

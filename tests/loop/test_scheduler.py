@@ -14,7 +14,7 @@ from vo2rig.drivers.faults import Injection
 from vo2rig.loop.realtime import apply_realtime, cpu_latency_request, realtime_setup
 from vo2rig.loop.scheduler import Scheduler, SchedulerConfig, TimingStats
 
-from loophelpers import ConstantProgram, harness
+from _loop_helpers import ConstantProgram, harness
 
 
 def test_driver_paced_mode_lets_the_blocking_read_set_the_pace() -> None:

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import pytest
+
+from vo2rig.sensing.branches import Recording
+from vo2rig.sensing.calibration import CalibrationResult, fit_all
+
 from _sensing_synth import (
     MAJOR,
     MINOR,
@@ -12,9 +16,6 @@ from _sensing_synth import (
     program,
     record,
 )
-
-from vo2rig.sensing.branches import Recording
-from vo2rig.sensing.calibration import CalibrationResult, fit_all
 
 RATE_C_PER_S = 0.1  # quasi-static: 650 s per branch, 5200 samples at 8 Hz
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _sensing_synth import MINOR, program
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,6 +16,8 @@ from vo2rig.sensing.branches import (
     moving_average,
     split_branches,
 )
+
+from _sensing_synth import MINOR, program
 
 
 def test_split_at_top_of_noisy_cycle() -> None:

@@ -7,13 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _sensing_synth import program, record
 from numpy.polynomial import Polynomial
 
 from vo2rig.sensing.calibration import CalibrationResult, fit_all, plot
 from vo2rig.sensing.config import SensingConfig
 from vo2rig.sensing.estimator import Estimator, make_evaluator
 from vo2rig.sensing.model_file import load_models, save_models
+
+from _sensing_synth import program, record
 
 SUMMARY_KEYS = {
     "degree", "input", "max_error_um", "max_error_heating_um", "max_error_cooling_um",

@@ -16,7 +16,7 @@ from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.config.rig import RigConfig, find_config, load_config
 from vo2rig.config.schema import ConfigError, build, to_plain
 
-_REPO = Path(__file__).resolve().parents[1]
+_REPO = Path(__file__).resolve().parents[2]
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -147,7 +147,7 @@ def test_fuzzed_configs_load_or_fail_with_config_error(data: st.DataObject) -> N
 
 def test_check_config_exits_2_without_traceback(tmp_path: Path) -> None:
     bad = _write(tmp_path, "plant:\n  thermal:\n    tau_s: fast\n")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
     proc = subprocess.run(
         [sys.executable, "-m", "vo2rig", "check-config", "--config", str(bad)],
         capture_output=True, text=True, env=env, timeout=60,
@@ -159,7 +159,7 @@ def test_check_config_exits_2_without_traceback(tmp_path: Path) -> None:
     )
     good = subprocess.run(
         [sys.executable, "-m", "vo2rig", "check-config", "--config",
-         str(Path(__file__).resolve().parents[1] / "config" / "rig.yaml")],
+         str(Path(__file__).resolve().parents[2] / "config" / "rig.yaml")],
         capture_output=True, text=True, env=env, timeout=60,
     )
     assert good.returncode == 0, good.stderr
