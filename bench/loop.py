@@ -31,6 +31,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -163,11 +164,14 @@ def main() -> int:
     parser.add_argument("--vs-cyclictest", action="store_true")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    result: dict = {}
+    result: dict[str, Any] = {}
     if args.vs_cyclictest:
         ct = run_cyclictest(1.0 / args.rate_hz, args.seconds, args.realtime_priority,
                             latency_request=args.cpu_latency_us is not None)
-        result.update(ct or {"cyclictest": "not installed (apt-get install rt-tests)"})
+        if ct is None:
+            result["cyclictest"] = "not installed (apt-get install rt-tests)"
+        else:
+            result.update(ct)
         result.update(run_python_floor(1.0 / args.rate_hz, args.seconds, args.cpu_latency_us))
     result.update(run_loop(args.seconds, args.rate_hz, args.controller, args.realtime_priority,
                            args.cpu_latency_us))

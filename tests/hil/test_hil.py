@@ -24,7 +24,7 @@ from vo2rig.experiments.simulate import simulate
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request
 
-from _hil_helpers import REPO, emulator, serial_config  # noqa: F401
+from _hil_helpers import REPO, emulator, serial_config
 
 # Small steps about a settled operating point: the metrics then measure tracking, not the
 # steepest climb through the transition, where a few ms of timing move the deflection most.

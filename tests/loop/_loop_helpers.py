@@ -101,7 +101,7 @@ class Harness:
                         name="test")
         self.cycle.submit(Request("start", run))
 
-    def _record(self, rec) -> None:  # noqa: ANN001
+    def _record(self, rec) -> None:
         self.records.append({k: getattr(rec, k) for k in rec.__slots__})
 
 

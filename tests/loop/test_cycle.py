@@ -53,7 +53,7 @@ def test_completed_run_returns_to_idle_with_zero_current() -> None:
     assert h.driver.inner.rig.thermal.current_A == 0.0
 
 
-def _at_tick(h, k: int, kind: str) -> None:  # noqa: ANN001
+def _at_tick(h, k: int, kind: str) -> None:
     """Submit a request from inside the loop at tick k, as another thread would."""
     h.cycle.listeners.append(lambda rec: rec.k == k and h.cycle.submit(Request(kind)))
 
@@ -199,7 +199,7 @@ def test_keyboard_interrupt_leaves_zero_current() -> None:
     h = harness()
     h.start(ConstantProgram(reference_value=40.0))
 
-    def interrupt(rec) -> None:  # noqa: ANN001
+    def interrupt(rec) -> None:
         if rec.k == 100:
             raise KeyboardInterrupt
 

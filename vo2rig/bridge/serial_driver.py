@@ -141,7 +141,8 @@ class SerialDriver:
         try:
             self._port = self._open_port()
         except (serial.SerialException, OSError, ValueError) as exc:
-            reason = os.strerror(exc.errno) if getattr(exc, "errno", None) else str(exc)
+            errno = getattr(exc, "errno", None)
+            reason = os.strerror(errno) if isinstance(errno, int) and errno else str(exc)
             raise DriverError(f"serial driver: cannot open {self.config.port}: {reason}") from exc
         deadline = self._clock() + self.config.open_timeout_s
         last = "no reply"
@@ -229,7 +230,7 @@ class SerialDriver:
                 return
             try:
                 _, values = self._exchange("S", (0,), "s", self.config.reply_timeout_s)
-            except Exception:  # noqa: BLE001 - a lost reply is retried, the link lost is left
+            except Exception:  # a lost reply is retried, the link lost is left
                 continue
             if int(values[p.S_ISET]) == 0:
                 return

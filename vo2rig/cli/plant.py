@@ -45,7 +45,7 @@ def run_characterize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plot(path: Path, loop, steps) -> None:  # noqa: ANN001 - plotting helper
+def _plot(path: Path, loop, steps) -> None:
     try:
         import matplotlib
 

@@ -16,7 +16,7 @@ import math
 import types
 import typing
 from collections.abc import Mapping
-from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
+from typing import Any, Literal, TypeVar, Union, cast, get_args, get_origin, get_type_hints
 
 T = TypeVar("T")
 
@@ -87,7 +87,7 @@ class _Builder:
 
     def value(self, tp: Any, data: Any, path: str, meta: Mapping[str, Any]) -> Any:
         origin = get_origin(tp)
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             return self.dataclass(tp, data, path)
         if origin in (Union, types.UnionType):
             return self.union(tp, data, path, meta)
@@ -159,7 +159,7 @@ class _Builder:
             if tag not in tags:
                 opts = ", ".join(repr(t) for t in tags)
                 self.fail(f"{path}.type", f"expected one of {opts}, got {_describe(tag)}")
-            return self.dataclass(tags[tag], data, path)
+            return self.dataclass(cast(type[Any], tags[tag]), data, path)
         if len(args) == 1:
             return self.value(args[0], data, path, meta)
         errors = []

@@ -312,7 +312,7 @@ def _matched(sys: StateSpace, dt: float) -> tuple[np.ndarray, np.ndarray, np.nda
     kc = k * np.prod(-z) / np.prod(-p[~integ])
     kd_unit = np.prod(1.0 - zd) / np.prod(1.0 - pd[~integ]) / dt**m
     kd = (kc / kd_unit).real
-    ss = zpk_to_ss(zd, pd, kd)
+    ss = zpk_to_ss(list(zd), list(pd), kd)
     return ss.A, ss.B, ss.C, ss.D
 
 
@@ -344,7 +344,7 @@ def discretise(
             (slow.A, slow.B, slow.C, slow.D), dt_s, method="zoh" if method == "zoh" else "bilinear"
         )
     A, B, C, D = runtime_realisation(np.asarray(A), np.asarray(B), np.asarray(C), np.asarray(D))
-    return DiscreteController.of(A, B, C, D, dt_s, method, removed)
+    return DiscreteController.of(A, B, C, D, dt_s, method, list(removed))
 
 
 def weight_zpk(

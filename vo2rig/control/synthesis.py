@@ -70,7 +70,7 @@ def hinf_synthesis(P: Any, *, gamma_backoff: float = 0.0, timeout_s: float = 60.
     """
     mats = tuple(np.asarray(x, dtype=float) for x in (P.A, P.B, P.C, P.D))
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    ctx = mp.get_context(method)
+    ctx: Any = mp.get_context(method)
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_worker, args=(mats, gamma_backoff, child), daemon=True)
     proc.start()

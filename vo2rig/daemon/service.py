@@ -243,7 +243,7 @@ def _discard(prepared: PreparedRun) -> None:
 
 
 def list_runs(runs_dir: Path, limit: int | None = None) -> list[dict[str, Any]]:
-    out = []
+    out: list[dict[str, Any]] = []
     if not runs_dir.exists():
         return out
     for d in sorted((p for p in runs_dir.iterdir() if p.is_dir()), reverse=True):

@@ -11,7 +11,7 @@ from vo2rig.drivers.faults import FaultInjectingDriver, Injection
 from vo2rig.drivers.sim import SimDriver, SimDriverConfig
 
 
-def make_driver(rig, clock: Clock, seed: int | None = None,  # noqa: ANN001 - RigConfig
+def make_driver(rig, clock: Clock, seed: int | None = None,  # rig: RigConfig
                 delta: float | None = None) -> Driver:
     """The configured driver. `seed` and `delta` apply to the simulated rig only."""
     cfg = rig.driver

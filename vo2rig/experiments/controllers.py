@@ -9,8 +9,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from vo2rig.control.factory import make_law
 from vo2rig.control.feedforward import PeltierMap
@@ -36,7 +37,9 @@ def bind_controller(name: str, bench: Bench, mode: str) -> Binding:
     rig = bench.rig
     dt = rig.loop.period_s
     if mode == "deflection":
-        curve = bench.models.feedforward_arrays() if bench.models is not None else None
+        arrays = bench.models.feedforward_arrays() if bench.models is not None else None
+        # arrays serve as the (deflection, temperature) sequences the feedforward interpolates
+        curve = cast(tuple[Sequence[float], Sequence[float]] | None, arrays)
         law = make_law(name, rig.control, dt, branch_curve=curve,
                        controllers_dir=bench.loaded.resolve(rig.control.controllers_dir))
         return Binding(name, law, {"name": name, **law.describe()})

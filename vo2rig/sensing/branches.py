@@ -59,9 +59,9 @@ class Recording:
                 cols = [getattr(obj, k) for k in names]
         except (KeyError, AttributeError) as exc:
             raise CalibrationError(f"recording: missing column {exc}") from None
-        arrays = [np.asarray(c, dtype=float).ravel() for c in cols]
+        t, temp, res, defl = (np.asarray(c, dtype=float).ravel() for c in cols)
         src = source or str(getattr(obj, "source", "") or "")
-        return cls(*arrays, source=src)
+        return cls(t, temp, res, defl, source=src)
 
     def __len__(self) -> int:
         return len(self.t_s)

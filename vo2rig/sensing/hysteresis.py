@@ -79,8 +79,8 @@ def level_set_relays(
             edges = np.diff(above)
             for s, e in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1,
                             strict=True):
-                lo = _crossing(x, gs, s - 1, s, q) if s > 0 else float(x[0])
-                hi = _crossing(x, gs, e, e + 1, q) if e < last else float(x[last])
+                lo = _crossing(x, gs, int(s) - 1, int(s), q) if s > 0 else float(x[0])
+                hi = _crossing(x, gs, int(e), int(e) + 1, q) if e < last else float(x[last])
                 if hi - lo < min_width:
                     mid = 0.5 * (lo + hi)
                     lo, hi = mid - 0.5 * min_width, mid + 0.5 * min_width

@@ -21,7 +21,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 import yaml
@@ -29,9 +29,9 @@ import yaml
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num, to_plain
 
-FORMAT = "vo2rig-self-sensing-models"
+FORMAT: Final = "vo2rig-self-sensing-models"
 FORMAT_VERSION = 1
-INPUT = "log10_R"  # x = log10(R / ohm)
+INPUT: Final = "log10_R"  # x = log10(R / ohm)
 
 _HEADER = (
     "# vo2rig self-sensing models: the paper's polynomial and a hysteresis-aware model,\n"
