@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.signal as sig
 
 METHODS = ("zoh", "tustin", "matched")
 
@@ -176,6 +175,8 @@ def zpk_to_ss(zeros: Sequence[complex], poles: Sequence[complex], gain: float) -
 
 
 def tf_to_ss(num: Sequence[float], den: Sequence[float]) -> StateSpace:
+    import scipy.signal as sig  # heavy (about 1 s to import): only where needed
+
     A, B, C, D = sig.tf2ss(np.asarray(num, float), np.asarray(den, float))
     return StateSpace.of(A, B, C, D)
 
@@ -250,8 +251,12 @@ class DiscreteController:
         """(num, den) in descending powers of z, den monic."""
         if self.order == 0:
             return np.array([self.D[0, 0]]), np.array([1.0])
-        num, den = sig.ss2tf(self.A, self.B, self.C, self.D)
-        return np.atleast_1d(num[0]), np.atleast_1d(den)
+        # scipy.signal.ss2tf's formula for one input and output, without importing
+        # scipy.signal (about a second of start-up): den = det(zI - A),
+        # num = det(zI - A + B C) + (D - 1) den
+        den = np.poly(self.A)
+        num = np.poly(self.A - self.B @ self.C) + (self.D[0, 0] - 1.0) * den
+        return np.atleast_1d(num), np.atleast_1d(den)
 
     def freqresp(self, w_rad_s: np.ndarray) -> np.ndarray:
         z = np.exp(1j * np.atleast_1d(w_rad_s) * self.sample_time_s)
@@ -340,6 +345,8 @@ def discretise(
     elif method == "matched":
         A, B, C, D = _matched(slow, dt_s)
     else:
+        import scipy.signal as sig  # heavy to import: only where needed
+
         A, B, C, D, _ = sig.cont2discrete(
             (slow.A, slow.B, slow.C, slow.D), dt_s, method="zoh" if method == "zoh" else "bilinear"
         )

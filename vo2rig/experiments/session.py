@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as dt
 import functools
 import hashlib
+import importlib.metadata
 import json
 import os
 import platform
@@ -67,13 +68,18 @@ def config_hash(loaded: LoadedConfig) -> str:
 
 
 def _versions() -> dict[str, str]:
-    import control
-    import numpy
-    import scipy
-
+    # from the installed distributions' metadata: importing python-control (and with it
+    # matplotlib) only to read its version costs seconds of start-up
     return {"vo2rig": __version__, "python": platform.python_version(),
-            "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "control": control.__version__}
+            "numpy": _dist_version("numpy"), "scipy": _dist_version("scipy"),
+            "control": _dist_version("control")}
+
+
+def _dist_version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
 
 
 def _now() -> str:
