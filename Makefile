@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint venv clean
+.PHONY: demo test test-fast lint venv clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,9 +18,19 @@ demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
 	$(BIN)/vo2rig reproduce --out out/reproduce
 
-test: $(STAMP)
+# ruff (style, imports, stale noqa) and mypy (files and options in pyproject.toml)
+lint: $(STAMP)
 	$(BIN)/ruff check vo2rig tests bench
+	$(BIN)/mypy
+
+# everything: lint and every test tier
+test: $(STAMP) lint
 	$(BIN)/python -m pytest
+
+# the inner loop: in-process tests on the virtual clock (no wall-clock, subprocess or HIL tests)
+FAST := not wallclock and not subprocess and not hil
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "$(FAST)" --timeout 60
 
 clean:
 	rm -rf $(VENV) out

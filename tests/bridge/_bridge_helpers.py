@@ -3,12 +3,14 @@ the receive path and a strategy for valid messages."""
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import pytest
 import serial
 from hypothesis import strategies as st
 
@@ -22,6 +24,20 @@ from _bridge_fakes import FakeRig
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 VECTORS = REPO / "firmware_bridge" / "vectors" / "frames.json"
+SHARED: dict[str, Any] = json.loads(VECTORS.read_text())
+
+
+def shared_cases(*keys: str) -> list[Any]:
+    """The shared vectors under `keys` as pytest parameters, each named by its `name`.
+
+    An empty list is an error, not zero passing tests (and pyproject sets
+    empty_parameter_set_mark = fail_at_collect for any parametrize that ends up empty).
+    """
+    cases: Any = SHARED
+    for key in keys:
+        cases = cases[key]
+    assert isinstance(cases, list) and cases, f"no shared vectors under {'.'.join(keys)}"
+    return [pytest.param(c, id=str(c.get("name", i))) for i, c in enumerate(cases)]
 
 
 class Bench:

@@ -37,3 +37,16 @@ def client(bench: Bench) -> Iterator[RawClient]:
         yield c
     finally:
         c.close()
+
+
+_HERE = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """A test here that takes the emulated board (`bench`, `client`) talks to it over a pty
+    on the wall clock: it is a hardware-in-the-loop test, whatever its own marks say."""
+    for item in items:
+        if _HERE in item.path.parents and {"bench", "client"} & set(
+                getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.hil)
+            item.add_marker(pytest.mark.wallclock)

@@ -8,29 +8,34 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge import core
 from vo2rig.bridge import protocol as p
 
+from _bridge_helpers import shared_cases
 
-def test_python_core_replays_the_shared_scenarios(vectors: dict[str, Any]) -> None:
-    for sc in vectors["scenarios"]:
-        ident = sc["identity"]
-        io = core.ScriptedIO()
-        board = core.BoardCore(io, core.Identity(ident["firmware"], ident["board"], ident["uid"]))
-        for k, step in enumerate(sc["steps"]):
-            io.t_us = step["t_us"]
-            io.codes = core.Codes(*step["codes"])
-            if step.get("power_up"):
-                board.power_up()
-            if step.get("poll"):
-                board.poll()
-            tx = b"".join(board.rx(bytes.fromhex(step["rx_hex"]))) if "rx_hex" in step else b""
-            where = f"{sc['name']} step {k}"
-            assert tx.hex() == step["tx_hex"], (where, tx)
-            assert (io.dac, io.ranges, board.state) == (step["dac"], step["ranges"],
-                                                        step["state"]), where
-            assert (board.rx_ok, board.rx_bad) == (step["rx_ok"], step["rx_bad"]), where
+
+@pytest.mark.parametrize("sc", shared_cases("scenarios"))
+def test_python_core_replays_the_shared_scenario(sc: dict[str, Any]) -> None:
+    ident = sc["identity"]
+    io = core.ScriptedIO()
+    board = core.BoardCore(io, core.Identity(ident["firmware"], ident["board"], ident["uid"]))
+    assert sc["steps"], sc["name"]
+    for k, step in enumerate(sc["steps"]):
+        io.t_us = step["t_us"]
+        io.codes = core.Codes(*step["codes"])
+        if step.get("power_up"):
+            board.power_up()
+        if step.get("poll"):
+            board.poll()
+        tx = b"".join(board.rx(bytes.fromhex(step["rx_hex"]))) if "rx_hex" in step else b""
+        where = f"{sc['name']} step {k}"
+        assert tx.hex() == step["tx_hex"], (where, tx)
+        assert (io.dac, io.ranges, board.state) == (step["dac"], step["ranges"],
+                                                    step["state"]), where
+        assert (board.rx_ok, board.rx_bad) == (step["rx_ok"], step["rx_bad"]), where
 
 
 def _board() -> tuple[core.BoardCore, core.ScriptedIO]:

@@ -27,6 +27,7 @@ def _compile(cc: str, out: Path, extra: list[str]) -> subprocess.CompletedProces
                           text=True, timeout=120)
 
 
+@pytest.mark.subprocess
 def test_c_core_passes_the_shared_vectors(tmp_path: Path) -> None:
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:

@@ -13,6 +13,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 import serial
 
 from vo2rig.bridge import core
@@ -77,6 +78,8 @@ def test_heartbeats_keep_the_watchdog_fed(bench: Bench, client: RawClient) -> No
     assert bench.rig.current_A == -0.1
 
 
+@pytest.mark.hil
+@pytest.mark.wallclock
 def test_status_lines_are_json_once_per_interval(tmp_path: Path) -> None:
     out = io.StringIO()
     with PtyEmulator(FakeRig(), tmp_path / "tty", status_out=out, status_interval_s=0.1) as emu:
@@ -208,6 +211,8 @@ class _EmulatorProcess:
         self.proc.wait(timeout=5)
 
 
+@pytest.mark.subprocess
+@pytest.mark.wallclock
 def test_cli_process_watchdog_commands_and_clean_exit(tmp_path: Path) -> None:
     link = tmp_path / "ttyCLI"
     emu = _EmulatorProcess(link)
@@ -238,6 +243,8 @@ def test_cli_process_watchdog_commands_and_clean_exit(tmp_path: Path) -> None:
         emu.kill()
 
 
+@pytest.mark.subprocess
+@pytest.mark.wallclock
 def test_cli_reports_a_bad_inner_spec_without_a_traceback(tmp_path: Path) -> None:
     run = subprocess.run([sys.executable, "-m", "vo2rig.bridge.cli", "--link", str(tmp_path / "t"),
                           "--inner", "no.such.module:f"], cwd=REPO, capture_output=True,
@@ -246,6 +253,8 @@ def test_cli_reports_a_bad_inner_spec_without_a_traceback(tmp_path: Path) -> Non
     assert "Traceback" not in run.stderr and "no.such.module" in run.stderr
 
 
+@pytest.mark.subprocess
+@pytest.mark.wallclock
 def test_cli_control_fifo(tmp_path: Path) -> None:
     link, fifo = tmp_path / "ttyF", tmp_path / "control"
     emu = _EmulatorProcess(link, "--control", str(fifo))
@@ -270,6 +279,8 @@ def test_bad_fault_arguments_are_refused_and_the_board_keeps_answering(
     assert frame.type == "i" and bench.emu.garbage_bytes == 0
 
 
+@pytest.mark.subprocess
+@pytest.mark.wallclock
 def test_cli_reports_a_bad_control_path_without_a_traceback(tmp_path: Path) -> None:
     for control, message in ((tmp_path, "exists and is not a FIFO"),
                              (tmp_path / "missing" / "fifo", "No such file or directory")):

@@ -13,14 +13,26 @@ from hypothesis import strategies as st
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge import protocol as p
 
-from _bridge_helpers import REPO, VECTORS, accept_for, frames, receive
+from _bridge_helpers import REPO, VECTORS, accept_for, frames, receive, shared_cases
 
 
 def test_crc_is_ccitt_false_with_its_check_value(vectors: dict[str, Any]) -> None:
     assert p.crc16(b"123456789") == 0x29B1 == vectors["crc"]["check"]
-    for case in vectors["crc"]["cases"]:
-        data = bytes.fromhex(case["hex"])
-        assert p.crc16(data) == case["crc"] == binascii.crc_hqx(data, 0xFFFF)
+
+
+@pytest.mark.parametrize("case", shared_cases("crc", "cases"))
+def test_crc_vector(case: dict[str, Any]) -> None:
+    data = bytes.fromhex(case["hex"])
+    assert p.crc16(data) == case["crc"] == binascii.crc_hqx(data, 0xFFFF)
+
+
+def test_every_vector_section_has_cases(vectors: dict[str, Any]) -> None:
+    counts = {k: len(vectors[k]) for k in ("frames", "streams", "scenarios", "layouts")}
+    counts.update({f"scaling.{k}": len(v) for k, v in vectors["scaling"].items()})
+    counts["crc.cases"] = len(vectors["crc"]["cases"])
+    assert set(vectors["scaling"]) == {"adc", "current", "ranges"}
+    assert all(n > 0 for n in counts.values()), counts
+    assert counts["frames"] >= 40
 
 
 def test_layouts_match_the_vectors(vectors: dict[str, Any]) -> None:
@@ -31,50 +43,56 @@ def test_layouts_match_the_vectors(vectors: dict[str, Any]) -> None:
     assert max(lay.length for lay in p.LAYOUTS.values()) + p.MIN_LINE <= p.MAX_LINE - 24
 
 
-def test_every_frame_vector(vectors: dict[str, Any]) -> None:
-    assert len(vectors["frames"]) >= 40
-    for vec in vectors["frames"]:
-        wire = bytes.fromhex(vec["wire_hex"])
-        lines = p.Deframer().feed(wire)
-        assert len(lines) == 1, vec["name"]
-        kind = "ok"
-        try:
-            frame = p.decode_line(lines[0])
-            values = p.parse_payload(frame, accept_for(vec["dir"]))
-            if "expect_seq" in vec and frame.seq != vec["expect_seq"]:
-                kind = p.K_SEQ
-        except p.FrameError as exc:
-            kind = exc.kind
-        if vec["valid"]:
-            assert kind == "ok", vec["name"]
-            assert (frame.type, frame.seq, list(values)) == (vec["type"], vec["seq"],
-                                                              vec["fields"]), vec["name"]
-            assert p.encode(frame.type, frame.seq, values) == wire, vec["name"]
-        else:
-            assert kind == vec["error"], vec["name"]
+@pytest.mark.parametrize("vec", shared_cases("frames"))
+def test_frame_vector(vec: dict[str, Any]) -> None:
+    wire = bytes.fromhex(vec["wire_hex"])
+    lines = p.Deframer().feed(wire)
+    assert len(lines) == 1, vec["name"]
+    kind = "ok"
+    try:
+        frame = p.decode_line(lines[0])
+        values = p.parse_payload(frame, accept_for(vec["dir"]))
+        if "expect_seq" in vec and frame.seq != vec["expect_seq"]:
+            kind = p.K_SEQ
+    except p.FrameError as exc:
+        kind = exc.kind
+    if vec["valid"]:
+        assert kind == "ok", vec["name"]
+        assert (frame.type, frame.seq, list(values)) == (vec["type"], vec["seq"],
+                                                          vec["fields"]), vec["name"]
+        assert p.encode(frame.type, frame.seq, values) == wire, vec["name"]
+    else:
+        assert kind == vec["error"], vec["name"]
 
 
-def test_stream_vectors(vectors: dict[str, Any]) -> None:
-    for vec in vectors["streams"]:
-        accepted, errors = receive(bytes.fromhex(vec["wire_hex"]), accept_for(vec["dir"]))
-        assert [[f.type, f.seq] for f in accepted] == vec["accepted"], vec["name"]
-        assert len(errors) == vec["rejected"], vec["name"]
+@pytest.mark.parametrize("vec", shared_cases("streams"))
+def test_stream_vector(vec: dict[str, Any]) -> None:
+    accepted, errors = receive(bytes.fromhex(vec["wire_hex"]), accept_for(vec["dir"]))
+    assert [[f.type, f.seq] for f in accepted] == vec["accepted"], vec["name"]
+    assert len(errors) == vec["rejected"], vec["name"]
 
 
-def test_scaling_vectors(vectors: dict[str, Any]) -> None:
-    sc = vectors["scaling"]
-    by_name = {c.name: c for c in (*ch.ADC_CHANNELS, ch.CURRENT)}
-    for c in sc["adc"]:
-        assert by_name[c["channel"]].bits == c["bits"]
-        assert ch.scale(c["code"], c["bits"], c["fs"]) == c["value"], c
-        assert ch.at_rail(c["code"], c["bits"]) == c["rail"], c
-    for c in sc["current"]:
-        cmd = ch.command_current(c["i_uA"], c["ilim_uA"])
-        assert (cmd.dac_code, cmd.i_set_uA, cmd.limited) == (c["dac"], c["i_set_uA"],
-                                                             c["limited"]), c
-    for c in sc["ranges"]:
-        idx = ch.select_range(by_name[c["channel"]], c["requested"])
-        assert (-1 if idx is None else idx) == c["index"], c
+_BY_NAME = {c.name: c for c in (*ch.ADC_CHANNELS, ch.CURRENT)}
+
+
+@pytest.mark.parametrize("c", shared_cases("scaling", "adc"))
+def test_adc_scaling_vector(c: dict[str, Any]) -> None:
+    assert _BY_NAME[c["channel"]].bits == c["bits"]
+    assert ch.scale(c["code"], c["bits"], c["fs"]) == c["value"], c
+    assert ch.at_rail(c["code"], c["bits"]) == c["rail"], c
+
+
+@pytest.mark.parametrize("c", shared_cases("scaling", "current"))
+def test_current_scaling_vector(c: dict[str, Any]) -> None:
+    cmd = ch.command_current(c["i_uA"], c["ilim_uA"])
+    assert (cmd.dac_code, cmd.i_set_uA, cmd.limited) == (c["dac"], c["i_set_uA"],
+                                                         c["limited"]), c
+
+
+@pytest.mark.parametrize("c", shared_cases("scaling", "ranges"))
+def test_range_vector(c: dict[str, Any]) -> None:
+    idx = ch.select_range(_BY_NAME[c["channel"]], c["requested"])
+    assert (-1 if idx is None else idx) == c["index"], c
 
 
 def test_vectors_file_is_what_the_generator_makes() -> None:

@@ -235,6 +235,7 @@ def test_open_refuses_another_protocol_major() -> None:
         drv.open()
 
 
+@pytest.mark.wallclock
 def test_loop_url_hears_only_its_own_frames_and_fails_cleanly() -> None:
     drv = SerialDriver(SerialDriverConfig(port="loop://", open_timeout_s=0.2))
     with pytest.raises(DriverError, match="no valid answer"):
@@ -243,6 +244,7 @@ def test_loop_url_hears_only_its_own_frames_and_fails_cleanly() -> None:
     drv.close()
 
 
+@pytest.mark.wallclock
 def test_socket_url_works_like_a_port() -> None:
     """serial_for_url("socket://...") against the board core served over TCP."""
     rig = FakeRig()
@@ -318,6 +320,8 @@ def test_a_second_driver_on_the_same_port_is_refused(bench: Bench) -> None:
         bench.driver().open()
 
 
+@pytest.mark.hil
+@pytest.mark.wallclock
 def test_at_8_hz_the_inner_rig_sees_one_read_and_one_write_per_tick(tmp_path: Any) -> None:
     """As in-process, so a seeded simulation behind the emulator draws the same noise."""
     rig = FakeRig()
@@ -378,6 +382,7 @@ def test_config_is_strict_with_clear_messages() -> None:
         assert str(err.value).startswith(message), str(err.value)
 
 
+@pytest.mark.wallclock
 def test_serial_exceptions_on_a_broken_port_become_misses_not_crashes() -> None:
     class Broken(_BoardOfAnotherMajor):
         def read(self, n: int = 1) -> bytes:

@@ -145,6 +145,7 @@ def test_fuzzed_configs_load_or_fail_with_config_error(data: st.DataObject) -> N
         assert str(exc).startswith("fuzz.yaml: ")
 
 
+@pytest.mark.subprocess
 def test_check_config_exits_2_without_traceback(tmp_path: Path) -> None:
     bad = _write(tmp_path, "plant:\n  thermal:\n    tau_s: fast\n")
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}

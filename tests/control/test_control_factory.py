@@ -92,4 +92,11 @@ def test_stale_design(cfg: ControlConfig, files: Path) -> None:
 
 def test_pid_and_paper_need_no_files(cfg: ControlConfig, tmp_path: Path) -> None:
     for name in ("pid", "hinf-paper"):
-        make_law(name, cfg, 0.1, controllers_dir=tmp_path)  # any loop period works
+        for dt in (0.1, 0.125):  # any loop period works: they are discretised from config
+            law = make_law(name, cfg, dt, controllers_dir=tmp_path)
+            assert law.describe()["sample_time_s"] == dt, (name, dt)
+            law.reset(0.0)
+            u = [law.step(1.0, 0.0) for _ in range(8)]
+            # a positive error heats (negative current on this rig), more the longer it lasts
+            assert u[-1] < u[1] < 0.0, (name, dt, u)
+    assert list(tmp_path.iterdir()) == []  # nothing read, nothing written

@@ -176,14 +176,18 @@ def test_state_space_anti_windup(cfg: ControlConfig, sim: Sim, synth_dir: Path) 
 
 @pytest.mark.parametrize("name", ["pid", "hinf-paper", "hinf-integral"])
 def test_tick_cost_and_no_growth(name: str, cfg: ControlConfig, synth_dir: Path) -> None:
-    """Well under 50 us a tick (~2 us measured) and no memory retained per tick."""
+    """Well under 50 us a tick (~2 us measured) and no memory retained per tick.
+
+    The cost is CPU time of this process: a loaded machine preempting the test stretches
+    the wall time, not what a tick costs (bench/loop.py measures the loop's wall timing).
+    """
     law = make_law(name, cfg, DT, controllers_dir=synth_dir)
     law.reset(0.0)
     es = [float(v) for v in np.random.default_rng(1).normal(size=2000)]
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for e in es:
         law.applied(law.step(e, 1.0))
-    per_tick = (time.perf_counter() - t0) / len(es)
+    per_tick = (time.process_time() - t0) / len(es)
     assert per_tick < 50e-6
     tracemalloc.start()
     before = tracemalloc.take_snapshot()

@@ -12,10 +12,15 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from vo2rig.cli.errors import EXIT_BUSY, EXIT_DAEMON_DOWN, EXIT_UNKNOWN, EXIT_USAGE
 from vo2rig.recording import load_run
 
 from _daemon_helpers import env, make_config, running_daemon
+
+pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
+
 
 SHORT_STEP = ["--set", "hold_s=2", "--set", "initial_s=1", "--set", "settle_s=1"]
 
@@ -122,18 +127,26 @@ def test_cli_exit_codes_without_traceback(tmp_path: Path) -> None:
     from _daemon_helpers import cli
 
     down = cli("status", "--socket", str(tmp_path / "none.sock"))
+    results = [down]
     assert down.returncode == EXIT_DAEMON_DOWN and "no daemon" in down.stderr
     with running_daemon(tmp_path) as d:
         r = d.cli("start", "nope")
+        results.append(r)
         assert r.returncode == EXIT_UNKNOWN and "unknown experiment" in r.stderr
         r = d.cli("start", "step", "--controller", "lqr")
-        assert r.returncode == EXIT_UNKNOWN
+        results.append(r)
+        assert r.returncode == EXIT_UNKNOWN and "lqr" in r.stderr
         r = d.cli("start", "step", "--set", "hold_s=fast")
+        results.append(r)
         assert r.returncode == EXIT_USAGE and "params.hold_s" in r.stderr
         r = d.cli("start", "step", "--set", "junk")
+        results.append(r)
         assert r.returncode == EXIT_USAGE and "KEY=VALUE" in r.stderr
-        for res in (r,):
-            assert "Traceback" not in res.stderr
+    assert len(results) == 5
+    for res in results:  # one line of message each, never a traceback
+        assert "Traceback" not in res.stderr, res.args
+        assert res.stderr.strip().count("\n") == 0 and res.stderr.startswith("vo2rig: "), (
+            res.args, res.stderr)
 
 
 def test_sd_notify_ready_and_watchdog_stop_when_the_loop_hangs(tmp_path: Path) -> None:

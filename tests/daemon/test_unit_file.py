@@ -37,6 +37,7 @@ def test_unit_sets_notify_watchdog_restart_directories_and_hardening() -> None:
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze not installed")
+@pytest.mark.subprocess
 def test_systemd_analyze_verify_is_silent() -> None:
     # verify exits 0 on unknown keys and only warns: any output at all is a failure
     proc = subprocess.run(["systemd-analyze", "verify", str(UNIT)], capture_output=True,

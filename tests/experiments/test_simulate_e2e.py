@@ -65,6 +65,7 @@ def test_every_experiment_kind_simulates(tmp_path: Path, experiment: str,
         assert set(run["reference"].round(3)) >= {0.0, -0.2, -0.8}
 
 
+@pytest.mark.subprocess
 def test_simulate_cli_json_and_errors(tmp_path: Path) -> None:
     env = {"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"}
     ok = subprocess.run([sys.executable, "-m", "vo2rig", "simulate", "step", "--json",

@@ -26,6 +26,9 @@ from vo2rig.loop.cycle import FAULTED, Request
 
 from _hil_helpers import REPO, emulator, serial_config
 
+pytestmark = [pytest.mark.hil, pytest.mark.wallclock, pytest.mark.subprocess]
+
+
 # Small steps about a settled operating point: the metrics then measure tracking, not the
 # steepest climb through the transition, where a few ms of timing move the deflection most.
 STEP = {"setpoints_um": [14.0, 18.0, 22.0], "initial_um": 10.0, "initial_s": 20.0,

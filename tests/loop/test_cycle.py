@@ -28,6 +28,7 @@ def test_virtual_clock_ticks_are_exact() -> None:
     assert h.driver.inner.rig.t_s == pytest.approx(59 * 0.125)
 
 
+@pytest.mark.wallclock
 def test_wall_clock_period_is_accurate_and_does_not_drift() -> None:
     h = harness(clock=None)
     clock = WallClock()
@@ -209,6 +210,7 @@ def test_keyboard_interrupt_leaves_zero_current() -> None:
     assert h.driver.inner.rig.thermal.current_A == 0.0
 
 
+@pytest.mark.wallclock
 def test_shutdown_event_from_another_thread_ends_the_loop_safely() -> None:
     h = harness()
     clock = WallClock()

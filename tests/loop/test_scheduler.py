@@ -11,6 +11,7 @@ import pytest
 
 from vo2rig.clock import VirtualClock
 from vo2rig.drivers.faults import Injection
+from vo2rig.loop import realtime
 from vo2rig.loop.realtime import apply_realtime, cpu_latency_request, realtime_setup
 from vo2rig.loop.scheduler import Scheduler, SchedulerConfig, TimingStats
 
@@ -28,6 +29,7 @@ def test_driver_paced_mode_lets_the_blocking_read_set_the_pace() -> None:
     assert h.cycle.state == "running"
 
 
+@pytest.mark.wallclock
 def test_driver_io_is_measured_apart_from_the_rest_of_the_tick() -> None:
     h = harness([Injection("delay", at_read=5, reads=3, delay_s=0.02)])
     h.driver.sleep = time.sleep  # a read that really blocks, as a slow serial link would
@@ -102,9 +104,20 @@ def test_cpu_latency_request_without_access_runs_normally_and_says_so(tmp_path: 
         assert report is None
 
 
-def test_realtime_setup_reports_the_cpu_latency_request_with_the_rest() -> None:
+def test_realtime_setup_reports_the_cpu_latency_request_with_the_rest(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the request goes to a device file of the test's choosing, so each outcome is known
+    device = tmp_path / "cpu_dma_latency"
+    monkeypatch.setattr(realtime, "cpu_latency_request",
+                        lambda us: cpu_latency_request(us, str(device)))
+    device.write_bytes(b"")
     with realtime_setup(SchedulerConfig(freeze_gc=False, cpu_latency_us=0)) as report:
-        latency = report["cpu_latency"]
-        assert latency == "0 us" or latency.startswith("not applied")
+        assert report["cpu_latency"] == "0 us"
+        assert device.read_bytes() == struct.pack("=i", 0)
+    device.unlink()
+    device.mkdir()  # cannot be opened for writing: the run goes on and the report says so
+    with realtime_setup(SchedulerConfig(freeze_gc=False, cpu_latency_us=0)) as report:
+        assert report["cpu_latency"].startswith("not applied: Is a directory")
     with realtime_setup(SchedulerConfig(freeze_gc=False)) as report:
         assert "cpu_latency" not in report

@@ -40,6 +40,8 @@ while True:
 """
 
 
+@pytest.mark.subprocess
+@pytest.mark.wallclock
 def test_writer_killed_mid_run_loses_nothing_flushed(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-c", WRITER_SCRIPT, str(run_dir)],
@@ -113,6 +115,7 @@ def test_rows_are_flushed_as_they_are_written(tmp_path: Path) -> None:
     w.close()
 
 
+@pytest.mark.wallclock
 def test_background_fsync_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = []
     real = os.fsync

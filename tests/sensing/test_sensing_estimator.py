@@ -128,10 +128,10 @@ def test_update_is_cheap(models: SensingModels, model: str) -> None:
     lo, hi = models.valid_resistance_ohm
     rs = np.geomspace(lo, hi, 2000)
     rs = np.concatenate([rs, rs[::-1]]).tolist()
-    start = time.perf_counter()
+    start = time.process_time()  # CPU time: preemption on a loaded machine does not count
     for r in rs:
         est.update(r)
-    per_call = (time.perf_counter() - start) / len(rs)
+    per_call = (time.process_time() - start) / len(rs)
     assert per_call < 1e-4  # 100 us: a fraction of the 125 ms tick (typ. a few us)
 
 
