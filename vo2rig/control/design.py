@@ -68,22 +68,27 @@ def _synthesise_and_save(
     prov = {
         "method": METHOD,
         "interconnection": INTERCONNECTION,
-        "gamma": res.gamma,
-        "gamma_opt": res.gamma_opt,
+        # gamma to 6 digits: its last digits follow the H-infinity norm's iteration, not the
+        # design (they changed from run to run and machine to machine)
+        "gamma": round_sig(res.gamma, 6),
+        "gamma_opt": round_sig(res.gamma_opt, 6),
         "gamma_backoff": cfg.synthesis.gamma_backoff,
         "weights": to_plain(res.weights),
         "model": to_plain(cfg.model),
         "residualise_above_rad_s": d.residualise_above_rad_s,
         "design_fingerprint": design_fingerprint(cfg, name),
-        "synthesis_time_s": round(res.elapsed_s, 3),
         "notes": list(res.notes),
         "software": _software(),
     }
     if name == "hinf-integral":
         prov["hinf_integral"] = to_plain(cfg.hinf_integral)
     path = controller_path(cfg, name, controllers_dir)
-    save_controller(path, name, res.controller, disc, prov)
+    save_controller(path, name, res.controller, disc, prov)  # False: the file had it already
     return res.controller, disc, prov, path
+
+
+def round_sig(v: float, digits: int) -> float:
+    return float(f"{float(v):.{digits}g}")
 
 
 def design(

@@ -7,6 +7,12 @@ and refuses a file that does not fit the running config: wrong format or
 name, damaged numbers (a checksum covers them), a different sample time or
 discretisation, or a design config (model, weights, synthesis options) that
 changed since the file was written.
+
+The file is reproducible: numbers are written to 12 significant digits (far below
+the numerical noise of the synthesis, far above anything the loop can tell apart),
+nothing run-dependent (synthesis time) is kept, and a re-run whose controller
+agrees with the file's to 1e-9 relative leaves the file untouched, date included.
+So `vo2rig design` changes a tracked file only when the controller changed.
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ from vo2rig.control.config import ControlConfig
 from vo2rig.control.lti import DiscreteController, StateSpace
 
 FORMAT = "vo2rig-controller/1"
+DIGITS = 12  # significant digits of every number written
+SAME_REL = 1e-9  # a re-synthesised controller this close to the saved one keeps the file
 
 
 def controller_path(
@@ -51,12 +59,50 @@ def design_fingerprint(cfg: ControlConfig, name: str) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
 
 
+def canonical(v: float) -> float:
+    """`v` to DIGITS significant digits (and -0.0 as 0.0): the same text on every run."""
+    x = float(f"{float(v):.{DIGITS}g}")
+    return 0.0 if x == 0.0 else x
+
+
 def _mat(a: np.ndarray) -> list[list[float]]:
-    return [[float(v) for v in row] for row in np.atleast_2d(a)]
+    return [[canonical(v) for v in row] for row in np.atleast_2d(a)]
 
 
 def _roots(r: np.ndarray) -> list[list[float]]:
-    return [[float(complex(x).real), float(complex(x).imag)] for x in r]
+    return [[canonical(complex(x).real), canonical(complex(x).imag)] for x in r]
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Same structure and text, numbers equal to SAME_REL."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        return math.isclose(a, b, rel_tol=SAME_REL, abs_tol=1e-12)
+    return bool(a == b)
+
+
+def _unchanged(path: Path, body: dict[str, Any]) -> bool:
+    """True if `path` already holds this controller (its date and software aside)."""
+    try:
+        old = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False
+    if not isinstance(old, dict) or not isinstance(old.get("provenance"), dict):
+        return False
+    if old.get("checksum_sha256") != _checksum(old):
+        return False  # damaged or edited: write it anew
+    skip = ("created_utc", "software")
+
+    def comparable(b: dict[str, Any]) -> dict[str, Any]:
+        prov = {k: v for k, v in b["provenance"].items() if k not in skip}
+        return {**{k: v for k, v in b.items() if k != "checksum_sha256"}, "provenance": prov}
+
+    return _same(comparable(old), comparable(body))
 
 
 def _checksum(body: dict[str, Any]) -> str:
@@ -70,8 +116,11 @@ def save_controller(
     cont: StateSpace,
     disc: DiscreteController,
     provenance: dict[str, Any],
-) -> None:
-    """Write the controller file atomically (a reader never sees half a file)."""
+) -> bool:
+    """Write the controller file atomically (a reader never sees half a file).
+
+    Returns False, leaving the file as it is, when it already holds this controller.
+    """
     z, p, k = cont.zpk()
     num, den = disc.tf()
     body: dict[str, Any] = {
@@ -85,18 +134,20 @@ def save_controller(
             "A": _mat(cont.A), "B": _mat(cont.B), "C": _mat(cont.C), "D": _mat(cont.D),
             "zeros_rad_s": _roots(np.atleast_1d(z)),
             "poles_rad_s": _roots(np.atleast_1d(p)),
-            "zpk_gain": float(np.real(k)),
+            "zpk_gain": canonical(float(np.real(k))),
         },
         "discrete": {
             "method": disc.method,
             "sample_time_s": disc.sample_time_s,
             "residualised_poles_rad_s": _roots(np.asarray(disc.residualised_poles_rad_s)),
             "A": _mat(disc.A), "B": _mat(disc.B), "C": _mat(disc.C), "D": _mat(disc.D),
-            "num": [float(v) for v in num],
-            "den": [float(v) for v in den],
+            "num": [canonical(v) for v in num],
+            "den": [canonical(v) for v in den],
         },
     }
     body["checksum_sha256"] = _checksum(body)
+    if path.exists() and _unchanged(path, body):
+        return False
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -107,6 +158,7 @@ def save_controller(
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return True
 
 
 def _matrix(src: str, where: str, data: Any, shape: tuple[int | None, int | None]) -> np.ndarray:
