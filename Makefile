@@ -30,7 +30,7 @@ test: $(STAMP) lint
 # the inner loop: in-process tests on the virtual clock (no wall-clock, subprocess or HIL tests)
 FAST := not wallclock and not subprocess and not hil
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m "$(FAST)" --timeout 60
+	VO2RIG_HYPOTHESIS_PROFILE=fast $(BIN)/python -m pytest -m "$(FAST)" --timeout 60
 
 clean:
 	rm -rf $(VENV) out

@@ -10,9 +10,18 @@ REPO = Path(__file__).resolve().parents[1]
 
 # CI runs the property tests on a fixed sequence of examples (reproducible verdicts); local
 # runs keep exploring new ones, and whatever they find is added as an explicit case.
-settings.register_profile("ci", derandomize=True, print_blob=True)
+# No per-example deadline: on a loaded machine an example taking 200 ms says nothing about
+# the code (speed is measured under bench/).
+settings.register_profile("local", deadline=None)
+settings.register_profile("ci", derandomize=True, print_blob=True, deadline=None)
+# `make test-fast`: fewer examples where a test does not set its own number
+settings.register_profile("fast", max_examples=15, deadline=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+elif os.environ.get("VO2RIG_HYPOTHESIS_PROFILE") == "fast":
+    settings.load_profile("fast")
+else:
+    settings.load_profile("local")
 
 
 @pytest.fixture

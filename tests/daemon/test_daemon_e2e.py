@@ -154,13 +154,15 @@ def test_sd_notify_ready_and_watchdog_stop_when_the_loop_hangs(tmp_path: Path) -
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     listener.bind(str(notify_path))
     listener.settimeout(0.2)
-    # the 80th read blocks for 20 s: the loop thread hangs, the main thread stays alive
-    cfg = make_config(tmp_path, faults=[{"kind": "delay", "at_read": 80, "delay_s": 20.0}])
-    extra = {"NOTIFY_SOCKET": str(notify_path), "WATCHDOG_USEC": "500000"}
+    # the 32nd read blocks for 20 s: the loop thread hangs, the main thread stays alive
+    cfg = make_config(tmp_path, faults=[{"kind": "delay", "at_read": 32, "delay_s": 20.0}])
+    # WatchdogSec=0.2 s: a ping every 0.1 s while the loop ticks
+    extra = {"NOTIFY_SOCKET": str(notify_path), "WATCHDOG_USEC": "200000"}
+    hang_at = 32 * 0.125  # ~4 s after the loop started (it starts before the socket is up)
     with running_daemon(tmp_path, cfg, extra) as d:
         messages: list[tuple[float, str]] = []
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 16.0:
+        while time.monotonic() - t0 < hang_at + 4.0:
             with contextlib.suppress(TimeoutError):
                 messages.append((time.monotonic() - t0, listener.recv(4096).decode()))
         d.proc.kill()
@@ -168,9 +170,8 @@ def test_sd_notify_ready_and_watchdog_stop_when_the_loop_hangs(tmp_path: Path) -
     ready = [t for t, m in messages if "READY=1" in m]
     pings = [t for t, m in messages if m == "WATCHDOG=1"]
     assert ready, messages
-    hang_at = 80 * 0.125  # ~10 s after the loop started
-    early = [t for t in pings if t < hang_at - 2.0]
+    early = [t for t in pings if t < hang_at - 1.5]
     late = [t for t in pings if t > hang_at + 1.5]
-    assert len(early) >= 5  # every 0.25 s while the loop ticks
+    assert len(early) >= 5  # every 0.1 s while the loop ticks
     assert late == []  # silent once the loop hung: systemd would restart the service
     assert any(m.startswith("STATUS=") for _, m in messages)

@@ -29,9 +29,10 @@ from _hil_helpers import REPO, emulator, serial_config
 pytestmark = [pytest.mark.hil, pytest.mark.wallclock, pytest.mark.subprocess]
 
 
-# Small steps about a settled operating point: the metrics then measure tracking, not the
-# steepest climb through the transition, where a few ms of timing move the deflection most.
-STEP = {"setpoints_um": [14.0, 18.0, 22.0], "initial_um": 10.0, "initial_s": 20.0,
+# A short step run (16 s: 8 s towards 10 um, then two small steps of 4 s): long enough for
+# the link to carry 128 ticks of both directions, short enough for the inner test loop. The
+# same config and seed run in-process give the numbers the link must reproduce.
+STEP = {"setpoints_um": [14.0, 18.0], "initial_um": 10.0, "initial_s": 8.0,
         "hold_s": 4.0, "settle_s": 1.0}
 
 
@@ -76,8 +77,10 @@ def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path) -
                                                              "initial_s": 0.0})
         bench.open()
         bench.cycle.submit(Request("start", prepared.run))
-        plan = {16: "corrupt 2", 32: "drop 2", 48: "garbage 40", 64: "delay 60 2",
-                96: "mute 3"}
+        # one burst a second (8 ticks: the driver is back to zero misses in between), then a
+        # 3 s silence that must trip it
+        plan = {8: "corrupt 2", 16: "drop 2", 24: "garbage 40", 32: "delay 60 2",
+                48: "mute 3"}
         bench.cycle.listeners.append(lambda rec: rec.k in plan and emu.command(plan[rec.k]))
         bench.runner.run(until=lambda c: c.state == FAULTED, max_ticks=8 * 30)
         at_fault = bench.cycle.rec.k
@@ -89,10 +92,10 @@ def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path) -
         bench.close()
         last = emu.last_status()
     assert counters["crc_errors"] + counters["syntax_errors"] >= 1
-    assert counters["timeouts"] >= 2 and counters["frames_ok"] > 80
-    # the bursts before tick 96 were ridden through; the 3 s mute tripped within a few ticks
+    assert counters["timeouts"] >= 2 and counters["frames_ok"] > 40
+    # the bursts before tick 48 were ridden through; the 3 s mute tripped within a few ticks
     assert bench.cycle.fault is not None and bench.cycle.fault.code == sf.DRIVER, bench.cycle.fault
-    assert 96 < at_fault <= 96 + 8
+    assert 48 < at_fault <= 48 + 8
     assert prepared.run.outcome == "faulted"
     assert last["current_A"] == 0.0
 
