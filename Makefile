@@ -27,8 +27,9 @@ lint: $(STAMP)
 test: $(STAMP) lint
 	$(BIN)/python -m pytest
 
-# the inner loop: in-process tests on the virtual clock (no wall-clock, subprocess or HIL tests)
-FAST := not wallclock and not subprocess and not hil
+# the inner loop: in-process tests on the virtual clock that compute for less than a second
+# (no wall-clock, subprocess, hardware-in-the-loop or slow tests)
+FAST := not wallclock and not subprocess and not hil and not slow
 test-fast: $(STAMP)
 	VO2RIG_HYPOTHESIS_PROFILE=fast $(BIN)/python -m pytest -m "$(FAST)" --timeout 60
 

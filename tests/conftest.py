@@ -27,3 +27,17 @@ else:
 @pytest.fixture
 def repo() -> Path:
     return REPO
+
+
+# Session fixtures that compute for seconds (H-infinity synthesis, calibration recordings and
+# fits): a test that takes one is `slow`, left out of `make test-fast` like the tests marked so.
+SLOW_FIXTURES = frozenset({
+    "synth_dir", "designs", "synth_film", "synth_major", "synth_minor", "synth_result",
+    "film_major", "film_minor", "film_minor_inner", "film_result",
+})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)

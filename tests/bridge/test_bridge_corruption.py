@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -47,6 +48,7 @@ def single_error(draw: st.DrawFn, wire: bytes) -> bytes:
     return wire[:k] + draw(st.sampled_from([b"\n", b""]))
 
 
+@pytest.mark.slow
 @settings(max_examples=600)
 @given(frames(), st.data())
 def test_any_single_error_is_rejected(msg: Msg, data: st.DataObject) -> None:
@@ -56,6 +58,7 @@ def test_any_single_error_is_rejected(msg: Msg, data: st.DataObject) -> None:
     assert accepted == [], (wire, bad)
 
 
+@pytest.mark.slow
 @settings(max_examples=400)
 @given(frames(), st.data())
 def test_up_to_three_bit_flips_in_the_covered_bytes_are_rejected(
@@ -74,6 +77,7 @@ def test_up_to_three_bit_flips_in_the_covered_bytes_are_rejected(
     assert accepted == []
 
 
+@pytest.mark.slow
 @settings(max_examples=300)
 @given(frames(), frames(), st.data())
 def test_a_corrupted_frame_never_takes_the_next_one_with_it_wrongly(

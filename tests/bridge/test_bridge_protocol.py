@@ -135,6 +135,7 @@ def test_sequencer_matches_only_the_last_request() -> None:
     assert seq.last == (second + 300) & 0xFF  # wraps at 8 bits
 
 
+@pytest.mark.slow
 @given(frames())
 def test_roundtrip_any_message(msg: tuple[str, int, tuple[Any, ...]]) -> None:
     type_, seq, values = msg
@@ -145,6 +146,7 @@ def test_roundtrip_any_message(msg: tuple[str, int, tuple[Any, ...]]) -> None:
     assert p.parse_payload(frame, type_) == values
 
 
+@pytest.mark.slow
 @given(st.lists(frames(), min_size=1, max_size=6), st.data())
 def test_deframing_is_independent_of_how_bytes_arrive(
     msgs: list[tuple[str, int, tuple[Any, ...]]], data: st.DataObject

@@ -120,6 +120,7 @@ _leaf = st.one_of(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow], deadline=None)
 @given(data=st.data())
 def test_fuzzed_configs_load_or_fail_with_config_error(data: st.DataObject) -> None:

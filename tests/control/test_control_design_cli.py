@@ -34,6 +34,7 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]
     return code, capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_paper_controller_json(capsys: pytest.CaptureFixture[str]) -> None:
     code, out = _run(["design", "--controller", "hinf-paper", "--json"], capsys)
     assert code == 0
@@ -46,6 +47,7 @@ def test_paper_controller_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert r["closed_loop_max_pole_abs_worst_delta"] < 0.995
 
 
+@pytest.mark.slow
 def test_discrete_tf_closes_the_loop_as_reported(capsys: pytest.CaptureFixture[str]) -> None:
     """Anyone can close the loop with `discrete`: b z^-3/(z - a) with the JSON num/den."""
     _, out = _run(["design", "--controller", "pid", "--json"], capsys)
@@ -61,6 +63,7 @@ def test_discrete_tf_closes_the_loop_as_reported(capsys: pytest.CaptureFixture[s
     assert np.polyval(num, 1.0001) / np.polyval(den, 1.0001) < 0
 
 
+@pytest.mark.slow
 def test_synthesis_saves_a_loadable_controller(capsys: pytest.CaptureFixture[str],
                                                tmp_path: Path) -> None:
     code, out = _run(["design", "--controller", "hinf", "--json",
@@ -74,6 +77,7 @@ def test_synthesis_saves_a_loadable_controller(capsys: pytest.CaptureFixture[str
     assert law.describe()["num"] == pytest.approx(r["discrete"]["num"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_controllers_go_next_to_the_config(capsys: pytest.CaptureFixture[str],
                                            tmp_path: Path) -> None:
     rig = tmp_path / "etc" / "rig.yaml"
@@ -88,6 +92,7 @@ def test_controllers_go_next_to_the_config(capsys: pytest.CaptureFixture[str],
     assert (tmp_path / "config" / "controllers" / "hinf.yaml").exists()
 
 
+@pytest.mark.slow
 def test_text_summary(capsys: pytest.CaptureFixture[str]) -> None:
     code, out = _run(["design", "--controller", "hinf-paper"], capsys)
     assert code == 0 and "controller hinf-paper" in out and "(paper 0.26)" in out

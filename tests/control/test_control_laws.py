@@ -50,6 +50,7 @@ def test_law_protocol_and_describe(name: str, cfg: ControlConfig, synth_dir: Pat
     assert d["sample_time_s"] == DT and len(d["den"]) >= 2
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-1.0, 0.5), st.floats(-30, 30), st.sampled_from(["pid", "hinf-paper"]))
 def test_bumpless_start(u0: float, e0: float, name: str) -> None:

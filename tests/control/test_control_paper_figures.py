@@ -67,6 +67,7 @@ _cplx = st.one_of(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(arrays(np.complex128, (3, 5), elements=_cplx), st.floats(-3, 3))
 def test_mu_bound_properties(M: np.ndarray, logd: float) -> None:
@@ -82,6 +83,7 @@ def test_mu_bound_properties(M: np.ndarray, logd: float) -> None:
     assert abs(mu_upper_bound(Md)[0] - mu) <= 1e-5 * (1 + smax)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(arrays(np.complex128, (3, 5), elements=_cplx))
 def test_real_delta_mu_is_attained_by_a_destabilising_perturbation(M: np.ndarray) -> None:

@@ -19,6 +19,7 @@ LOADED = load_config(REPO / "config" / "rig.yaml")
 SHORT_STEP = {"hold_s": 5.0, "initial_s": 20.0, "settle_s": 2.0}
 
 
+@pytest.mark.slow
 def test_short_step_end_to_end(tmp_path: Path) -> None:
     res = simulate(LOADED, "step", "pid", seed=3, overrides=SHORT_STEP, runs_dir=str(tmp_path))
     s = res.summary()
@@ -38,6 +39,7 @@ def test_short_step_end_to_end(tmp_path: Path) -> None:
     assert m["self_sensing_rmse_um"] < 1.0
 
 
+@pytest.mark.slow
 def test_same_seed_same_run(tmp_path: Path) -> None:
     a = simulate(LOADED, "step", "hinf-paper", seed=5, overrides=SHORT_STEP,
                  runs_dir=str(tmp_path)).summary()
@@ -51,6 +53,7 @@ def test_same_seed_same_run(tmp_path: Path) -> None:
     ("sweep", {"rate_C_per_s": 1.0, "hold_s": 5.0, "settle_s": 10.0}),
     ("sysid", {"hold_s": 60.0, "rest_s": 60.0}),
 ])
+@pytest.mark.slow
 def test_every_experiment_kind_simulates(tmp_path: Path, experiment: str,
                                          overrides: dict) -> None:
     s = simulate(LOADED, experiment, None, overrides=overrides,
@@ -86,6 +89,7 @@ def test_simulate_cli_json_and_errors(tmp_path: Path) -> None:
     assert delta.returncode == 2 and "--delta" in delta.stderr
 
 
+@pytest.mark.slow
 def test_reproduce_quick(tmp_path: Path) -> None:
     result = reproduce(LOADED, tmp_path, quick=True, feedforward_off_too=False,
                        reference_yaml=REPO / "config" / "paper-results.yaml")

@@ -43,6 +43,7 @@ def test_fit_steps_finds_each_step_in_a_recording() -> None:
     assert all(abs(f.tau_s - 25.0) < 0.5 and abs(f.gain_C_per_A + 50) < 0.5 for f in fits)
 
 
+@pytest.mark.slow
 def test_sysid_experiment_reports_table1_fits(tmp_path: Path) -> None:
     s = simulate(LOADED, "sysid", overrides={"hold_s": 200.0, "rest_s": 150.0},
                  runs_dir=str(tmp_path)).summary()
@@ -54,6 +55,7 @@ def test_sysid_experiment_reports_table1_fits(tmp_path: Path) -> None:
         assert f["steady_C"] == pytest.approx(paper[round(f["current_A"], 1)], abs=1.5)
 
 
+@pytest.mark.slow
 def test_calibration_end_to_end_meets_the_error_figures(tmp_path: Path) -> None:
     cal = calibrate(LOADED, out=str(tmp_path / "model.yaml"), runs_dir=str(tmp_path / "runs"),
                     overrides={"rate_C_per_s": 0.2, "hold_s": 20.0, "settle_s": 60.0})
@@ -72,6 +74,7 @@ def test_calibration_end_to_end_meets_the_error_figures(tmp_path: Path) -> None:
     assert np.nanmax(np.abs(err[len(err) // 10:])) < 2.0  # the PID tracks the program
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["pid", "hinf-paper", "hinf", "hinf-integral"])
 def test_each_controller_tracks_a_constant_reference_on_the_sim_rig(tmp_path: Path,
                                                                      controller: str) -> None:

@@ -231,6 +231,7 @@ def test_idle_loop_keeps_safety_live() -> None:
     assert h.cycle.state == FAULTED and h.cycle.fault.code == sf.OVER_TEMPERATURE
 
 
+@pytest.mark.slow
 def test_constant_reference_is_tracked_on_the_sim_rig() -> None:
     h = harness()
     h.start(ConstantProgram(reference_value=35.0, duration_s=10_000.0))

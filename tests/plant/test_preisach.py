@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -81,6 +82,7 @@ def test_output_is_smooth_no_relay_steps() -> None:
     assert worst < 0.1
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(min_value=10.0, max_value=110.0), min_size=1, max_size=30))
 def test_invariants_for_any_input_history(path: list[float]) -> None:
@@ -98,6 +100,7 @@ def test_invariants_for_any_input_history(path: list[float]) -> None:
         assert st_[-1] == min(max(u, op.table.lo), op.table.hi)
 
 
+@pytest.mark.slow
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.floats(min_value=30.0, max_value=100.0), min_size=1, max_size=10),
        st.floats(min_value=0.05, max_value=1.0))
@@ -121,6 +124,7 @@ def test_rate_independence_and_return_point(path: list[float], frac: float) -> N
     assert abs(coarse.output() - before) < 1e-9
 
 
+@pytest.mark.slow
 @settings(max_examples=100, deadline=None)
 @given(st.floats(min_value=20.0, max_value=85.0), st.floats(min_value=20.0, max_value=85.0))
 def test_monotone_along_monotone_input(a: float, b: float) -> None:

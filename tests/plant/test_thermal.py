@@ -21,6 +21,7 @@ def _run(cfg: ThermalConfig, current: float, seconds: float) -> list[float]:
     return out
 
 
+@pytest.mark.slow
 def test_step_response_matches_analytic_solution() -> None:
     cfg = ThermalConfig()
     temps = _run(cfg, -0.6, 150.0)

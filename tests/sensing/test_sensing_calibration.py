@@ -38,6 +38,7 @@ def _hysteresis_free_cycle(p_true: Polynomial, seed: int = 0, noise: float = 1.0
             d + noise * 0.1 * rng.standard_normal(n), d)
 
 
+@pytest.mark.slow
 def test_fit_recovers_a_known_polynomial() -> None:
     # A 9th-degree polynomial in the scaled variable over the range actually covered.
     coef = np.array([35.0, -36.0, 1.5, 2.0, -1.0, 0.6, -0.4, 0.3, -0.2, 0.1])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import Polynomial
@@ -11,6 +12,7 @@ from vo2rig.sensing.hysteresis import PreisachParams, level_set_relays, run_rela
 from vo2rig.sensing.models import PolynomialEvaluator, PreisachEvaluator
 
 
+@pytest.mark.slow
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.floats(-50, 50), min_size=1, max_size=12), st.floats(0.0, 1.0))
 def test_horner_matches_numpy(coef: list[float], where: float) -> None:
