@@ -136,7 +136,8 @@ def format_summary(r: dict[str, Any]) -> str:
     lines.append(f"  num (z)                    {d['num']}")
     lines.append(f"  den (z)                    {d['den']}")
     if r.get("saved_to"):
-        lines.append(f"  saved                      {r['saved_to']}")
+        same = " (unchanged: it held this controller)" if r.get("file_written") is False else ""
+        lines.append(f"  saved                      {r['saved_to']}{same}")
     if r.get("plot"):
         lines.append(f"  plot                       {r['plot']}")
     return "\n".join(lines)

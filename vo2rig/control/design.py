@@ -58,7 +58,7 @@ def _roots(r: np.ndarray) -> list[list[float]]:
 
 def _synthesise_and_save(
     name: str, cfg: ControlConfig, controllers_dir: str | Path | None
-) -> tuple[StateSpace, DiscreteController, dict[str, Any], Path]:
+) -> tuple[StateSpace, DiscreteController, dict[str, Any], Path, bool]:
     from vo2rig.control.store import controller_path, design_fingerprint, save_controller
     from vo2rig.control.synthesis import METHOD, design_hinf, design_hinf_integral
 
@@ -83,8 +83,8 @@ def _synthesise_and_save(
     if name == "hinf-integral":
         prov["hinf_integral"] = to_plain(cfg.hinf_integral)
     path = controller_path(cfg, name, controllers_dir)
-    save_controller(path, name, res.controller, disc, prov)  # False: the file had it already
-    return res.controller, disc, prov, path
+    written = save_controller(path, name, res.controller, disc, prov)  # False: had it already
+    return res.controller, disc, prov, path, written
 
 
 def round_sig(v: float, digits: int) -> float:
@@ -103,9 +103,10 @@ def design(
     if name not in CONTROLLER_NAMES:
         raise ValueError(f"unknown controller {name!r}")
     saved: Path | None = None
+    written = False
     prov: dict[str, Any] | None = None
     if name in SYNTHESISED and synthesise:
-        _, _, _, saved = _synthesise_and_save(name, cfg, controllers_dir)
+        _, _, _, saved, written = _synthesise_and_save(name, cfg, controllers_dir)
         # Analyse what was saved, read back as the daemon will read it: a bad file fails here.
         K, Kd, prov = controller_models(name, cfg, cfg.sample_time_s, controllers_dir)
     else:
@@ -149,6 +150,8 @@ def design(
         "per_delta": s["per_delta"],
         "steady_state": s["steady_state"],
         "saved_to": None if saved is None else str(saved),
+        # False: the file already held this controller and was left as it was
+        "file_written": None if saved is None else written,
     }
     if name in ("hinf-paper", "hinf"):
         report["paper"] = dict(PAPER)

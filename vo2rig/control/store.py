@@ -8,11 +8,14 @@ name, damaged numbers (a checksum covers them), a different sample time or
 discretisation, or a design config (model, weights, synthesis options) that
 changed since the file was written.
 
-The file is reproducible: numbers are written to 12 significant digits (far below
-the numerical noise of the synthesis, far above anything the loop can tell apart),
-nothing run-dependent (synthesis time) is kept, and a re-run whose controller
-agrees with the file's to 1e-9 relative leaves the file untouched, date included.
-So `vo2rig design` changes a tracked file only when the controller changed.
+The file is reproducible: nothing run-dependent (synthesis time) is kept; the
+discrete controller (balanced real Schur form, what the loop runs) and the derived
+zeros, poles and polynomials are written to 12 significant digits, far below the
+synthesis' numerical noise; the continuous realisation, whose entries span seven
+decades (its zeros move by 1e-5 when its entries are rounded to 12 digits), is
+written exactly. A re-run whose controller (matrices, gamma) agrees with the
+file's to 1e-9 relative leaves the file untouched, date included: `vo2rig design`
+changes a tracked file only when the controller changed.
 """
 
 from __future__ import annotations
@@ -69,6 +72,10 @@ def _mat(a: np.ndarray) -> list[list[float]]:
     return [[canonical(v) for v in row] for row in np.atleast_2d(a)]
 
 
+def _exact(a: np.ndarray) -> list[list[float]]:
+    return [[float(v) for v in row] for row in np.atleast_2d(a)]
+
+
 def _roots(r: np.ndarray) -> list[list[float]]:
     return [[canonical(complex(x).real), canonical(complex(x).imag)] for x in r]
 
@@ -97,10 +104,16 @@ def _unchanged(path: Path, body: dict[str, Any]) -> bool:
     if old.get("checksum_sha256") != _checksum(old):
         return False  # damaged or edited: write it anew
     skip = ("created_utc", "software")
+    # derived from the continuous matrices, and far more sensitive than they are
+    derived = ("zeros_rad_s", "poles_rad_s", "zpk_gain")
 
     def comparable(b: dict[str, Any]) -> dict[str, Any]:
         prov = {k: v for k, v in b["provenance"].items() if k not in skip}
-        return {**{k: v for k, v in b.items() if k != "checksum_sha256"}, "provenance": prov}
+        cont = b.get("continuous")
+        if isinstance(cont, dict):
+            cont = {k: v for k, v in cont.items() if k not in derived}
+        return {**{k: v for k, v in b.items() if k != "checksum_sha256"}, "provenance": prov,
+                "continuous": cont}
 
     return _same(comparable(old), comparable(body))
 
@@ -131,7 +144,7 @@ def save_controller(
             **provenance,
         },
         "continuous": {
-            "A": _mat(cont.A), "B": _mat(cont.B), "C": _mat(cont.C), "D": _mat(cont.D),
+            "A": _exact(cont.A), "B": _exact(cont.B), "C": _exact(cont.C), "D": _exact(cont.D),
             "zeros_rad_s": _roots(np.atleast_1d(z)),
             "poles_rad_s": _roots(np.atleast_1d(p)),
             "zpk_gain": canonical(float(np.real(k))),
