@@ -18,8 +18,10 @@ demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
 	$(BIN)/vo2rig reproduce --out out/reproduce
 
+# The import contract (.importlinter): layers, config sections, no import circle; then
 # ruff (style, imports, stale noqa) and mypy (files and options in pyproject.toml)
 lint: $(STAMP)
+	$(BIN)/lint-imports
 	$(BIN)/ruff check vo2rig tests bench
 	$(BIN)/mypy
 

@@ -2,7 +2,8 @@
 
 `ControlCycle.tick` is the whole tick path, the same on the wall clock (daemon,
 hardware) and on a virtual clock (simulation). It also owns the run state
-machine, because states change only at tick boundaries:
+machine, because states change only at tick boundaries; its states and
+transitions are data (`TRANSITIONS`, `REQUESTS` below):
 
     idle --start--> running --(program ends)--> idle       outcome "completed"
                     running --stop--> stopping --(current ramped to 0)--> idle  "stopped"
@@ -23,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from vo2rig.control.base import Law
 from vo2rig.drivers.base import FLAG_WATCHDOG_TRIPPED, Driver, DriverError
 from vo2rig.loop import safety as sf
 from vo2rig.loop.safety import Fault, OutputLimiter, Safety, SampleView
@@ -34,22 +36,39 @@ from vo2rig.sensing.channels import (
 )
 
 IDLE, RUNNING, STOPPING, FAULTED = "idle", "running", "stopping", "faulted"
+STATES = (IDLE, RUNNING, STOPPING, FAULTED)
+
+# The states each state may change to; any other change is a bug and raises.
+TRANSITIONS: dict[str, frozenset[str]] = {
+    IDLE: frozenset({RUNNING, FAULTED}),  # start; a fault while idle (the interlocks are live)
+    RUNNING: frozenset({IDLE, STOPPING, FAULTED}),  # completed or aborted; stop; fault
+    STOPPING: frozenset({IDLE, FAULTED}),  # ramped to zero or aborted; fault
+    FAULTED: frozenset({IDLE}),  # reset
+}
+
+
+def _refuse(code: str, message: str, *states: str) -> dict[str, tuple[str, str] | None]:
+    return dict.fromkeys(states, (code, message))
+
+
+# Each request, in each state: None if it is accepted there, else (reply code, message);
+# the message may name {state} and {fault}.
+REQUESTS: dict[str, dict[str, tuple[str, str] | None]] = {
+    "start": {IDLE: None, FAULTED: ("faulted", "rig faulted: {fault}"),
+              **_refuse("busy", "an experiment is already {state}", RUNNING, STOPPING)},
+    "stop": {RUNNING: None, STOPPING: None,
+             **_refuse("not_running", "nothing to stop (state {state})", IDLE, FAULTED)},
+    "abort": {RUNNING: None, STOPPING: None,
+              **_refuse("not_running", "nothing to abort (state {state})", IDLE, FAULTED)},
+    "reset": {FAULTED: None,
+              **_refuse("bad_request", "not faulted (state {state})", IDLE, RUNNING, STOPPING)},
+}
 
 # Per-tick flags in the record.
 FLAG_SENSING_INVALID = 1 << 0  # the estimator clamped this sample
 FLAG_CLAMPED = 1 << 1  # the output limiter changed the command
 FLAG_TRIPPED = 1 << 2  # a fault tripped on this tick
 FLAG_BOARD = 1 << 3  # the board reported a status flag (see RawSample.flags)
-
-
-class Law(Protocol):
-    name: str
-
-    def reset(self, u0_A: float = 0.0) -> None: ...
-
-    def step(self, error: float, measurement: float) -> float: ...
-
-    def applied(self, current_A: float) -> None: ...
 
 
 class Estimator(Protocol):
@@ -64,8 +83,12 @@ class Estimator(Protocol):
 class Program(Protocol):
     """What an experiment asks of the loop: a mode, a reference and a disturbance in time."""
 
-    mode: str  # "deflection" (um), "temperature" (C) or "current" (A, open loop)
-    duration_s: float
+    @property
+    def mode(self) -> str:
+        """"deflection" (um), "temperature" (C) or "current" (A, open loop)."""
+
+    @property
+    def duration_s(self) -> float: ...
 
     def reference(self, t_s: float) -> float: ...
 
@@ -111,6 +134,7 @@ class Request:
     run: ActiveRun | None = None
     done: threading.Event = field(default_factory=threading.Event)
     error: str | None = None
+    code: str | None = None  # with an error, its kind: "busy", "faulted", "not_running", ...
 
 
 class ControlCycle:
@@ -144,49 +168,43 @@ class ControlCycle:
         return request
 
     def _apply(self, req: Request, t_s: float) -> None:
-        if req.kind == "start":
-            if self.state == FAULTED:
-                req.error = f"rig faulted: {self.fault.message if self.fault else ''}"
-            elif self.state != IDLE:
-                req.error = f"an experiment is already {self.state}"
-            else:
-                assert req.run is not None
-                self._begin(req.run, t_s)
+        table = REQUESTS.get(req.kind)
+        refusal = table[self.state] if table is not None else ("bad_request",
+                                                                f"unknown request {req.kind!r}")
+        if refusal is not None:
+            req.code = refusal[0]
+            req.error = refusal[1].format(state=self.state,
+                                          fault=self.fault.message if self.fault else "")
+        elif req.kind == "start":
+            assert req.run is not None
+            self._begin(req.run, t_s)
         elif req.kind == "stop":
-            if self.state == RUNNING:
-                self._set_state(STOPPING, "stop requested")
-            elif self.state != STOPPING:
-                req.error = f"nothing to stop (state {self.state})"
+            self._set_state(STOPPING, "stop requested")  # (stopping already: no change)
         elif req.kind == "abort":
-            if self.state in (RUNNING, STOPPING):
-                self.driver.safe()
-                self.limiter.reset(0.0)
-                self._end("aborted", None)
-            else:
-                req.error = f"nothing to abort (state {self.state})"
-        elif req.kind == "reset":
-            if self.state == FAULTED:
-                try:
-                    # re-open: a board re-configures and clears its latched watchdog trip
-                    self.driver.open()
-                except DriverError as exc:
-                    req.error = f"cannot reset: the driver does not open again: {exc}"
-                    req.done.set()
-                    return
-                self.fault = None
-                self.safety.reset()
-                self.estimator.reset()
-                self._set_state(IDLE, "fault reset")
-            else:
-                req.error = f"not faulted (state {self.state})"
-        else:
-            req.error = f"unknown request {req.kind!r}"
+            self.driver.safe()
+            self.limiter.reset(0.0)
+            self._end("aborted", None)
+        else:  # reset
+            try:
+                # re-open: a board re-configures and clears its latched watchdog trip
+                self.driver.open()
+            except DriverError as exc:
+                req.error = f"cannot reset: the driver does not open again: {exc}"
+                req.code = "bad_request"
+                req.done.set()
+                return
+            self.fault = None
+            self.safety.reset()
+            self.estimator.reset()
+            self._set_state(IDLE, "fault reset")
         req.done.set()
 
     # -- state changes -----------------------------------------------------------------------
 
     def _set_state(self, state: str, reason: str) -> None:
         if state != self.state:
+            if state not in TRANSITIONS[self.state]:
+                raise RuntimeError(f"run state {self.state} cannot change to {state} ({reason})")
             self.log("state", old=self.state, new=state, reason=reason)
             self.state = state
 
