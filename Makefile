@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint venv clean
+.PHONY: demo test test-fast lint venv clean service-deps
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,14 +26,27 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 # everything: lint and every test tier
-test: $(STAMP) lint
+test: $(STAMP) lint service-deps
 	$(BIN)/python -m pytest
 
 # the inner loop: in-process tests on the virtual clock that compute for less than a second
 # (no wall-clock, subprocess, hardware-in-the-loop or slow tests)
-FAST := not wallclock and not subprocess and not hil and not slow
+FAST := not wallclock and not subprocess and not hil and not slow and not service
 test-fast: $(STAMP)
 	VO2RIG_HYPOTHESIS_PROFILE=fast $(BIN)/python -m pytest -m "$(FAST)" --timeout 60
+
+# The service tier (tests/service) boots the unit under systemd in a container: it needs root,
+# debootstrap and systemd-nspawn (package systemd-container). As root they are installed here;
+# otherwise the tier is reported NOT RUN at the end of the test output (and fails under CI=true).
+service-deps:
+	@if [ "$$(id -u)" = 0 ]; then \
+	  if ! command -v debootstrap >/dev/null || ! command -v systemd-nspawn >/dev/null; then \
+	    apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap systemd-container; \
+	  fi; \
+	else \
+	  echo "service-deps: not root: the service tier (tests/service) will be NOT RUN"; \
+	fi
 
 clean:
 	rm -rf $(VENV) out

@@ -20,10 +20,12 @@ class CliError(Exception):
 EXIT_FOR_CODE = {
     "daemon_down": EXIT_DAEMON_DOWN,
     "busy": EXIT_BUSY,
+    "too_many_clients": EXIT_BUSY,
     "faulted": EXIT_FAULTED,
     "unknown_experiment": EXIT_UNKNOWN,
     "unknown_controller": EXIT_UNKNOWN,
     "invalid_parameter": EXIT_USAGE,
     "bad_request": EXIT_USAGE,
+    "too_large": EXIT_USAGE,
     "not_running": EXIT_FAILURE,
 }

@@ -1,15 +1,25 @@
-"""Talking to a running daemon over its control socket."""
+"""Talking to a running daemon over its control socket.
+
+Every failure of the socket (no daemon, a full backlog, a timeout, a connection closed or reset,
+a reply that is not a JSON line) is a ClientError with one message and the code DAEMON_DOWN;
+the CLI turns it into one line and the exit code for it, never a traceback.
+"""
 
 from __future__ import annotations
 
 import json
 import socket
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from vo2rig.daemon import protocol
+
 # The kind of a ClientError when no daemon answers (the others are the reply's error code).
 DAEMON_DOWN = "daemon_down"
+_BACKLOG_WAIT_S = 2.0  # a full listen backlog is retried this long before giving up
+_MAX_REPLY_BYTES = 16 * 1024 * 1024
 
 
 class ClientError(Exception):
@@ -23,37 +33,88 @@ class ClientError(Exception):
 class Client:
     def __init__(self, path: Path, timeout_s: float = 10.0) -> None:
         self.path = path
-        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self.sock.settimeout(timeout_s)
-        try:
-            self.sock.connect(str(path))
-        except (FileNotFoundError, ConnectionRefusedError):
-            self.sock.close()
-            raise ClientError(f"no daemon is listening on {path} (start it with `vo2rig daemon`)",
-                              DAEMON_DOWN) from None
-        except PermissionError:
-            self.sock.close()
-            raise ClientError(f"{path}: permission denied (join the service's group)",
-                              DAEMON_DOWN) from None
+        self.sock = self._connect(path, timeout_s)
         self._file = self.sock.makefile("rb")
+
+    @staticmethod
+    def _connect(path: Path, timeout_s: float) -> socket.socket:
+        give_up = time.monotonic() + min(timeout_s, _BACKLOG_WAIT_S)
+        while True:
+            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            sock.settimeout(timeout_s)
+            try:
+                sock.connect(str(path))
+                return sock
+            except BlockingIOError:  # EAGAIN: the daemon's listen backlog is full
+                sock.close()
+                if time.monotonic() >= give_up:
+                    raise ClientError(f"the daemon on {path} is not accepting connections (its "
+                                   "backlog is full); try again", DAEMON_DOWN) from None
+                time.sleep(0.05)
+            except (FileNotFoundError, ConnectionRefusedError):
+                sock.close()
+                raise ClientError(f"no daemon is listening on {path} (start it with "
+                               "`vo2rig daemon`)", DAEMON_DOWN) from None
+            except PermissionError:
+                sock.close()
+                raise ClientError(f"{path}: permission denied (join the service's group)",
+                               DAEMON_DOWN) from None
+            except TimeoutError:
+                sock.close()
+                raise ClientError(f"the daemon on {path} did not accept the connection in time",
+                               DAEMON_DOWN) from None
+            except OSError as exc:
+                sock.close()
+                raise ClientError(f"{path}: cannot connect: {exc.strerror or exc}",
+                               DAEMON_DOWN) from None
 
     def request(self, cmd: str, **args: Any) -> dict[str, Any]:
         """Send one request; return the reply, or raise ClientError with the daemon's message."""
-        self.sock.sendall((json.dumps({"cmd": cmd, **args}) + "\n").encode())
+        try:
+            self.sock.sendall((json.dumps({"cmd": cmd, **args}) + "\n").encode())
+        except TimeoutError:
+            raise ClientError("the daemon did not take the request in time",
+                           DAEMON_DOWN) from None
+        except OSError:
+            pass  # closed on us: it may have said why (e.g. too many clients), read that
         reply = self._line()
         if not reply.get("ok"):
             err = reply.get("error") or {}
-            raise ClientError(err.get("message", "request failed"), err.get("code", ""))
+            raise ClientError(str(err.get("message", "request failed")),
+                              str(err.get("code", "")))
         return reply
+
+    def runs(self, limit: int | None = None) -> list[dict[str, Any]]:
+        """The run list, newest first: every page (or the first `limit` runs)."""
+        if limit is not None and limit < 1:
+            raise ClientError("--limit must be at least 1", "bad_request")
+        out: list[dict[str, Any]] = []
+        offset = 0
+        while True:
+            want = protocol.RUNS_PAGE_MAX if limit is None else limit - len(out)
+            reply = self.request("runs", limit=min(want, protocol.RUNS_PAGE_MAX), offset=offset)
+            out += reply["runs"]
+            nxt = reply.get("next_offset")
+            if nxt is None or (limit is not None and len(out) >= limit):
+                return out
+            offset = nxt
 
     def _line(self) -> dict[str, Any]:
         try:
-            line = self._file.readline()
+            line = self._file.readline(_MAX_REPLY_BYTES)
         except TimeoutError:
             raise ClientError("the daemon did not answer in time", DAEMON_DOWN) from None
+        except OSError:
+            line = b""
         if not line:
             raise ClientError("the daemon closed the connection", DAEMON_DOWN)
-        return json.loads(line)
+        try:
+            reply = json.loads(line)
+        except ValueError:
+            reply = None
+        if not isinstance(reply, dict):
+            raise ClientError("the daemon sent a malformed reply", DAEMON_DOWN)
+        return reply
 
     def stream(self) -> Iterator[dict[str, Any]]:
         self.sock.settimeout(None)
