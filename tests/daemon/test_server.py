@@ -16,7 +16,7 @@ import pytest
 from vo2rig.daemon import protocol, server
 from vo2rig.daemon.server import ControlServer, SocketPathError, bind_socket
 
-from serverfixture import Scripted, read_replies, read_reply, serving
+from _daemon_server import Scripted, read_replies, read_reply, serving
 
 STOP = b'{"cmd":"stop"}\n'
 STATUS = b'{"cmd":"status"}\n'

@@ -17,9 +17,7 @@ from typing import Any
 
 import pytest
 
-from nspawnroot import CACHE, booted, ensure_root, missing_tools
-from readme_install import install_script
-from servicefixture import (
+from _service_fixture import (
     ARTIFACTS,
     DAQ,
     LAB_USER,
@@ -29,6 +27,8 @@ from servicefixture import (
     Service,
     checkout_files,
 )
+from _service_install import install_script
+from _service_root import CACHE, booted, ensure_root, missing_tools
 
 _not_run: list[str] = []
 HOST_CA = "/etc/ssl/certs/ca-certificates.crt"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from readme_install import BEGIN, END, README, ExtractError, install_block, install_script
+from _service_install import BEGIN, END, README, ExtractError, install_block, install_script
 
 
 def test_the_readme_has_one_install_block_with_the_unit_and_enable() -> None:

@@ -19,8 +19,8 @@ from typing import Any
 
 import pytest
 
-from readme_install import install_block
-from servicefixture import ARTIFACTS, DAQ, LAB_USER, OTHER_USER, REPO, Service
+from _service_fixture import ARTIFACTS, DAQ, LAB_USER, OTHER_USER, REPO, Service
+from _service_install import install_block
 
 UNIT = "/etc/systemd/system/vo2rig.service"
 RUNS = "/var/lib/vo2rig/runs"

@@ -4,7 +4,7 @@ The block is the ``sh`` code block between the markers ``<!-- install:begin -->`
 ``<!-- install:end -->`` in README.md, taken verbatim. Exactly one such block must exist, and
 it must hold exactly one fenced code block; anything else is an error naming the line.
 
-    python tests/service/readme_install.py [README.md]     # prints the script
+    python tests/service/_service_install.py [README.md]     # prints the script
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def main(argv: list[str]) -> int:
     try:
         sys.stdout.write(install_script(path))
     except (OSError, ExtractError) as exc:
-        print(f"readme_install: {exc}", file=sys.stderr)
+        print(f"_service_install: {exc}", file=sys.stderr)
         return 2
     return 0
 

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from nspawnroot import Container
+from _service_root import Container
 
 REPO = Path(__file__).resolve().parents[2]
 ARTIFACTS = Path(os.environ.get("VO2RIG_SERVICE_ARTIFACTS", REPO / "out" / "service"))
