@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint venv clean service-deps
+.PHONY: demo test test-fast lint venv clean service-deps
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,13 +18,22 @@ demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
 	$(BIN)/vo2rig reproduce --out out/reproduce
 
-# The import contract (.importlinter): layers, config sections, no import circle.
+# The import contract (.importlinter): layers, config sections, no import circle; then
+# ruff (style, imports, stale noqa) and mypy (files and options in pyproject.toml)
 lint: $(STAMP)
 	$(BIN)/lint-imports
-
-test: $(STAMP) lint service-deps
 	$(BIN)/ruff check vo2rig tests bench
+	$(BIN)/mypy
+
+# everything: lint and every test tier
+test: $(STAMP) lint service-deps
 	$(BIN)/python -m pytest
+
+# the inner loop: in-process tests on the virtual clock that compute for less than a second
+# (no wall-clock, subprocess, hardware-in-the-loop or slow tests)
+FAST := not wallclock and not subprocess and not hil and not slow and not service
+test-fast: $(STAMP)
+	VO2RIG_HYPOTHESIS_PROFILE=fast $(BIN)/python -m pytest -m "$(FAST)" --timeout 60
 
 # The service tier (tests/service) boots the unit under systemd in a container: it needs root,
 # debootstrap and systemd-nspawn (package systemd-container). As root they are installed here;

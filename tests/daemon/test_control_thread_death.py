@@ -17,7 +17,7 @@ from vo2rig.config.rig import load_config
 from vo2rig.daemon.service import Daemon
 from vo2rig.recording import load_run
 
-from daemonfixture import make_config
+from _daemon_helpers import make_config
 
 
 class Boom(BaseException):

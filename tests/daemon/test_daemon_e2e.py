@@ -12,10 +12,15 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from vo2rig.cli.errors import EXIT_BUSY, EXIT_DAEMON_DOWN, EXIT_UNKNOWN, EXIT_USAGE
 from vo2rig.recording import load_run
 
-from daemonfixture import env, make_config, running_daemon
+from _daemon_helpers import env, make_config, running_daemon
+
+pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
+
 
 # long enough that the CLI calls below (seconds each on a loaded machine) find it running
 SHORT_STEP = ["--set", "hold_s=60", "--set", "initial_s=1", "--set", "settle_s=1"]
@@ -120,21 +125,29 @@ def test_bad_requests_get_errors_and_do_not_disturb_the_loop(tmp_path: Path) -> 
 
 
 def test_cli_exit_codes_without_traceback(tmp_path: Path) -> None:
-    from daemonfixture import cli
+    from _daemon_helpers import cli
 
     down = cli("status", "--socket", str(tmp_path / "none.sock"))
+    results = [down]
     assert down.returncode == EXIT_DAEMON_DOWN and "no daemon" in down.stderr
     with running_daemon(tmp_path) as d:
         r = d.cli("start", "nope")
+        results.append(r)
         assert r.returncode == EXIT_UNKNOWN and "unknown experiment" in r.stderr
         r = d.cli("start", "step", "--controller", "lqr")
-        assert r.returncode == EXIT_UNKNOWN
+        results.append(r)
+        assert r.returncode == EXIT_UNKNOWN and "lqr" in r.stderr
         r = d.cli("start", "step", "--set", "hold_s=fast")
+        results.append(r)
         assert r.returncode == EXIT_USAGE and "params.hold_s" in r.stderr
         r = d.cli("start", "step", "--set", "junk")
+        results.append(r)
         assert r.returncode == EXIT_USAGE and "KEY=VALUE" in r.stderr
-        for res in (r,):
-            assert "Traceback" not in res.stderr
+    assert len(results) == 5
+    for res in results:  # one line of message each, never a traceback
+        assert "Traceback" not in res.stderr, res.args
+        assert res.stderr.strip().count("\n") == 0 and res.stderr.startswith("vo2rig: "), (
+            res.args, res.stderr)
 
 
 def test_sd_notify_ready_and_watchdog_stop_when_the_loop_hangs(tmp_path: Path) -> None:
@@ -142,13 +155,15 @@ def test_sd_notify_ready_and_watchdog_stop_when_the_loop_hangs(tmp_path: Path) -
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     listener.bind(str(notify_path))
     listener.settimeout(0.2)
-    # the 80th read blocks for 20 s: the loop thread hangs, the main thread stays alive
-    cfg = make_config(tmp_path, faults=[{"kind": "delay", "at_read": 80, "delay_s": 20.0}])
-    extra = {"NOTIFY_SOCKET": str(notify_path), "WATCHDOG_USEC": "500000"}
+    # the 32nd read blocks for 20 s: the loop thread hangs, the main thread stays alive
+    cfg = make_config(tmp_path, faults=[{"kind": "delay", "at_read": 32, "delay_s": 20.0}])
+    # WatchdogSec=0.2 s: a ping every 0.1 s while the loop ticks
+    extra = {"NOTIFY_SOCKET": str(notify_path), "WATCHDOG_USEC": "200000"}
+    hang_at = 32 * 0.125  # ~4 s after the loop started (it starts before the socket is up)
     with running_daemon(tmp_path, cfg, extra) as d:
         messages: list[tuple[float, str]] = []
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 16.0:
+        while time.monotonic() - t0 < hang_at + 4.0:
             with contextlib.suppress(TimeoutError):
                 messages.append((time.monotonic() - t0, listener.recv(4096).decode()))
         d.proc.kill()
@@ -156,9 +171,8 @@ def test_sd_notify_ready_and_watchdog_stop_when_the_loop_hangs(tmp_path: Path) -
     ready = [t for t, m in messages if "READY=1" in m]
     pings = [t for t, m in messages if m == "WATCHDOG=1"]
     assert ready, messages
-    hang_at = 80 * 0.125  # ~10 s after the loop started
-    early = [t for t in pings if t < hang_at - 2.0]
+    early = [t for t in pings if t < hang_at - 1.5]
     late = [t for t in pings if t > hang_at + 1.5]
-    assert len(early) >= 5  # every 0.25 s while the loop ticks
+    assert len(early) >= 5  # every 0.1 s while the loop ticks
     assert late == []  # silent once the loop hung: systemd would restart the service
     assert any(m.startswith("STATUS=") for _, m in messages)

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_USAGE
 
-from daemonfixture import Daemon, cli, env, make_config, running_daemon
+from _daemon_helpers import Daemon, cli, env, make_config, running_daemon
 
 STOP = b'{"cmd":"stop"}\n'
 

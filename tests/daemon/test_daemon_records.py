@@ -18,10 +18,10 @@ import yaml
 from vo2rig.cli.errors import EXIT_RECORD_IO
 from vo2rig.recording import load_run
 
-from daemonfixture import cli, make_config, running_daemon
+from _daemon_helpers import cli, make_config, running_daemon
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recording"))
-from diskfault import IS_ROOT, full_disk  # noqa: E402
+from _recording_disk import IS_ROOT, full_disk
 
 LONG_STEP = {"hold_s": 60, "initial_s": 1, "settle_s": 1}
 SHORT_STEP = ["--set", "hold_s=1", "--set", "initial_s=1", "--set", "settle_s=1"]

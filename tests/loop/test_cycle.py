@@ -18,7 +18,7 @@ from vo2rig.loop.safety import SafetyConfig
 from vo2rig.loop.scheduler import SchedulerConfig
 from vo2rig.sensing.channels import rtd_resistance
 
-from loophelpers import RIG, ConstantProgram, TestPI, harness
+from _loop_helpers import RIG, ConstantProgram, TestPI, harness
 
 
 def test_virtual_clock_ticks_are_exact() -> None:
@@ -30,6 +30,7 @@ def test_virtual_clock_ticks_are_exact() -> None:
     assert h.driver.inner.rig.t_s == pytest.approx(59 * 0.125)
 
 
+@pytest.mark.wallclock
 def test_wall_clock_period_is_accurate_and_does_not_drift() -> None:
     h = harness(clock=None)
     clock = WallClock()
@@ -55,7 +56,7 @@ def test_completed_run_returns_to_idle_with_zero_current() -> None:
     assert h.driver.inner.rig.thermal.current_A == 0.0
 
 
-def _at_tick(h, k: int, kind: str) -> None:  # noqa: ANN001
+def _at_tick(h, k: int, kind: str) -> None:
     """Submit a request from inside the loop at tick k, as another thread would."""
     h.cycle.listeners.append(lambda rec: rec.k == k and h.cycle.submit(Request(kind)))
 
@@ -201,7 +202,7 @@ def test_keyboard_interrupt_leaves_zero_current() -> None:
     h = harness()
     h.start(ConstantProgram(reference_value=40.0))
 
-    def interrupt(rec) -> None:  # noqa: ANN001
+    def interrupt(rec) -> None:
         if rec.k == 100:
             raise KeyboardInterrupt
 
@@ -211,6 +212,7 @@ def test_keyboard_interrupt_leaves_zero_current() -> None:
     assert h.driver.inner.rig.thermal.current_A == 0.0
 
 
+@pytest.mark.wallclock
 def test_shutdown_event_from_another_thread_ends_the_loop_safely() -> None:
     h = harness()
     clock = WallClock()
@@ -231,6 +233,7 @@ def test_idle_loop_keeps_safety_live() -> None:
     assert h.cycle.state == FAULTED and h.cycle.fault.code == sf.OVER_TEMPERATURE
 
 
+@pytest.mark.slow
 def test_constant_reference_is_tracked_on_the_sim_rig() -> None:
     h = harness()
     h.start(ConstantProgram(reference_value=35.0, duration_s=10_000.0))
@@ -270,7 +273,7 @@ def test_record_io_error_trips_to_zero_current_in_the_same_tick(err: int) -> Non
     h = harness()
     failed_at: list[int] = []
 
-    def record(rec) -> None:  # noqa: ANN001
+    def record(rec) -> None:
         if rec.k >= 40:
             failed_at.append(rec.k)
             raise OSError(err, os.strerror(err))

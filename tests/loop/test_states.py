@@ -24,7 +24,7 @@ from vo2rig.loop.cycle import (
     Request,
 )
 
-from loophelpers import RIG, ConstantProgram, harness
+from _loop_helpers import RIG, ConstantProgram, harness
 
 
 def test_the_tables_cover_every_state() -> None:

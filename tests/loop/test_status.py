@@ -12,7 +12,7 @@ from vo2rig.drivers.faults import Injection
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, TickRecord
 from vo2rig.loop.status import LoopStatus, StatusPublisher
 
-from loophelpers import ConstantProgram, harness
+from _loop_helpers import ConstantProgram, harness
 
 
 def test_each_tick_publishes_a_new_frozen_snapshot_of_that_tick() -> None:

@@ -28,7 +28,7 @@ from vo2rig.loop.cycle import FAULTED, Request, TickRecord
 from vo2rig.loop.safety import Fault
 from vo2rig.recording import RecordError, RunWriter, list_runs, load_run
 
-from diskfault import IS_ROOT, Disk, FaultyDisk, fill, full_disk, small_tmpfs, uninstall
+from _recording_disk import IS_ROOT, Disk, FaultyDisk, fill, full_disk, small_tmpfs, uninstall
 
 REPO = Path(__file__).resolve().parents[2]
 LONG_STEP = {"hold_s": 30.0, "initial_s": 1.0, "settle_s": 1.0}

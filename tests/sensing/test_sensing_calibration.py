@@ -7,13 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _sensing_synth import program, record
 from numpy.polynomial import Polynomial
 
 from vo2rig.sensing.calibration import CalibrationResult, fit_all, plot
 from vo2rig.sensing.config import SensingConfig
 from vo2rig.sensing.estimator import Estimator, make_evaluator
 from vo2rig.sensing.model_file import load_models, save_models
+
+from _sensing_synth import program, record
 
 SUMMARY_KEYS = {
     "degree", "input", "max_error_um", "max_error_heating_um", "max_error_cooling_um",
@@ -37,6 +38,7 @@ def _hysteresis_free_cycle(p_true: Polynomial, seed: int = 0, noise: float = 1.0
             d + noise * 0.1 * rng.standard_normal(n), d)
 
 
+@pytest.mark.slow
 def test_fit_recovers_a_known_polynomial() -> None:
     # A 9th-degree polynomial in the scaled variable over the range actually covered.
     coef = np.array([35.0, -36.0, 1.5, 2.0, -1.0, 0.6, -0.4, 0.3, -0.2, 0.1])

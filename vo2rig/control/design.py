@@ -58,7 +58,7 @@ def _roots(r: np.ndarray) -> list[list[float]]:
 
 def _synthesise_and_save(
     name: str, cfg: ControlConfig, controllers_dir: str | Path | None
-) -> tuple[StateSpace, DiscreteController, dict[str, Any], Path]:
+) -> tuple[StateSpace, DiscreteController, dict[str, Any], Path, bool]:
     from vo2rig.control.store import controller_path, design_fingerprint, save_controller
     from vo2rig.control.synthesis import METHOD, design_hinf, design_hinf_integral
 
@@ -68,22 +68,27 @@ def _synthesise_and_save(
     prov = {
         "method": METHOD,
         "interconnection": INTERCONNECTION,
-        "gamma": res.gamma,
-        "gamma_opt": res.gamma_opt,
+        # gamma to 6 digits: its last digits follow the H-infinity norm's iteration, not the
+        # design (they changed from run to run and machine to machine)
+        "gamma": round_sig(res.gamma, 6),
+        "gamma_opt": round_sig(res.gamma_opt, 6),
         "gamma_backoff": cfg.synthesis.gamma_backoff,
         "weights": to_plain(res.weights),
         "model": to_plain(cfg.model),
         "residualise_above_rad_s": d.residualise_above_rad_s,
         "design_fingerprint": design_fingerprint(cfg, name),
-        "synthesis_time_s": round(res.elapsed_s, 3),
         "notes": list(res.notes),
         "software": _software(),
     }
     if name == "hinf-integral":
         prov["hinf_integral"] = to_plain(cfg.hinf_integral)
     path = controller_path(cfg, name, controllers_dir)
-    save_controller(path, name, res.controller, disc, prov)
-    return res.controller, disc, prov, path
+    written = save_controller(path, name, res.controller, disc, prov)  # False: had it already
+    return res.controller, disc, prov, path, written
+
+
+def round_sig(v: float, digits: int) -> float:
+    return float(f"{float(v):.{digits}g}")
 
 
 def design(
@@ -98,9 +103,10 @@ def design(
     if name not in CONTROLLER_NAMES:
         raise ValueError(f"unknown controller {name!r}")
     saved: Path | None = None
+    written = False
     prov: dict[str, Any] | None = None
     if name in SYNTHESISED and synthesise:
-        _, _, _, saved = _synthesise_and_save(name, cfg, controllers_dir)
+        _, _, _, saved, written = _synthesise_and_save(name, cfg, controllers_dir)
         # Analyse what was saved, read back as the daemon will read it: a bad file fails here.
         K, Kd, prov = controller_models(name, cfg, cfg.sample_time_s, controllers_dir)
     else:
@@ -144,6 +150,8 @@ def design(
         "per_delta": s["per_delta"],
         "steady_state": s["steady_state"],
         "saved_to": None if saved is None else str(saved),
+        # False: the file already held this controller and was left as it was
+        "file_written": None if saved is None else written,
     }
     if name in ("hinf-paper", "hinf"):
         report["paper"] = dict(PAPER)

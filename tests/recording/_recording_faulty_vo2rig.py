@@ -1,4 +1,5 @@
-"""`python faulty_vo2rig.py ARGS...`: `vo2rig ARGS...` with a fault-injecting record disk.
+"""`python _recording_faulty_vo2rig.py ARGS...`: `vo2rig ARGS...` with a fault-injecting
+record disk.
 
 The disk is full while the file named by $VO2RIG_TEST_DISK_FULL exists
 ($VO2RIG_TEST_DISK_ERRNO: the error, default ENOSPC; $VO2RIG_TEST_DISK_EVERYTHING=1: even
@@ -13,9 +14,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from vo2rig.cli.main import main  # noqa: E402
+from vo2rig.cli.main import main
 
-from diskfault import FaultyDisk  # noqa: E402
+from _recording_disk import FaultyDisk
 
 if __name__ == "__main__":
     FaultyDisk(Path(os.environ["VO2RIG_TEST_DISK_FULL"]),

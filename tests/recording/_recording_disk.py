@@ -116,7 +116,7 @@ def free_bytes(fs: Path) -> int:
 
 IS_ROOT = os.geteuid() == 0
 REPO = Path(__file__).resolve().parents[2]
-LAUNCHER = Path(__file__).resolve().parent / "faulty_vo2rig.py"
+LAUNCHER = Path(__file__).resolve().parent / "_recording_faulty_vo2rig.py"
 
 
 @dataclass
