@@ -9,9 +9,6 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from vo2rig.sensing.channels import (
-    DividerConfig,
-    PsdConfig,
-    RtdConfig,
     divider_resistance,
     divider_voltage,
     psd_deflection,
@@ -19,6 +16,7 @@ from vo2rig.sensing.channels import (
     rtd_resistance,
     rtd_temperature,
 )
+from vo2rig.sensing.config import DividerConfig, PsdConfig, RtdConfig
 
 
 def test_pt100_reference_points() -> None:

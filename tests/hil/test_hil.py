@@ -18,7 +18,7 @@ import pytest
 
 from vo2rig.clock import WallClock
 from vo2rig.config.rig import load_config
-from vo2rig.drivers.sim import SimDriverConfig
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.session import Bench
 from vo2rig.experiments.simulate import simulate
 from vo2rig.loop import safety as sf

@@ -8,12 +8,14 @@ from pathlib import Path
 
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import load_config
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver, Injection
-from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+from vo2rig.drivers.sim import SimDriver
+from vo2rig.loop.config import SafetyConfig, SchedulerConfig
 from vo2rig.loop.cycle import ActiveRun, ControlCycle
 from vo2rig.loop.runner import LoopRunner
-from vo2rig.loop.safety import OutputLimiter, Safety, SafetyConfig
-from vo2rig.loop.scheduler import Scheduler, SchedulerConfig
+from vo2rig.loop.safety import OutputLimiter, Safety
+from vo2rig.loop.scheduler import Scheduler
 
 RIG = load_config(Path(__file__).resolve().parents[2] / "config" / "rig.yaml").rig
 

@@ -11,9 +11,8 @@ from vo2rig.clock import WallClock
 from vo2rig.drivers.base import DriverError
 from vo2rig.drivers.faults import Injection
 from vo2rig.loop import safety as sf
+from vo2rig.loop.config import SafetyConfig, SchedulerConfig
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, Request
-from vo2rig.loop.safety import SafetyConfig
-from vo2rig.loop.scheduler import SchedulerConfig
 from vo2rig.sensing.channels import rtd_resistance
 
 from loophelpers import RIG, ConstantProgram, TestPI, harness

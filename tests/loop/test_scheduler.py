@@ -11,8 +11,9 @@ import pytest
 
 from vo2rig.clock import VirtualClock
 from vo2rig.drivers.faults import Injection
+from vo2rig.loop.config import SchedulerConfig
 from vo2rig.loop.realtime import apply_realtime, cpu_latency_request, realtime_setup
-from vo2rig.loop.scheduler import Scheduler, SchedulerConfig, TimingStats
+from vo2rig.loop.scheduler import Scheduler, TimingStats
 
 from loophelpers import ConstantProgram, harness
 

@@ -9,7 +9,8 @@ import pytest
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import load_config
 from vo2rig.drivers.base import Driver
-from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.drivers.sim import SimDriver
 from vo2rig.plant.characterize import (
     TABLE1_CURRENTS_A,
     current_step,

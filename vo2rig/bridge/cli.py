@@ -87,9 +87,10 @@ def sim_from_config(config_path: str) -> Driver:
     seed included, as an in-process simulated run of the same config.
     """
     from vo2rig.clock import WallClock
-    from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+    from vo2rig.drivers.config import SimDriverConfig
+    from vo2rig.drivers.sim import SimDriver
     from vo2rig.plant.config import PlantConfig
-    from vo2rig.sensing.channels import ChannelsConfig
+    from vo2rig.sensing.config import ChannelsConfig
 
     data: Any = {}
     with contextlib.suppress(FileNotFoundError):

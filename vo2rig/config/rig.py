@@ -13,37 +13,16 @@ from pathlib import Path
 
 from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.config.files import read_yaml
-from vo2rig.config.schema import ConfigError, build, num
-from vo2rig.control.config import ControlConfig
-from vo2rig.drivers.sim import SimDriverConfig
-from vo2rig.experiments.temperature import TemperatureControlConfig
-from vo2rig.loop.safety import SafetyConfig
-from vo2rig.loop.scheduler import SchedulerConfig
+from vo2rig.config.schema import ConfigError, build
+from vo2rig.control.config import ControlConfig, TemperatureControlConfig
+from vo2rig.daemon.config import DaemonConfig
+from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.loop.config import LoopConfig, SafetyConfig
 from vo2rig.plant.config import PlantConfig
-from vo2rig.sensing.channels import ChannelsConfig
-from vo2rig.sensing.config import SensingConfig
+from vo2rig.recording.config import RecordingConfig
+from vo2rig.sensing.config import ChannelsConfig, SensingConfig
 
 DEFAULT_LOCATIONS = (Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
-
-
-@dataclass(frozen=True)
-class LoopConfig:
-    period_s: float = num(0.125, gt=0, le=10)
-    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
-
-
-@dataclass(frozen=True)
-class RecordingConfig:
-    # None: --runs-dir, else $STATE_DIRECTORY/runs (systemd), else ./runs
-    runs_dir: str | None = None
-    fsync_interval_s: float = num(1.0, gt=0, le=1.0)
-
-
-@dataclass(frozen=True)
-class DaemonConfig:
-    # None: --socket, else $RUNTIME_DIRECTORY/control.sock (systemd), else ./run/control.sock
-    socket_path: str | None = None
-
 
 DriverConfig = SimDriverConfig | SerialDriverConfig  # chosen by `driver.type`
 

@@ -156,7 +156,7 @@ class _Builder:
                 self.fail(path, f"expected a mapping, got {_describe(data)}")
             tags = {_type_tag(a): a for a in tagged}
             tag = data.get("type")
-            if tag not in tags:
+            if not isinstance(tag, str) or tag not in tags:
                 opts = ", ".join(repr(t) for t in tags)
                 self.fail(f"{path}.type", f"expected one of {opts}, got {_describe(tag)}")
             return self.dataclass(tags[tag], data, path)

@@ -7,8 +7,9 @@ from dataclasses import replace
 
 from vo2rig.clock import Clock, VirtualClock
 from vo2rig.drivers.base import Driver
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver, Injection
-from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+from vo2rig.drivers.sim import SimDriver
 
 
 def make_driver(rig, clock: Clock, seed: int | None = None,  # noqa: ANN001 - RigConfig

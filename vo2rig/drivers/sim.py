@@ -7,35 +7,12 @@ time on the wall clock.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
-
 from vo2rig.clock import Clock
-from vo2rig.config.schema import num
 from vo2rig.drivers.base import DriverError, Health, RawSample
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.plant.config import PlantConfig
 from vo2rig.plant.rig import SimRig
-from vo2rig.sensing.channels import ChannelsConfig
-
-
-@dataclass(frozen=True)
-class FaultConfig:
-    """A scheduled fault for drills and tests (see vo2rig.drivers.faults)."""
-
-    kind: Literal["drop", "delay", "nan", "open", "short", "stuck", "error", "disconnect", "hot",
-                  "watchdog"]
-    at_read: int = num(0, ge=0)
-    reads: int = num(1, ge=1)
-    delay_s: float = num(0.0, ge=0)
-    value: float = 0.0
-
-
-@dataclass(frozen=True)
-class SimDriverConfig:
-    TYPE_TAG = "sim"
-    seed: int | None = None  # None: plant.seed
-    start_C: float | None = num(None, ge=-20, le=120)  # None: the plant's initial temperature
-    faults: tuple[FaultConfig, ...] = field(default_factory=tuple)
+from vo2rig.sensing.config import ChannelsConfig
 
 
 class SimDriver:

@@ -15,7 +15,7 @@ from typing import Any
 from vo2rig.clock import VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
-from vo2rig.drivers.sim import SimDriverConfig
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.session import Bench
 from vo2rig.loop.cycle import Request
 from vo2rig.recording import load_run

@@ -8,7 +8,7 @@ from typing import Any
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
-from vo2rig.drivers.sim import SimDriverConfig
+from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.session import Bench, PreparedRun
 from vo2rig.loop.cycle import Request
 

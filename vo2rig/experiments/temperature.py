@@ -2,21 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
-from vo2rig.config.schema import num
-
-
-@dataclass(frozen=True)
-class TemperatureControlConfig:
-    """PID on the RTD temperature (A/C, A/(C s), A s/C); the plant sign is applied inside."""
-
-    kp: float = num(0.1, ge=0)
-    ki: float = num(0.004, ge=0)
-    kd: float = num(0.0, ge=0)
-    derivative_filter_s: float = num(1.0, gt=0)
-    feedforward: bool = True  # add the inverse static Peltier map's current for the reference
+from vo2rig.control.config import TemperatureControlConfig
 
 
 class TemperatureLaw:

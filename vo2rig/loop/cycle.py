@@ -26,12 +26,8 @@ from typing import Protocol
 from vo2rig.drivers.base import FLAG_WATCHDOG_TRIPPED, Driver, DriverError
 from vo2rig.loop import safety as sf
 from vo2rig.loop.safety import Fault, OutputLimiter, Safety, SampleView
-from vo2rig.sensing.channels import (
-    ChannelsConfig,
-    divider_resistance,
-    psd_deflection,
-    rtd_temperature,
-)
+from vo2rig.sensing.channels import divider_resistance, psd_deflection, rtd_temperature
+from vo2rig.sensing.config import ChannelsConfig
 
 IDLE, RUNNING, STOPPING, FAULTED = "idle", "running", "stopping", "faulted"
 

@@ -15,7 +15,7 @@ import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from vo2rig.loop.scheduler import SchedulerConfig
+from vo2rig.loop.config import SchedulerConfig
 
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
 CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"

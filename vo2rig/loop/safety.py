@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from vo2rig.config.schema import num
+from vo2rig.loop.config import SafetyConfig
 
 # Fault codes: stable strings for records, status and exit messages.
 OVER_TEMPERATURE = "over_temperature"
@@ -29,28 +29,6 @@ SENSING = "sensing_fault"
 SCHEDULER = "scheduler_overrun"
 BOARD_WATCHDOG = "board_watchdog"
 EXCEPTION = "exception"
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    temperature_max_C: float = num(90.0, le=150)
-    temperature_min_C: float = num(5.0, ge=-40)
-    deflection_min_um: float = num(-10.0)
-    deflection_max_um: float = num(80.0)
-    current_limit_A: float = num(1.0, gt=0)
-    slew_limit_A_per_s: float = num(2.0, gt=0)
-    film_open_ohm: float = num(2.0e6, gt=0)  # above: the film or its wiring is open
-    film_short_ohm: float = num(100.0, ge=0)  # below: shorted
-    psd_saturation_V: float = num(9.9, gt=0)
-    stuck_s: float = num(5.0, gt=0)  # a raw channel bit-identical this long is dead
-
-    def __post_init__(self) -> None:
-        if self.temperature_min_C >= self.temperature_max_C:
-            raise ValueError("temperature_min_C: expected below temperature_max_C")
-        if self.deflection_min_um >= self.deflection_max_um:
-            raise ValueError("deflection_min_um: expected below deflection_max_um")
-        if self.film_short_ohm >= self.film_open_ohm:
-            raise ValueError("film_short_ohm: expected below film_open_ohm")
 
 
 @dataclass(frozen=True)

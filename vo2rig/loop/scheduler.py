@@ -11,30 +11,13 @@ overrunning ticks in a row the scheduler reports a fault.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from vo2rig.clock import Clock
-from vo2rig.config.schema import num
+from vo2rig.loop.config import SchedulerConfig
 
 _WINDOW = 4096  # ticks of timing history kept for percentiles (~8.5 min at 8 Hz)
-
-
-@dataclass(frozen=True)
-class SchedulerConfig:
-    # "clock": sleep to absolute deadlines; "driver": the driver's blocking read sets the pace
-    pacing: Literal["clock", "driver"] = "clock"
-    max_consecutive_overruns: int = num(5, ge=1)
-    stats_interval_s: float = num(10.0, gt=0)  # period of the loop-statistics log event
-    realtime_priority: int = num(0, ge=0, le=99)  # SCHED_FIFO priority; 0 = normal scheduling
-    lock_memory: bool = False
-    freeze_gc: bool = True  # gc.freeze() after start-up: no full collections on the tick path
-    # Hold a kernel PM QoS request (/dev/cpu_dma_latency) for this wake-up latency while the
-    # loop runs: idle CPUs then stay in shallow states (0: they poll) and wake-ups are not
-    # delayed by a deep idle exit. null: leave power management alone. Needs write access.
-    cpu_latency_us: int | None = num(None, ge=0, le=1_000_000)
 
 
 class TimingStats:

@@ -18,7 +18,8 @@ import numpy as np
 
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import RigConfig
-from vo2rig.drivers.sim import SimDriver, SimDriverConfig
+from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.drivers.sim import SimDriver
 from vo2rig.experiments.sysid import crossing, fit_step
 from vo2rig.plant.film import VO2Film
 from vo2rig.sensing.channels import rtd_temperature

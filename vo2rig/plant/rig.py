@@ -16,12 +16,8 @@ from vo2rig.drivers.base import FLAG_ADC_OVERRANGE, RawSample
 from vo2rig.plant.config import PlantConfig
 from vo2rig.plant.film import VO2Film
 from vo2rig.plant.thermal import PeltierThermal
-from vo2rig.sensing.channels import (
-    ChannelsConfig,
-    divider_voltage,
-    psd_voltage,
-    rtd_resistance,
-)
+from vo2rig.sensing.channels import divider_voltage, psd_voltage, rtd_resistance
+from vo2rig.sensing.config import ChannelsConfig
 
 _NOISE_BLOCK = 4096
 

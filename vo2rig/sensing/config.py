@@ -8,7 +8,7 @@ calibration fit is done.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from vo2rig.config.schema import num
@@ -45,3 +45,41 @@ class SensingConfig:
         lo, hi = self.mid_range_um
         if not lo < hi:
             raise ValueError(f"mid_range_um: expected low < high, got [{lo:g}, {hi:g}]")
+
+
+@dataclass(frozen=True)
+class DividerConfig:
+    """VO2 film on the low side of a divider: V = V_exc R / (R + R_ref).
+
+    R_ref near the geometric mean of the film's range (1.5 kohm .. 250 kohm)
+    spreads the two decades evenly over the ADC's span.
+    """
+
+    excitation_V: float = num(2.5, gt=0)
+    reference_ohm: float = num(20e3, gt=0)
+
+
+@dataclass(frozen=True)
+class PsdConfig:
+    """PSD voltage = offset + sensitivity * deflection (paper: 0.111 V/um, 7.8 V over 70 um)."""
+
+    sensitivity_V_per_um: float = num(0.111, gt=0)
+    offset_V: float = num(-3.885)
+    saturation_V: float = num(10.0, gt=0)
+
+
+@dataclass(frozen=True)
+class RtdConfig:
+    """Platinum RTD, IEC 60751 Callendar-Van Dusen coefficients (Pt100 by default)."""
+
+    r0_ohm: float = num(100.0, gt=0)
+    a: float = 3.9083e-3
+    b: float = -5.775e-7
+    c: float = -4.183e-12
+
+
+@dataclass(frozen=True)
+class ChannelsConfig:
+    divider: DividerConfig = field(default_factory=DividerConfig)
+    psd: PsdConfig = field(default_factory=PsdConfig)
+    rtd: RtdConfig = field(default_factory=RtdConfig)

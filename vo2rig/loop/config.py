@@ -1,0 +1,51 @@
+"""The loop's sections of the rig config: `loop:` (period, scheduler) and `safety:`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from vo2rig.config.schema import num
+
+
+@dataclass(frozen=True)
+class SchedulerConfig:
+    # "clock": sleep to absolute deadlines; "driver": the driver's blocking read sets the pace
+    pacing: Literal["clock", "driver"] = "clock"
+    max_consecutive_overruns: int = num(5, ge=1)
+    stats_interval_s: float = num(10.0, gt=0)  # period of the loop-statistics log event
+    realtime_priority: int = num(0, ge=0, le=99)  # SCHED_FIFO priority; 0 = normal scheduling
+    lock_memory: bool = False
+    freeze_gc: bool = True  # gc.freeze() after start-up: no full collections on the tick path
+    # Hold a kernel PM QoS request (/dev/cpu_dma_latency) for this wake-up latency while the
+    # loop runs: idle CPUs then stay in shallow states (0: they poll) and wake-ups are not
+    # delayed by a deep idle exit. null: leave power management alone. Needs write access.
+    cpu_latency_us: int | None = num(None, ge=0, le=1_000_000)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    temperature_max_C: float = num(90.0, le=150)
+    temperature_min_C: float = num(5.0, ge=-40)
+    deflection_min_um: float = num(-10.0)
+    deflection_max_um: float = num(80.0)
+    current_limit_A: float = num(1.0, gt=0)
+    slew_limit_A_per_s: float = num(2.0, gt=0)
+    film_open_ohm: float = num(2.0e6, gt=0)  # above: the film or its wiring is open
+    film_short_ohm: float = num(100.0, ge=0)  # below: shorted
+    psd_saturation_V: float = num(9.9, gt=0)
+    stuck_s: float = num(5.0, gt=0)  # a raw channel bit-identical this long is dead
+
+    def __post_init__(self) -> None:
+        if self.temperature_min_C >= self.temperature_max_C:
+            raise ValueError("temperature_min_C: expected below temperature_max_C")
+        if self.deflection_min_um >= self.deflection_max_um:
+            raise ValueError("deflection_min_um: expected below deflection_max_um")
+        if self.film_short_ohm >= self.film_open_ohm:
+            raise ValueError("film_short_ohm: expected below film_open_ohm")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    period_s: float = num(0.125, gt=0, le=10)
+    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
