@@ -87,5 +87,7 @@ recording:
 control:
   controller: hinf-paper
   controllers_dir: controllers           # synthesised controllers (vo2rig design), relative here
+  limits:
+    min_A: -1.0              # within safety.current_limit_A (the board clamps at 1.0 A)
   feedforward:
     enabled: true            # u = u_ff(r) + K(e): the operating point from the calibration

@@ -41,21 +41,22 @@ def test_default_config_loads(repo: Path) -> None:
     ("text", "message"),
     [
         ("plant:\n  thermal:\n    tau_s: fast\n",
-         "plant.thermal.tau_s: expected a number > 0, got 'fast'"),
+         "plant.thermal.tau_s: expected a number > 0 and <= 3600, got 'fast'"),
         ("plant:\n  thermal:\n    tau_s: -3\n",
-         "plant.thermal.tau_s: expected a number > 0, got -3"),
+         "plant.thermal.tau_s: expected a number > 0 and <= 3600, got -3"),
         ("plant:\n  thermal:\n    delta_heating: 2\n",
          "plant.thermal.delta_heating: expected a number >= -1 and <= 1, got 2"),
         ("rig_id: 5\n", "rig_id: expected a string, got 5"),
-        ("plant: {seed: 1.5}\n", "plant.seed: expected an integer >= 0, got 1.5"),
-        ("plant: {seed: true}\n", "plant.seed: expected an integer >= 0, got True"),
+        ("plant: {seed: 1.5}\n", "plant.seed: expected an integer >= 0 and <= 4294967295, got 1.5"),
+        ("plant: {seed: true}\n",
+         "plant.seed: expected an integer >= 0 and <= 4294967295, got True"),
         ("driver: {type: usb}\n", "driver.type: expected one of 'sim', 'serial', got 'usb'"),
         ("loop: 3\n", "loop: expected a mapping, got 3"),
         ("plant: {film: {structural: [{weight: -1}]}}\n",
-         "plant.film.structural[0].weight: expected a number > 0, got -1"),
+         "plant.film.structural[0].weight: expected a number > 0 and <= 1000, got -1"),
         ("plant: {film: {structural: 4}}\n", "plant.film.structural: expected a list, got 4"),
         ("plant: {thermal: {tau_s: .nan}}\n",
-         "plant.thermal.tau_s: expected a number > 0, got nan"),
+         "plant.thermal.tau_s: expected a number > 0 and <= 3600, got nan"),
         ("loop: {period_s: 0.125}\nplant: {thermal: {internal_step_s: 0.1}}\n",
          "plant.thermal.internal_step_s: expected at most loop.period_s / 8 = 0.015625, got 0.1"),
         ("[1, 2]\n", "(top level): expected a mapping, got a list"),
@@ -155,7 +156,7 @@ def test_check_config_exits_2_without_traceback(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip() == (
-        f"vo2rig: {bad}: plant.thermal.tau_s: expected a number > 0, got 'fast'"
+        f"vo2rig: {bad}: plant.thermal.tau_s: expected a number > 0 and <= 3600, got 'fast'"
     )
     good = subprocess.run(
         [sys.executable, "-m", "vo2rig", "check-config", "--config",

@@ -19,15 +19,18 @@ class SerialDriverConfig:
     TYPE_TAG: ClassVar[str] = "serial"
 
     port: str  # /dev/ttyACM0, a symlink to the emulator's pty, or loop://, socket://h:p, spy://...
-    baudrate: int = num(115200, gt=0, doc="ignored by USB CDC and ptys; sets a real UART")
+    baudrate: int = num(115200, gt=0, le=12_000_000,
+                        doc="ignored by USB CDC and ptys; sets a real UART")
     reply_timeout_s: float = num(0.04, gt=0, lt=0.125, doc="wait for one reply, well below a tick")
-    open_timeout_s: float = num(1.0, gt=0, doc="identify + configure when the driver opens")
+    open_timeout_s: float = num(1.0, gt=0, le=60, doc="identify + configure when the driver opens")
     # the board zeroes the current after this long without a current command or heartbeat;
     # capped at 2 s (the board accepts 10): the current outlives a dead host at most this long
     watchdog_s: float = num(0.5, ge=0.05, le=2.0, doc="board zeroes the current after this")
-    max_missed_ticks: int = num(3, ge=0, doc="consecutive misses ridden through before a fault")
-    reconnect_initial_s: float = num(0.25, gt=0, doc="first back-off after the port disappears")
-    reconnect_max_s: float = num(5.0, gt=0, doc="back-off doubles up to this")
+    max_missed_ticks: int = num(3, ge=0, le=1000,
+                                doc="consecutive misses ridden through before a fault")
+    reconnect_initial_s: float = num(0.25, gt=0, le=60,
+                                     doc="first back-off after the port disappears")
+    reconnect_max_s: float = num(5.0, gt=0, le=3600, doc="back-off doubles up to this")
     film_range_V: float = num(2.5, gt=0, le=2.5)
     psd_range_V: float = num(10.24, gt=0, le=10.24)
     rtd_range_ohm: float = num(202.5, gt=0, le=810.0)

@@ -73,8 +73,9 @@ def run_daemon(args: argparse.Namespace) -> int:
 
 
 def cmd_start(args: argparse.Namespace) -> int:
-    from vo2rig.experiments.definitions import parse_overrides
+    from vo2rig.experiments.definitions import check_name, parse_overrides
 
+    check_name(args.experiment)  # the daemon checks it too; this one needs no daemon
     overrides = parse_overrides(args.set)
     reply = _client(args).request("start", experiment=args.experiment,
                                   controller=args.controller, set=overrides or None,

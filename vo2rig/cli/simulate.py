@@ -27,15 +27,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.controllers import UnknownController
-    from vo2rig.experiments.definitions import parse_overrides
+    from vo2rig.experiments.definitions import check_name, parse_overrides
     from vo2rig.experiments.simulate import simulate
 
+    check_name(args.experiment)  # a name, not a path: refused before anything is read
+    overrides = parse_overrides(args.set)
     if args.delta is not None and not -1.0 <= args.delta <= 1.0:
         raise CliError(f"--delta: expected a number in [-1, 1], got {args.delta}")
     loaded = load_config(args.config)
     try:
         result = simulate(loaded, args.experiment, args.controller, seed=args.seed,
-                          delta=args.delta, overrides=parse_overrides(args.set),
+                          delta=args.delta, overrides=overrides,
                           runs_dir=args.out)
     except UnknownController as exc:
         raise CliError(str(exc), EXIT_UNKNOWN) from None

@@ -50,8 +50,52 @@ class RigConfig:
                 f"plant.thermal.internal_step_s: expected at most loop.period_s / 8 = "
                 f"{period / 8:g}, got {step:g}"
             )
+        if step < period / 1024 - 1e-12:
+            raise ValueError(
+                f"plant.thermal.internal_step_s: expected at least loop.period_s / 1024 = "
+                f"{period / 1024:g}, got {step:g}"
+            )
         if isinstance(self.driver, SerialDriverConfig):
             _check_serial_timing(self.driver, period)
+        _check_sections(self)
+
+
+def _check_sections(rig: RigConfig) -> None:
+    """Cross-checks between sections: each names the key to change and what bounds it."""
+    period = rig.loop.period_s
+    if abs(rig.control.sample_time_s - period) > 1e-12:
+        raise ValueError(f"control.sample_time_s: expected equal to loop.period_s = {period:g} "
+                         f"(the controllers are built for the loop's period), got "
+                         f"{rig.control.sample_time_s:g}")
+    limit = rig.safety.current_limit_A
+    if isinstance(rig.driver, SerialDriverConfig):
+        source_key, source_limit = "driver.current_limit_A", rig.driver.current_limit_A
+    else:
+        source_key, source_limit = ("plant.thermal.current_limit_A",
+                                    rig.plant.thermal.current_limit_A)
+    if limit > source_limit + 1e-12:
+        raise ValueError(f"safety.current_limit_A: expected at most {source_key} = "
+                         f"{source_limit:g} (what the driver can source), got {limit:g}")
+    lim = rig.control.limits
+    if lim.min_A < -limit - 1e-12:
+        raise ValueError(f"control.limits.min_A: expected at least -safety.current_limit_A = "
+                         f"{-limit:g}, got {lim.min_A:g}")
+    if lim.max_A > limit + 1e-12:
+        raise ValueError(f"control.limits.max_A: expected at most safety.current_limit_A = "
+                         f"{limit:g}, got {lim.max_A:g}")
+    if isinstance(rig.driver, SimDriverConfig):
+        # the simulated rig starts here: outside the safety band every run would fault at once
+        lo, hi = rig.safety.temperature_min_C, rig.safety.temperature_max_C
+        thermal = rig.plant.thermal
+        for key, value in (("driver.start_C", rig.driver.start_C),
+                           ("plant.thermal.initial_C", thermal.initial_C),
+                           ("plant.thermal.ambient_C", thermal.ambient_C)):
+            if value is not None:
+                if not lo <= value <= hi:
+                    raise ValueError(f"{key}: expected within safety.temperature_min_C .. "
+                                     f"temperature_max_C = {lo:g} .. {hi:g} (the simulated "
+                                     f"rig starts there), got {value:g}")
+                break
 
 
 def _check_serial_timing(drv: SerialDriverConfig, period: float) -> None:
@@ -101,6 +145,4 @@ def find_config(explicit: str | os.PathLike[str] | None = None) -> Path:
 def load_config(explicit: str | os.PathLike[str] | None = None) -> LoadedConfig:
     path = find_config(explicit)
     data, text = read_yaml(path)
-    if data is None:
-        data = {}
     return LoadedConfig(rig=build(RigConfig, data, str(path)), path=path, text=text)

@@ -5,8 +5,10 @@ the type hints and rejects, with one message naming the file and key path:
 unknown keys, missing required keys, wrong types and out-of-range numbers,
 e.g. ``config/rig.yaml: plant.thermal.tau_s: expected a number > 0, got 'fast'``.
 
-Numeric bounds and choices live in field metadata (see `num`), so a section's
-definition is also its documentation.
+Numeric bounds, list lengths and choices live in field metadata (see `num`),
+so a section's definition is also its documentation. Every numeric key has a
+lower and an upper bound, within the bench's physical limits below; lists
+that must not be empty say so with `min_items`.
 """
 
 from __future__ import annotations
@@ -19,6 +21,18 @@ from collections.abc import Mapping
 from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
 T = TypeVar("T")
+
+# The bench's physical limits: the outer bounds of every range in the config sections.
+STAGE_MIN_C = -40.0  # coldest the Peltier stage (and the RTD on it) is rated for
+STAGE_MAX_C = 150.0  # hottest a Bi2Te3 Peltier module is rated for; VO2 is metallic above ~90 C
+SOURCE_MAX_A = 1.2  # the current source's compliance (the board's OPA548 stage clamps at 1.0)
+DEFLECTION_MIN_UM = -100.0  # the PSD's span about the cantilever's 0-70 um transition range
+DEFLECTION_MAX_UM = 200.0
+FILM_DEFLECTION_UM = (0.0, 70.0)  # the VO2 cantilever's physical deflection range
+PERIOD_MIN_S = 1e-3  # loop periods and controller sample times
+PERIOD_MAX_S = 10.0
+DAY_S = 86400.0  # the longest duration anything in a config or an experiment may have
+SEED_MAX = 2**32 - 1  # random seeds
 
 
 class ConfigError(ValueError):
@@ -39,17 +53,39 @@ def num(
     ge: float | None = None,
     lt: float | None = None,
     le: float | None = None,
+    min_items: int | None = None,
+    max_items: int | None = None,
     doc: str = "",
 ) -> Any:
-    """A numeric field with bounds checked at load."""
-    meta = {"gt": gt, "ge": ge, "lt": lt, "le": le, "doc": doc}
+    """A numeric field (or list of numbers) with bounds checked at load.
+
+    The bounds apply to each number of a list; `min_items`/`max_items` bound
+    the length of a list of any length.
+    """
+    meta = {"gt": gt, "ge": ge, "lt": lt, "le": le, "min_items": min_items,
+            "max_items": max_items, "doc": doc}
     if isinstance(default, list | dict):
         return dataclasses.field(default_factory=lambda: default, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
 
 
+def _digits(value: int) -> int:
+    """Decimal digits of an integer, without str() (which refuses beyond 4300 digits)."""
+    v = abs(value)
+    d = max(1, int(v.bit_length() * 0.30102999566398) + 1)
+    if d > 1 and v < 10 ** (d - 1):
+        d -= 1
+    elif v >= 10**d:
+        d += 1
+    return d
+
+
 def _describe(value: Any) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
+        return f"an integer of {_digits(value)} digits"
     if isinstance(value, str):
+        if len(value) > 80:
+            return repr(value[:60]) + f"... ({len(value)} characters)"
         return repr(value)
     if isinstance(value, Mapping):
         return "a mapping"
@@ -64,7 +100,9 @@ def _bounds_text(meta: Mapping[str, Any]) -> str:
     parts = []
     for key, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
         if meta.get(key) is not None:
-            parts.append(f"{sym} {meta[key]:g}")
+            bound = meta[key]
+            exact = isinstance(bound, int) and abs(bound) < 10**12
+            parts.append(f"{sym} {bound}" if exact else f"{sym} {bound:g}")
     return " and ".join(parts)
 
 
@@ -120,15 +158,20 @@ class _Builder:
                 self.fail(path, f"expected {self.number_text('an integer', meta)}, got "
                           f"{_describe(data)}")
             if not _check_bounds(data, meta):
-                self.fail(path, f"expected {self.number_text('an integer', meta)}, got {data}")
+                self.fail(path, f"expected {self.number_text('an integer', meta)}, got "
+                          f"{_describe(data)}")
             return data
         if tp is float:
             if isinstance(data, bool) or not isinstance(data, int | float):
                 self.fail(path, f"expected {self.number_text('a number', meta)}, got "
                           f"{_describe(data)}")
-            value = float(data)
+            try:
+                value = float(data)
+            except OverflowError:  # an integer beyond the largest float
+                value = math.inf
             if not math.isfinite(value) or not _check_bounds(value, meta):
-                self.fail(path, f"expected {self.number_text('a number', meta)}, got {data}")
+                self.fail(path, f"expected {self.number_text('a number', meta)}, got "
+                          f"{_describe(data)}")
             return value
         if tp is str:
             if not isinstance(data, str):
@@ -175,6 +218,12 @@ class _Builder:
         if not isinstance(data, list | tuple):
             self.fail(path, f"expected a list, got {_describe(data)}")
         if len(args) == 2 and args[1] is Ellipsis:
+            least, most = meta.get("min_items"), meta.get("max_items")
+            if least is not None and len(data) < least:
+                self.fail(path, f"expected at least {least} item{'s' * (least != 1)}, got "
+                          f"{len(data) or 'an empty list'}")
+            if most is not None and len(data) > most:
+                self.fail(path, f"expected at most {most} items, got {len(data)}")
             return tuple(
                 self.value(args[0], item, f"{path}[{i}]", meta) for i, item in enumerate(data)
             )
@@ -197,7 +246,8 @@ class _Builder:
         for key in data:
             if key not in fields and not (key == "type" and tag is not None):
                 known = ", ".join(sorted(fields))
-                self.fail(f"{prefix}{key}", f"unknown key (expected one of: {known})")
+                shown = key if isinstance(key, str) and len(key) <= 64 else _describe(key)
+                self.fail(f"{prefix}{shown}", f"unknown key (expected one of: {known})")
         kwargs = {}
         for name, f in fields.items():
             sub = f"{prefix}{name}"

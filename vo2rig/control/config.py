@@ -15,7 +15,20 @@ from pathlib import Path
 from typing import Any, Literal
 
 from vo2rig.config.files import read_yaml
-from vo2rig.config.schema import ConfigError, build, num
+from vo2rig.config.schema import (
+    DEFLECTION_MAX_UM,
+    DEFLECTION_MIN_UM,
+    PERIOD_MAX_S,
+    PERIOD_MIN_S,
+    SOURCE_MAX_A,
+    STAGE_MAX_C,
+    STAGE_MIN_C,
+    ConfigError,
+    build,
+    num,
+)
+
+_RAD_S_MAX = 1e9  # corner frequencies, poles and zeros (rad/s)
 
 ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral"]
 CONTROLLER_NAMES: tuple[str, ...] = ("pid", "hinf-paper", "hinf", "hinf-integral")
@@ -26,9 +39,11 @@ SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")
 class WeightConfig:
     """W(s) = gain * prod(s/z + 1) / prod(s/p + 1), corners z, p in rad/s (roots at -z, -p)."""
 
-    gain: float = num(1.0, gt=0, doc="DC gain")
-    zeros_rad_s: tuple[float, ...] = num((), gt=0, doc="zero corner frequencies")
-    poles_rad_s: tuple[float, ...] = num((), gt=0, doc="pole corner frequencies")
+    gain: float = num(1.0, gt=0, le=1e6, doc="DC gain")
+    zeros_rad_s: tuple[float, ...] = num((), gt=0, le=_RAD_S_MAX, max_items=10,
+                                         doc="zero corner frequencies")
+    poles_rad_s: tuple[float, ...] = num((), gt=0, le=_RAD_S_MAX, max_items=10,
+                                         doc="pole corner frequencies")
 
     def __post_init__(self) -> None:
         if len(self.zeros_rad_s) > len(self.poles_rad_s):
@@ -54,11 +69,11 @@ class WeightsConfig:
 class DesignModelConfig:
     """The linear design model, Eqs. (1)-(3): A(s) = Pade1(td) * PLANT_SIGN*A0/(tau s + 1)."""
 
-    gain_C_per_A: float = num(50.0, gt=0, doc="A0, magnitude; the sign is PLANT_SIGN")
-    tau_s: float = num(25.0, gt=0, doc="nominal thermal time constant")
+    gain_C_per_A: float = num(50.0, gt=0, le=1000, doc="A0, magnitude; the sign is PLANT_SIGN")
+    tau_s: float = num(25.0, gt=0, le=3600, doc="nominal thermal time constant")
     tau_uncertainty: float = num(0.2, ge=0, lt=1, doc="tau = tau_s (1 + this * delta)")
-    dead_time_s: float = num(0.375, ge=0, doc="Pade-approximated in design; exact in z^-n")
-    kc_um_per_C: float = num(5.9, gt=0, doc="Kc, deflection per temperature, Eq. (2)")
+    dead_time_s: float = num(0.375, ge=0, le=10, doc="Pade-approximated in design; exact in z^-n")
+    kc_um_per_C: float = num(5.9, gt=0, le=100, doc="Kc, deflection per temperature, Eq. (2)")
 
 
 @dataclass(frozen=True)
@@ -68,7 +83,7 @@ class DiscretisationConfig:
     method: Literal["zoh", "tustin", "matched"] = "tustin"
     # Modes faster than this are residualised (DC gain kept) before discretising;
     # null means the Nyquist frequency pi / sample_time_s. See `discretise`.
-    residualise_above_rad_s: float | None = num(None, gt=0)
+    residualise_above_rad_s: float | None = num(None, gt=0, le=_RAD_S_MAX)
 
 
 @dataclass(frozen=True)
@@ -78,13 +93,13 @@ class PaperControllerConfig:
     The gain is as applied to the rig (it already carries the plant sign).
     """
 
-    gain: float = -918.0
-    zeros: tuple[tuple[float, float], ...] = (
+    gain: float = num(-918.0, ge=-1e9, le=1e9)
+    zeros: tuple[tuple[float, float], ...] = num((
         (-1.1, 0.0), (-5.3, 0.0), (-8.2, 0.0), (-100.0, 0.0),
-    )
-    poles: tuple[tuple[float, float], ...] = (
+    ), ge=-_RAD_S_MAX, le=_RAD_S_MAX, max_items=20)
+    poles: tuple[tuple[float, float], ...] = num((
         (-40830.0, 0.0), (-89.0, 0.0), (-1.0, 0.0), (-4.4, 1.6),
-    )
+    ), ge=-_RAD_S_MAX, le=_RAD_S_MAX, min_items=1, max_items=20)
 
     def __post_init__(self) -> None:
         def order(roots: tuple[tuple[float, float], ...]) -> int:
@@ -109,7 +124,7 @@ class SynthesisConfig:
     # optimal one; a little backoff (e.g. 0.02) gives a lower-order-looking controller
     # without the very fast pole a near-optimal design has.
     gamma_backoff: float = num(0.0, ge=0, le=1)
-    timeout_s: float = num(60.0, gt=0, doc="synthesis that takes longer is abandoned")
+    timeout_s: float = num(60.0, gt=0, le=3600, doc="synthesis that takes longer is abandoned")
 
 
 @dataclass(frozen=True)
@@ -118,8 +133,8 @@ class IntegralConfig:
 
     # 0.07 rad/s: faster integral action (higher corner) costs overshoot and robustness
     # (0.1: 6.6 % overshoot, mu 0.319); slower leaves a closed-loop pole nearer z = 1.
-    corner_rad_s: float = num(0.07, gt=0, doc="below this, the error weight rises")
-    pole_rad_s: float = num(1e-3, gt=0, doc="the near-integrator used for synthesis")
+    corner_rad_s: float = num(0.07, gt=0, le=100, doc="below this, the error weight rises")
+    pole_rad_s: float = num(1e-3, gt=0, le=100, doc="the near-integrator used for synthesis")
 
     def __post_init__(self) -> None:
         if not self.pole_rad_s < self.corner_rad_s:
@@ -130,14 +145,14 @@ class IntegralConfig:
 class PidConfig:
     """Parallel PID, Sec. V; gains positive as in the paper (the law applies PLANT_SIGN)."""
 
-    kp: float = num(0.059, ge=0, doc="A/um")
-    ki: float = num(0.004, ge=0, doc="A/(um s)")
-    kd: float = num(0.0136, ge=0, doc="A s/um")
-    derivative_filter_s: float = num(0.25, gt=0, doc="first-order filter time constant")
+    kp: float = num(0.059, ge=0, le=10, doc="A/um")
+    ki: float = num(0.004, ge=0, le=10, doc="A/(um s)")
+    kd: float = num(0.0136, ge=0, le=10, doc="A s/um")
+    derivative_filter_s: float = num(0.25, gt=0, le=100, doc="first-order filter time constant")
     derivative_on_measurement: bool = False
     anti_windup: Literal["back-calculation", "conditional", "none"] = "back-calculation"
     # Back-calculation tracking time constant; null: sqrt(Ti Td) (Ti if kd = 0).
-    tracking_time_s: float | None = num(None, gt=0)
+    tracking_time_s: float | None = num(None, gt=0, le=1e4)
 
 
 @dataclass(frozen=True)
@@ -152,9 +167,10 @@ class StateSpaceLawConfig:
 class LimitsConfig:
     """Output limits every law applies itself (and winds up against)."""
 
-    min_A: float = num(-1.2, doc="most heating current")
-    max_A: float = num(0.6, doc="most cooling current")
-    slew_A_per_s: float | None = num(None, gt=0, doc="null: no slew limit")
+    # within safety.current_limit_A (checked by RigConfig)
+    min_A: float = num(-1.2, ge=-SOURCE_MAX_A, le=SOURCE_MAX_A, doc="most heating current")
+    max_A: float = num(0.6, ge=-SOURCE_MAX_A, le=SOURCE_MAX_A, doc="most cooling current")
+    slew_A_per_s: float | None = num(None, gt=0, le=100, doc="null: no slew limit")
 
     def __post_init__(self) -> None:
         if not self.min_A < self.max_A:
@@ -169,20 +185,21 @@ class PeltierMapConfig:
     Cooling (I > 0): T = ambient - cooling_C_per_A I.
     """
 
-    ambient_C: float = num(25.0)
-    heating_C_per_A: float = num(50.55, gt=0)
-    heating_tanh_C: float = num(4.25, ge=0)
-    heating_tanh_scale_A: float = num(0.05, gt=0)
-    cooling_C_per_A: float = num(20.0, gt=0)
-    max_current_A: float = num(1.5, gt=0, doc="range of the tabulated inverse")
+    ambient_C: float = num(25.0, ge=STAGE_MIN_C, le=STAGE_MAX_C)
+    heating_C_per_A: float = num(50.55, gt=0, le=1000)
+    heating_tanh_C: float = num(4.25, ge=0, le=100)
+    heating_tanh_scale_A: float = num(0.05, gt=0, le=SOURCE_MAX_A)
+    cooling_C_per_A: float = num(20.0, gt=0, le=1000)
+    max_current_A: float = num(1.5, gt=0, le=5, doc="range of the tabulated inverse")
 
 
 @dataclass(frozen=True)
 class BranchCurveConfig:
     """Branch-average deflection vs temperature (from the self-sensing calibration)."""
 
-    deflection_um: tuple[float, ...]
-    temperature_C: tuple[float, ...]
+    deflection_um: tuple[float, ...] = num(ge=DEFLECTION_MIN_UM, le=DEFLECTION_MAX_UM,
+                                           max_items=10_000)
+    temperature_C: tuple[float, ...] = num(ge=STAGE_MIN_C, le=STAGE_MAX_C, max_items=10_000)
 
     def __post_init__(self) -> None:
         if len(self.deflection_um) != len(self.temperature_C) or len(self.deflection_um) < 2:
@@ -199,18 +216,19 @@ class FeedforwardConfig:
     peltier: PeltierMapConfig = field(default_factory=PeltierMapConfig)
     # Inline curve; normally the caller passes the calibration's curve to `make_law`.
     curve: BranchCurveConfig | None = None
-    grid_points: int = num(513, ge=2, doc="uniform table over the curve's deflection range")
+    grid_points: int = num(513, ge=2, le=100_000,
+                           doc="uniform table over the curve's deflection range")
 
 
 @dataclass(frozen=True)
 class AnalysisConfig:
-    freq_min_rad_s: float = num(1e-4, gt=0)
-    freq_max_rad_s: float = num(1e4, gt=0)
-    freq_points: int = num(500, ge=20)
-    delta_grid_points: int = num(9, ge=2, doc="uniform over [-1, 1], ends included")
+    freq_min_rad_s: float = num(1e-4, gt=0, le=_RAD_S_MAX)
+    freq_max_rad_s: float = num(1e4, gt=0, le=_RAD_S_MAX)
+    freq_points: int = num(500, ge=20, le=100_000)
+    delta_grid_points: int = num(9, ge=2, le=1000, doc="uniform over [-1, 1], ends included")
     # Steady current that holds the working deflection (Table I: ~ -0.7 A for 35 um);
     # used only to report the standing error a law without integral action needs.
-    hold_current_A: float = num(-0.7)
+    hold_current_A: float = num(-0.7, ge=-SOURCE_MAX_A, le=SOURCE_MAX_A)
 
     def __post_init__(self) -> None:
         if not self.freq_min_rad_s < self.freq_max_rad_s:
@@ -221,10 +239,10 @@ class AnalysisConfig:
 class TemperatureControlConfig:
     """PID on the RTD temperature (A/C, A/(C s), A s/C); the plant sign is applied inside."""
 
-    kp: float = num(0.1, ge=0)
-    ki: float = num(0.004, ge=0)
-    kd: float = num(0.0, ge=0)
-    derivative_filter_s: float = num(1.0, gt=0)
+    kp: float = num(0.1, ge=0, le=10)
+    ki: float = num(0.004, ge=0, le=10)
+    kd: float = num(0.0, ge=0, le=100)
+    derivative_filter_s: float = num(1.0, gt=0, le=1000)
     feedforward: bool = True  # add the inverse static Peltier map's current for the reference
 
 
@@ -233,7 +251,9 @@ class ControlConfig:
     """The `control:` section. `control: {}` is the paper's setup."""
 
     controller: ControllerName = "hinf-paper"
-    sample_time_s: float = num(0.125, gt=0, doc="loop period the controllers are built for")
+    # equal to loop.period_s (checked by RigConfig)
+    sample_time_s: float = num(0.125, ge=PERIOD_MIN_S, le=PERIOD_MAX_S,
+                               doc="loop period the controllers are built for")
     # Saved synthesised controllers; a relative path is relative to the rig config
     # file's directory (the callers resolve it: `vo2rig design`, the experiment binding).
     controllers_dir: str = "controllers"

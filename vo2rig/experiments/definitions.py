@@ -4,56 +4,95 @@ A definition names its kind, the controllers it can run with and its
 parameters. Command-line overrides (`--set setpoints_um=[20,40,55]`) are
 parsed as YAML values and validated by the same rules, so a bad override gets
 the same kind of message as a bad file.
+
+An experiment name is a name, `[A-Za-z0-9_-]+` (at most 64 characters), looked
+up in the experiments directory only: anything else (`../x`, `/etc/passwd`,
+`step.yaml`) is refused before any file is touched, with a message that says
+nothing of other files. Parameters have absolute ranges (a run lasts at most a
+day) and are then checked against the rig (`RigLimits`): deflection references
+within the calibrated self-sensing range (or the cantilever's physical
+0-70 um without a model), temperatures within the safety limits, currents
+within `safety.current_limit_A`, frequencies below the loop's Nyquist frequency.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
-from vo2rig.config.files import read_yaml
-from vo2rig.config.schema import ConfigError, build, num
+from vo2rig.config.files import parse_yaml_value, read_yaml
+from vo2rig.config.schema import (
+    DAY_S,
+    DEFLECTION_MAX_UM,
+    DEFLECTION_MIN_UM,
+    FILM_DEFLECTION_UM,
+    SEED_MAX,
+    SOURCE_MAX_A,
+    STAGE_MAX_C,
+    STAGE_MIN_C,
+    ConfigError,
+    build,
+    num,
+)
 
 DEFLECTION_CONTROLLERS = ("pid", "hinf-paper", "hinf", "hinf-integral")
+NAME_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")
+MAX_OVERRIDES = 32  # `--set` items (or `set` keys of a start request) per run
+MAX_ITEMS = 1000  # entries of any list parameter
+
+_UM = {"ge": DEFLECTION_MIN_UM, "le": DEFLECTION_MAX_UM}
+_C = {"ge": STAGE_MIN_C, "le": STAGE_MAX_C}
 
 
 @dataclass(frozen=True)
 class StepParams:
-    setpoints_um: tuple[float, ...] = (20.0, 40.0, 55.0)
-    hold_s: float = num(15.0, gt=0)
-    settle_s: float = num(5.0, gt=0)  # the steady-state error is the mean over the last settle_s
+    setpoints_um: tuple[float, ...] = num((20.0, 40.0, 55.0), **_UM, max_items=MAX_ITEMS)
+    hold_s: float = num(15.0, gt=0, le=DAY_S)
+    # the steady-state error is the mean over the last settle_s
+    settle_s: float = num(5.0, gt=0, le=DAY_S)
     # From idle (ambient, zero current) the film needs ~25 s at full current just to reach the
     # transition, longer than a 15 s step; so the run first holds `initial_um` for
     # `initial_s` (recorded, not scored), and the steps start from that operating point.
-    initial_um: float = num(10.0)
-    initial_s: float = num(120.0, ge=0)
+    initial_um: float = num(10.0, **_UM)
+    initial_s: float = num(120.0, ge=0, le=DAY_S)
 
     def __post_init__(self) -> None:
         if not self.setpoints_um:
             raise ValueError("setpoints_um: expected at least one setpoint")
         if self.settle_s > self.hold_s:
             raise ValueError("settle_s: expected at most hold_s")
+        _within_a_day("hold_s", self.initial_s + len(self.setpoints_um) * self.hold_s)
+
+    def references(self) -> list[tuple[str, float]]:
+        """(key, value) of every deflection reference of the run (checked against the rig)."""
+        return [*((f"setpoints_um[{i}]", v) for i, v in enumerate(self.setpoints_um)),
+                ("initial_um", self.initial_um)]
 
 
 @dataclass(frozen=True)
 class MultisineParams:
-    frequencies_Hz: tuple[float, ...] = (0.001, 0.005, 0.01)
-    peak_amplitude_um: float = num(20.0, gt=0)
-    offset_um: float = num(35.0)
-    duration_s: float = num(1000.0, gt=0)
+    # at least one period of the slowest fits a day: 1e-5 Hz
+    frequencies_Hz: tuple[float, ...] = num((0.001, 0.005, 0.01), ge=1e-5, le=100,
+                                            max_items=100)
+    peak_amplitude_um: float = num(20.0, gt=0, le=DEFLECTION_MAX_UM - DEFLECTION_MIN_UM)
+    offset_um: float = num(35.0, **_UM)
+    duration_s: float = num(1000.0, gt=0, le=DAY_S)
     noise_max_A: float = num(0.0, ge=0, le=0.2)  # white actuation noise added to the effort
-    noise_seed: int = num(0, ge=0)
+    noise_seed: int = num(0, ge=0, le=SEED_MAX)
     # Unscored hold at the reference's starting value (the offset) before the sines start,
     # so the figures measure tracking, not the climb from ambient.
-    initial_s: float = num(120.0, ge=0)
+    initial_s: float = num(120.0, ge=0, le=DAY_S)
 
     def __post_init__(self) -> None:
         if not self.frequencies_Hz or min(self.frequencies_Hz) <= 0:
             raise ValueError("frequencies_Hz: expected positive frequencies")
+        _within_a_day("duration_s", self.initial_s + self.duration_s)
+
+    def references(self) -> list[tuple[str, float]]:
+        return [("offset_um", self.offset_um)]
 
 
 @dataclass(frozen=True)
@@ -61,21 +100,41 @@ class SweepParams:
     """Temperature ramps from start through each turning point and back to start."""
 
     start_C: float = num(20.0, ge=0, le=100)
-    turning_points_C: tuple[float, ...] = (85.0,)  # (85,) is the major loop
-    rate_C_per_s: float = num(0.05, gt=0, le=5)
-    hold_s: float = num(60.0, ge=0)
-    settle_s: float = num(120.0, ge=0)
+    # (85,) is the major loop
+    turning_points_C: tuple[float, ...] = num((85.0,), ge=0, le=100, min_items=1,
+                                              max_items=MAX_ITEMS)
+    rate_C_per_s: float = num(0.05, ge=1e-3, le=5)
+    hold_s: float = num(60.0, ge=0, le=DAY_S)
+    settle_s: float = num(120.0, ge=0, le=DAY_S)
 
     def __post_init__(self) -> None:
         if not self.turning_points_C or not all(0 <= t <= 100 for t in self.turning_points_C):
             raise ValueError("turning_points_C: expected temperatures in [0, 100] C")
+        path = (self.start_C, *self.turning_points_C, self.start_C)
+        ramps = sum(abs(b - a) for a, b in zip(path, path[1:], strict=False))
+        _within_a_day("rate_C_per_s", self.settle_s + ramps / self.rate_C_per_s
+                      + (len(self.turning_points_C) + 1) * self.hold_s)
+
+    def temperatures(self) -> list[tuple[str, float]]:
+        return [("start_C", self.start_C),
+                *((f"turning_points_C[{i}]", v) for i, v in enumerate(self.turning_points_C))]
 
 
 @dataclass(frozen=True)
 class SysidParams:
-    currents_A: tuple[float, ...] = (-0.2, -0.4, -0.6, -0.8)
-    hold_s: float = num(200.0, gt=0)
-    rest_s: float = num(200.0, gt=0)
+    currents_A: tuple[float, ...] = num((-0.2, -0.4, -0.6, -0.8), ge=-SOURCE_MAX_A,
+                                        le=SOURCE_MAX_A, min_items=1, max_items=MAX_ITEMS)
+    hold_s: float = num(200.0, gt=0, le=DAY_S)
+    rest_s: float = num(200.0, gt=0, le=DAY_S)
+
+    def __post_init__(self) -> None:
+        _within_a_day("hold_s", len(self.currents_A) * (self.hold_s + self.rest_s))
+
+
+def _within_a_day(key: str, total_s: float) -> None:
+    if total_s > DAY_S:
+        raise ValueError(f"{key}: expected a run of at most a day ({DAY_S:g} s) in all, got "
+                         f"{total_s:.6g} s")
 
 
 PARAMS = {"step": StepParams, "multisine": MultisineParams, "sweep": SweepParams,
@@ -110,42 +169,142 @@ def experiments_dir(rig_config_path: Path) -> Path:
 
 
 def available(directory: Path) -> list[str]:
-    return sorted(p.stem for p in directory.glob("*.yaml"))
+    """The experiments a name can select: `NAME.yaml` files whose NAME is a valid name."""
+    try:
+        return sorted(p.stem for p in directory.glob("*.yaml") if valid_name(p.stem))
+    except OSError:
+        return []
+
+
+def valid_name(name: object) -> bool:
+    return isinstance(name, str) and NAME_RE.fullmatch(name) is not None
+
+
+def check_name(name: object) -> str:
+    """`name` if it is an experiment name, else a ConfigError that does not echo a path."""
+    if valid_name(name):
+        return str(name)
+    raise ConfigError("experiment", "", "invalid name: expected letters, digits, '_' or '-' "
+                      "(at most 64), the name of a file in the experiments directory")
 
 
 def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     """`K=V` strings -> {K: YAML value of V}; a malformed item is a ConfigError."""
     out: dict[str, Any] = {}
-    for item in items or []:
+    items = items or []
+    if len(items) > MAX_OVERRIDES:
+        raise ConfigError("--set", "", f"expected at most {MAX_OVERRIDES} overrides, got "
+                          f"{len(items)}")
+    for item in items:
         key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError("--set", item, "expected KEY=VALUE")
-        try:
-            out[key.strip()] = yaml.safe_load(value)
-        except yaml.YAMLError:
-            raise ConfigError("--set", key, f"cannot parse value {value!r}") from None
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError("--set", item[:64], "expected KEY=VALUE")
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", key):
+            raise ConfigError("--set", key[:64], "expected a parameter name (letters, digits, _)")
+        out[key] = parse_yaml_value(value, "--set", key)
     return out
 
 
+@dataclass(frozen=True)
+class RigLimits:
+    """What a rig allows an experiment's references and currents to ask for."""
+
+    deflection_um: tuple[float, float] = FILM_DEFLECTION_UM
+    deflection_what: str = "the cantilever's physical range"
+    temperature_C: tuple[float, float] = (STAGE_MIN_C, STAGE_MAX_C)
+    current_A: float = SOURCE_MAX_A
+    nyquist_Hz: float = 4.0
+
+
+def rig_limits(rig: Any, models: Any = None) -> RigLimits:
+    """The limits of a RigConfig; `models` (SensingModels) narrows deflections to its range."""
+    if models is not None:
+        lo, hi = models.deflection_range_um
+        deflection = (float(lo), float(hi))
+        what = "the calibrated self-sensing range"
+    else:
+        deflection, what = FILM_DEFLECTION_UM, "the cantilever's physical range (no model)"
+    safety = rig.safety
+    return RigLimits(deflection, what, (safety.temperature_min_C, safety.temperature_max_C),
+                     safety.current_limit_A, 0.5 / rig.loop.period_s)
+
+
+def check_against_rig(kind: str, params: Any, limits: RigLimits, source: str) -> None:
+    """Raise a ConfigError naming the parameter that asks for more than the rig allows."""
+    def fail(key: str, message: str) -> None:
+        raise ConfigError(source, f"params.{key}", message)
+
+    if kind in ("step", "multisine"):
+        lo, hi = limits.deflection_um
+        span = f"{limits.deflection_what} {lo:.4g} .. {hi:.4g} um"
+        for key, v in params.references():
+            if not lo - 1e-9 <= v <= hi + 1e-9:
+                fail(key, f"expected within {span}, got {v:g}")
+    if kind == "multisine":
+        lo, hi = limits.deflection_um
+        low, high = params.offset_um - params.peak_amplitude_um, \
+            params.offset_um + params.peak_amplitude_um
+        if low < lo - 1e-9 or high > hi + 1e-9:
+            fail("peak_amplitude_um", f"expected offset_um +- peak_amplitude_um within "
+                 f"{limits.deflection_what} {lo:.4g} .. {hi:.4g} um, got "
+                 f"{params.offset_um:g} +- {params.peak_amplitude_um:g}")
+        for i, f in enumerate(params.frequencies_Hz):
+            if f >= limits.nyquist_Hz:
+                fail(f"frequencies_Hz[{i}]", f"expected below the loop's Nyquist frequency "
+                     f"{limits.nyquist_Hz:g} Hz, got {f:g}")
+        if params.noise_max_A > limits.current_A:
+            fail("noise_max_A", f"expected at most safety.current_limit_A = "
+                 f"{limits.current_A:g}, got {params.noise_max_A:g}")
+    if kind == "sweep":
+        lo, hi = limits.temperature_C
+        for key, v in params.temperatures():
+            if not lo <= v <= hi:
+                fail(key, f"expected within safety.temperature_min_C .. temperature_max_C = "
+                     f"{lo:g} .. {hi:g} C, got {v:g}")
+    if kind == "sysid":
+        for i, v in enumerate(params.currents_A):
+            if abs(v) > limits.current_A + 1e-12:
+                fail(f"currents_A[{i}]", f"expected within +-safety.current_limit_A = "
+                     f"+-{limits.current_A:g} A, got {v:g}")
+
+
 def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None = None,
-                    ) -> Experiment:
+                    limits: RigLimits | None = None) -> Experiment:
+    """The experiment `name` of `directory`, its parameters checked (against `limits` if given).
+
+    `name` must be a valid name and `overrides` a mapping of parameter names: they may come
+    from a socket client.
+    """
+    name = check_name(name)
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ConfigError("set", "", "expected a mapping of parameter names to values")
+    if overrides and len(overrides) > MAX_OVERRIDES:
+        raise ConfigError("set", "", f"expected at most {MAX_OVERRIDES} overrides, got "
+                          f"{len(overrides)}")
     path = directory / f"{name}.yaml"
-    if not path.exists():
+    if not path.is_file():
         names = ", ".join(available(directory)) or "none"
         raise ConfigError(str(path), "", f"unknown experiment {name!r} (available: {names})")
     data, _ = read_yaml(path)
     source = str(path)
-    spec = build(ExperimentFile, data if data is not None else {}, source)
+    spec = build(ExperimentFile, data, source)
     params = dict(spec.params)
     if overrides:
+        for key in overrides:
+            if not isinstance(key, str):
+                raise ConfigError(f"{path} (with --set)", "params", "parameter names are strings")
         params.update(overrides)
         source = f"{path} (with --set)"
+    built = build(PARAMS[spec.kind], params, source, "params")
+    if limits is not None:
+        check_against_rig(spec.kind, built, limits, source)
     return Experiment(
         name=name,
         kind=spec.kind,
         description=spec.description,
         controllers=spec.controllers,
         default_controller=spec.default_controller,
-        params=build(PARAMS[spec.kind], params, source, "params"),
+        params=built,
         source=str(path),
     )

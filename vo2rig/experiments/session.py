@@ -166,7 +166,8 @@ class Bench:
     def prepare(self, name: str, controller: str | None = None,
                 overrides: dict[str, Any] | None = None, seed: int | None = None) -> PreparedRun:
         """Validate and build a run; raises ConfigError or UnknownController, starts nothing."""
-        exp = defs.load_experiment(self.experiments_dir, name, overrides)
+        exp = defs.load_experiment(self.experiments_dir, name, overrides,
+                                   defs.rig_limits(self.rig, self.models))
         ctrl = controller or exp.default_controller
         if ctrl not in exp.controllers:
             raise UnknownController(

@@ -5,15 +5,25 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from vo2rig.config.schema import num
+from vo2rig.config.schema import (
+    DAY_S,
+    DEFLECTION_MAX_UM,
+    DEFLECTION_MIN_UM,
+    PERIOD_MAX_S,
+    PERIOD_MIN_S,
+    SOURCE_MAX_A,
+    STAGE_MAX_C,
+    STAGE_MIN_C,
+    num,
+)
 
 
 @dataclass(frozen=True)
 class SchedulerConfig:
     # "clock": sleep to absolute deadlines; "driver": the driver's blocking read sets the pace
     pacing: Literal["clock", "driver"] = "clock"
-    max_consecutive_overruns: int = num(5, ge=1)
-    stats_interval_s: float = num(10.0, gt=0)  # period of the loop-statistics log event
+    max_consecutive_overruns: int = num(5, ge=1, le=1000)
+    stats_interval_s: float = num(10.0, ge=0.1, le=DAY_S)  # period of the loop-statistics log event
     realtime_priority: int = num(0, ge=0, le=99)  # SCHED_FIFO priority; 0 = normal scheduling
     lock_memory: bool = False
     freeze_gc: bool = True  # gc.freeze() after start-up: no full collections on the tick path
@@ -25,16 +35,17 @@ class SchedulerConfig:
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    temperature_max_C: float = num(90.0, le=150)
-    temperature_min_C: float = num(5.0, ge=-40)
-    deflection_min_um: float = num(-10.0)
-    deflection_max_um: float = num(80.0)
-    current_limit_A: float = num(1.0, gt=0)
-    slew_limit_A_per_s: float = num(2.0, gt=0)
-    film_open_ohm: float = num(2.0e6, gt=0)  # above: the film or its wiring is open
-    film_short_ohm: float = num(100.0, ge=0)  # below: shorted
-    psd_saturation_V: float = num(9.9, gt=0)
-    stuck_s: float = num(5.0, gt=0)  # a raw channel bit-identical this long is dead
+    temperature_max_C: float = num(90.0, ge=STAGE_MIN_C, le=STAGE_MAX_C)
+    temperature_min_C: float = num(5.0, ge=STAGE_MIN_C, le=STAGE_MAX_C)
+    deflection_min_um: float = num(-10.0, ge=DEFLECTION_MIN_UM, le=DEFLECTION_MAX_UM)
+    deflection_max_um: float = num(80.0, ge=DEFLECTION_MIN_UM, le=DEFLECTION_MAX_UM)
+    # within the driver's own limit (the sim's compliance, the board's clamp): see RigConfig
+    current_limit_A: float = num(1.2, gt=0, le=SOURCE_MAX_A)
+    slew_limit_A_per_s: float = num(2.0, gt=0, le=100)
+    film_open_ohm: float = num(2.0e6, gt=0, le=1e9)  # above: the film or its wiring is open
+    film_short_ohm: float = num(100.0, ge=0, le=1e6)  # below: shorted
+    psd_saturation_V: float = num(9.9, gt=0, le=10.24)  # the PSD amplifier's +-10 V
+    stuck_s: float = num(5.0, ge=0.1, le=3600)  # a raw channel bit-identical this long is dead
 
     def __post_init__(self) -> None:
         if self.temperature_min_C >= self.temperature_max_C:
@@ -47,5 +58,5 @@ class SafetyConfig:
 
 @dataclass(frozen=True)
 class LoopConfig:
-    period_s: float = num(0.125, gt=0, le=10)
+    period_s: float = num(0.125, ge=PERIOD_MIN_S, le=PERIOD_MAX_S)
     scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from vo2rig.config.schema import num
+from vo2rig.config.schema import DEFLECTION_MAX_UM, DEFLECTION_MIN_UM, num
 
 ModelChoice = Literal["polynomial", "preisach"]
 
@@ -36,7 +36,8 @@ class SensingConfig:
     fit_degree: int = num(9, ge=1, le=15)
     fit_bins: int = num(200, ge=20, le=5000)
     # Deflection band of the "mid range" error figure (paper Fig. 3b: < 2 um over most of it).
-    mid_range_um: tuple[float, float] = (5.0, 65.0)
+    mid_range_um: tuple[float, float] = num((5.0, 65.0), ge=DEFLECTION_MIN_UM,
+                                           le=DEFLECTION_MAX_UM)
     # Error figures are computed on a centred moving average of this length, so that the PSD's
     # white noise does not masquerade as model error; raw maxima are reported as well.
     error_smoothing_s: float = num(1.0, ge=0, le=60)
@@ -55,27 +56,27 @@ class DividerConfig:
     spreads the two decades evenly over the ADC's span.
     """
 
-    excitation_V: float = num(2.5, gt=0)
-    reference_ohm: float = num(20e3, gt=0)
+    excitation_V: float = num(2.5, gt=0, le=10)
+    reference_ohm: float = num(20e3, ge=1, le=1e9)
 
 
 @dataclass(frozen=True)
 class PsdConfig:
     """PSD voltage = offset + sensitivity * deflection (paper: 0.111 V/um, 7.8 V over 70 um)."""
 
-    sensitivity_V_per_um: float = num(0.111, gt=0)
-    offset_V: float = num(-3.885)
-    saturation_V: float = num(10.0, gt=0)
+    sensitivity_V_per_um: float = num(0.111, ge=1e-4, le=100)
+    offset_V: float = num(-3.885, ge=-10.24, le=10.24)
+    saturation_V: float = num(10.0, gt=0, le=10.24)
 
 
 @dataclass(frozen=True)
 class RtdConfig:
     """Platinum RTD, IEC 60751 Callendar-Van Dusen coefficients (Pt100 by default)."""
 
-    r0_ohm: float = num(100.0, gt=0)
-    a: float = 3.9083e-3
-    b: float = -5.775e-7
-    c: float = -4.183e-12
+    r0_ohm: float = num(100.0, ge=10, le=10000)  # Pt100 .. Pt10000
+    a: float = num(3.9083e-3, ge=3.5e-3, le=4.5e-3)
+    b: float = num(-5.775e-7, ge=-1e-6, le=0)
+    c: float = num(-4.183e-12, ge=-1e-11, le=0)
 
 
 @dataclass(frozen=True)
