@@ -4,9 +4,11 @@ Builds one controller (`hinf`/`hinf-integral`: synthesises it and saves it
 under `control.controllers_dir`, relative to the config file's directory) and
 reports its robustness figures, its difference equations at the loop period
 and the sampled closed loop. The config is found as for every command
-(`--config`, `$VO2RIG_CONFIG`, `./config/rig.yaml`, `/etc/vo2rig/rig.yaml`);
-with none, or none with a `control:` section, the paper's defaults are used
-(and controllers go to `config/controllers/`).
+(`--config`, `$VO2RIG_CONFIG`, `./config/rig.yaml`, `/etc/vo2rig/rig.yaml`)
+and checked whole, like `check-config` does (a controller is designed for a
+rig: its sample time is the loop's period, its limits within the safety
+limits); its `control:` section is the design's. With no config anywhere, the
+paper's defaults are used (and controllers go to `config/controllers/`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
-from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig, load_control_config
+from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
 
 DEFAULT_BASE = Path("config")  # where a rig config would live when there is none
 
@@ -34,8 +36,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE", help="write Bode/singular-value plots (PNG, PDF...)")
     p.add_argument("--config", metavar="F", default=None,
-                   help="rig config whose `control:` section is used (default: the usual "
-                        "lookup; the paper's defaults if there is none)")
+                   help="rig config, checked whole; its `control:` section is used (default: "
+                        "the usual lookup; the paper's defaults if there is none)")
     p.add_argument("--controllers-dir", metavar="DIR", default=None,
                    help="where saved controllers live (default: control.controllers_dir, "
                         "relative to the config file)")
@@ -78,19 +80,20 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _control_config(explicit: str | None) -> tuple[ControlConfig, Path]:
-    """(control section, directory relative paths are resolved against)."""
+    """(control section of the whole, validated rig config; directory paths are relative to)."""
+    from vo2rig.config.rig import find_config, load_config
     from vo2rig.config.schema import ConfigError
 
     if explicit is None:
         try:
-            from vo2rig.config.rig import find_config
-
             path = find_config(None)
         except ConfigError:  # no rig config anywhere: the paper's setup
             return ControlConfig(), DEFAULT_BASE
     else:
         path = Path(explicit)
-    return load_control_config(path), path.parent
+        if not path.exists():
+            raise ConfigError(str(path), "", "no such file")
+    return load_config(path).rig.control, path.parent
 
 
 def _f(v: Any, fmt: str = ".4g", unit: str = "") -> str:
