@@ -77,12 +77,13 @@ class _Loader(yaml.composer.Composer, *_PARSERS, yaml.constructor.SafeConstructo
     yaml_constructors: dict[Any, Any] = {}  # noqa: RUF012
 
     def __init__(self, stream: str) -> None:
-        if _PARSERS[0] is yaml.reader.Reader:
+        first: Any = _PARSERS[0]
+        if first is yaml.reader.Reader:
             yaml.reader.Reader.__init__(self, stream)
             yaml.scanner.Scanner.__init__(self)
             yaml.parser.Parser.__init__(self)
         else:
-            _PARSERS[0].__init__(self, stream)
+            first.__init__(self, stream)
         yaml.composer.Composer.__init__(self)
         yaml.constructor.SafeConstructor.__init__(self)
         yaml.resolver.BaseResolver.__init__(self)

@@ -125,7 +125,7 @@ class _Builder:
 
     def value(self, tp: Any, data: Any, path: str, meta: Mapping[str, Any]) -> Any:
         origin = get_origin(tp)
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             return self.dataclass(tp, data, path)
         if origin in (Union, types.UnionType):
             return self.union(tp, data, path, meta)
@@ -202,7 +202,8 @@ class _Builder:
             if not isinstance(tag, str) or tag not in tags:
                 opts = ", ".join(repr(t) for t in tags)
                 self.fail(f"{path}.type", f"expected one of {opts}, got {_describe(tag)}")
-            return self.dataclass(tags[tag], data, path)
+            section: Any = tags[tag]
+            return self.dataclass(section, data, path)
         if len(args) == 1:
             return self.value(args[0], data, path, meta)
         errors = []

@@ -43,20 +43,18 @@ NAME_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")
 MAX_OVERRIDES = 32  # `--set` items (or `set` keys of a start request) per run
 MAX_ITEMS = 1000  # entries of any list parameter
 
-_UM = {"ge": DEFLECTION_MIN_UM, "le": DEFLECTION_MAX_UM}
-_C = {"ge": STAGE_MIN_C, "le": STAGE_MAX_C}
-
 
 @dataclass(frozen=True)
 class StepParams:
-    setpoints_um: tuple[float, ...] = num((20.0, 40.0, 55.0), **_UM, max_items=MAX_ITEMS)
+    setpoints_um: tuple[float, ...] = num((20.0, 40.0, 55.0), ge=DEFLECTION_MIN_UM,
+                                          le=DEFLECTION_MAX_UM, max_items=MAX_ITEMS)
     hold_s: float = num(15.0, gt=0, le=DAY_S)
     # the steady-state error is the mean over the last settle_s
     settle_s: float = num(5.0, gt=0, le=DAY_S)
     # From idle (ambient, zero current) the film needs ~25 s at full current just to reach the
     # transition, longer than a 15 s step; so the run first holds `initial_um` for
     # `initial_s` (recorded, not scored), and the steps start from that operating point.
-    initial_um: float = num(10.0, **_UM)
+    initial_um: float = num(10.0, ge=DEFLECTION_MIN_UM, le=DEFLECTION_MAX_UM)
     initial_s: float = num(120.0, ge=0, le=DAY_S)
 
     def __post_init__(self) -> None:
@@ -78,7 +76,7 @@ class MultisineParams:
     frequencies_Hz: tuple[float, ...] = num((0.001, 0.005, 0.01), ge=1e-5, le=100,
                                             max_items=100)
     peak_amplitude_um: float = num(20.0, gt=0, le=DEFLECTION_MAX_UM - DEFLECTION_MIN_UM)
-    offset_um: float = num(35.0, **_UM)
+    offset_um: float = num(35.0, ge=DEFLECTION_MIN_UM, le=DEFLECTION_MAX_UM)
     duration_s: float = num(1000.0, gt=0, le=DAY_S)
     noise_max_A: float = num(0.0, ge=0, le=0.2)  # white actuation noise added to the effort
     noise_seed: int = num(0, ge=0, le=SEED_MAX)
@@ -296,7 +294,7 @@ def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None
                 raise ConfigError(f"{path} (with --set)", "params", "parameter names are strings")
         params.update(overrides)
         source = f"{path} (with --set)"
-    built = build(PARAMS[spec.kind], params, source, "params")
+    built: Any = build(PARAMS[spec.kind], params, source, "params")
     if limits is not None:
         check_against_rig(spec.kind, built, limits, source)
     return Experiment(
