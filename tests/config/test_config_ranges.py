@@ -151,7 +151,10 @@ MUTATIONS: list[tuple[Path, dict[str, Any], str]] = [
     (RIG_YAML, {"plant.film.structural": [{"center_C": 140.0}]},
      "plant.film.structural[0].center_C: expected within grid_min_C .. grid_max_C = 0 .. 130, "
      "got 140"),
-    (RIG_YAML, {"plant.thermal.internal_step_s": 1e-4},
+    (RIG_YAML, {"plant.thermal.dead_time_s": 0.37},
+     "plant.thermal.dead_time_s: expected a whole number of internal steps of 0.015625 s (the "
+     "delay line's), got 0.37"),
+    (RIG_YAML, {"plant.thermal.internal_step_s": 1e-4, "plant.thermal.dead_time_s": 0.3},
      "plant.thermal.internal_step_s: expected at least loop.period_s / 1024 = 0.00012207, "
      "got 0.0001"),
 ]

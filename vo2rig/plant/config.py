@@ -42,6 +42,14 @@ class ThermalConfig:
     cooling_gain_C_per_A: float = num(20.0, gt=0, le=1000)
     current_limit_A: float = num(1.2, gt=0, le=SOURCE_MAX_A)  # the source's compliance
 
+    def __post_init__(self) -> None:
+        steps = self.dead_time_s / self.internal_step_s
+        if abs(steps - round(steps)) > 1e-9:
+            # the transport delay is a delay line of whole internal steps
+            raise ValueError(f"dead_time_s: expected a whole number of internal steps of "
+                             f"{self.internal_step_s:g} s (the delay line's), got "
+                             f"{self.dead_time_s:g}")
+
 
 @dataclass(frozen=True)
 class PreisachComponent:
