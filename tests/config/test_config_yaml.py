@@ -238,7 +238,7 @@ def test_fifo_is_refused_without_waiting_for_a_writer(tmp_path: Path) -> None:
 def test_not_utf8_and_missing(tmp_path: Path) -> None:
     p = tmp_path / "rig.yaml"
     p.write_bytes(b"a: \xff\xfe\n")
-    assert _error(p) == f"{p}: not UTF-8 text (byte 3)"
+    assert _error(p) == f"{p}: cannot read: not UTF-8 text (byte 3)"
     assert _error(tmp_path / "none.yaml") == f"{tmp_path / 'none.yaml'}: file not found"
 
 

@@ -297,14 +297,19 @@ def read_text(path: str | os.PathLike[str], missing: str = "file not found",
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError(source, "", f"not UTF-8 text (byte {exc.start})") from None
+        raise ConfigError(source, "", f"cannot read: not UTF-8 text (byte {exc.start})") from None
 
 
-def read_yaml(path: str | os.PathLike[str], missing: str = "file not found",
-              ) -> tuple[Any, str]:
-    """(parsed data, text) of a YAML file; `missing` is the message when it does not exist."""
+def read_yaml(path: str | os.PathLike[str], missing: str = "file not found", *,
+              allow_empty: bool = False) -> tuple[Any, str]:
+    """(parsed data, text) of a YAML file; `missing` is the message when it does not exist.
+
+    A file with no document (empty, or only comments) is an error, unless `allow_empty`
+    (then its data is None, for a caller that words that error itself).
+    """
     text = read_text(path, missing)
-    return _parse(text, str(path), "empty file: no YAML document (only comments or blanks)"), text
+    empty = None if allow_empty else "empty file: no YAML document (only comments or blanks)"
+    return _parse(text, str(path), empty), text
 
 
 def parse_yaml_value(text: str, source: str, key: str) -> Any:

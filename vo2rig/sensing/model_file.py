@@ -202,7 +202,8 @@ def models_from_data(data: Any, source: str) -> SensingModels:
 def load_models(path: str | os.PathLike[str]) -> SensingModels:
     """Read and validate a model file; every problem is a ConfigError naming file and key."""
     source = str(path)
-    data, _ = read_yaml(path, missing="model file not found (run `vo2rig calibrate`)")
+    data, _ = read_yaml(path, missing="model file not found (run `vo2rig calibrate`)",
+                        allow_empty=True)  # models_from_data says "got an empty file"
     return models_from_data(data, source)
 
 
