@@ -225,7 +225,7 @@ def _one_value_in_range(draw: st.DrawFn) -> tuple[str, Any]:
 @given(_one_value_in_range())
 def test_a_config_that_passes_builds_a_rig_that_runs(change: tuple[str, Any]) -> None:
     from vo2rig.clock import VirtualClock
-    from vo2rig.drivers.factory import make_driver
+    from vo2rig.experiments.bench import make_driver
 
     key, value = change
     data = yaml.safe_load(yaml.safe_dump(_BASE))

@@ -55,6 +55,13 @@ class RigConfig:
                 f"plant.thermal.internal_step_s: expected at least loop.period_s / 1024 = "
                 f"{period / 1024:g}, got {step:g}"
             )
+        thermal = self.plant.thermal
+        steps = thermal.dead_time_s / step
+        if abs(steps - round(steps)) > 1e-9:
+            # the simulated transport delay is a delay line of whole internal steps
+            raise ValueError(f"plant.thermal.dead_time_s: expected a whole number of internal "
+                             f"steps of {step:g} s (the delay line's), got "
+                             f"{thermal.dead_time_s:g}")
         if isinstance(self.driver, SerialDriverConfig):
             _check_serial_timing(self.driver, period)
         _check_sections(self)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import (
@@ -30,9 +30,11 @@ from vo2rig.config.schema import (
 
 _RAD_S_MAX = 1e9  # corner frequencies, poles and zeros (rad/s)
 
+# The deflection controllers, the one list of their names (the experiments' controller
+# registry, `vo2rig.experiments.controllers.CONTROLLERS`, adds the temperature PID and open loop).
 ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral"]
-CONTROLLER_NAMES: tuple[str, ...] = ("pid", "hinf-paper", "hinf", "hinf-integral")
-SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")
+CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
+SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")  # synthesised offline, loaded from files
 
 
 @dataclass(frozen=True)
@@ -159,8 +161,6 @@ class PidConfig:
 class StateSpaceLawConfig:
     # Observer-form anti-windup: the state tracks the current actually applied.
     anti_windup: bool = True
-    # Per-tick arithmetic: plain Python floats or numpy; "auto" picks by order.
-    backend: Literal["auto", "python", "numpy"] = "auto"
 
 
 @dataclass(frozen=True)
@@ -237,7 +237,10 @@ class AnalysisConfig:
 
 @dataclass(frozen=True)
 class TemperatureControlConfig:
-    """PID on the RTD temperature (A/C, A/(C s), A s/C); the plant sign is applied inside."""
+    """The `temperature_control:` section: PID on the RTD temperature.
+
+    Gains in A/C, A/(C s), A s/C; the plant sign is applied inside the law.
+    """
 
     kp: float = num(0.1, ge=0, le=10)
     ki: float = num(0.004, ge=0, le=10)
