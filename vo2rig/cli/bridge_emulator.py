@@ -25,11 +25,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.bridge.emulator import COMMANDS, PtyEmulator
 from vo2rig.cli.errors import CliError
+from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build
 from vo2rig.drivers.base import Driver, DriverError
 
@@ -58,18 +57,19 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _read_config(path: str) -> Any:
+    """The rig config's data by the config reader's rules; None if there is no such file."""
+    if not Path(path).exists():
+        return None
+    data, _ = read_yaml(path)
+    return data
+
+
 def _load_driver_config(path: str, required: bool) -> SerialDriverConfig | None:
     """The config's serial driver section; None if absent and not `required`."""
-    try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
+    data = _read_config(path)
+    if data is None:
         return None
-    except OSError as exc:
-        raise CliError(f"{path}: {exc.strerror}") from exc
-    try:
-        data = yaml.safe_load(text) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(path, "", f"not valid YAML: {exc}") from exc
     driver = data.get("driver") if isinstance(data, dict) else None
     if not isinstance(driver, dict) or driver.get("type") != SerialDriverConfig.TYPE_TAG:
         if not required:
@@ -92,9 +92,9 @@ def sim_from_config(config_path: str) -> Driver:
     from vo2rig.plant.config import PlantConfig
     from vo2rig.sensing.config import ChannelsConfig
 
-    data: Any = {}
-    with contextlib.suppress(FileNotFoundError):
-        data = yaml.safe_load(Path(config_path).read_text()) or {}
+    data = _read_config(config_path)
+    if data is None:
+        data = {}
     if not isinstance(data, dict):
         raise ConfigError(config_path, "", "expected a mapping at the top level")
     plant = build(PlantConfig, data.get("plant") or {}, config_path, "plant")
