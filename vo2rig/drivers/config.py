@@ -7,10 +7,10 @@ entries are validated against it, and `vo2rig.drivers.faults` acts on it.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
-from vo2rig.config.schema import num
+from vo2rig.config.schema import SEED_MAX, STAGE_MAX_C, STAGE_MIN_C, num
 
 
 class FaultKind(enum.StrEnum):
@@ -40,10 +40,10 @@ class FaultConfig:
     """A scheduled fault for drills and tests: `kind` from read `at_read` for `reads` reads."""
 
     kind: FaultKindName  # stored as the FaultKind
-    at_read: int = num(0, ge=0)  # 0-based index of the first affected read
-    reads: int = num(1, ge=1)
-    delay_s: float = num(0.0, ge=0)
-    value: float = 0.0
+    at_read: int = num(0, ge=0, le=10**9)  # 0-based index of the first affected read
+    reads: int = num(1, ge=1, le=10**9)
+    delay_s: float = num(0.0, ge=0, le=60)
+    value: float = num(0.0, ge=-1e9, le=1e9)  # the raw channel value (ohm for `hot`)
 
     def __post_init__(self) -> None:
         try:
@@ -59,6 +59,7 @@ class FaultConfig:
 @dataclass(frozen=True)
 class SimDriverConfig:
     TYPE_TAG = "sim"
-    seed: int | None = None  # None: plant.seed
-    start_C: float | None = num(None, ge=-20, le=120)  # None: the plant's initial temperature
-    faults: tuple[FaultConfig, ...] = field(default_factory=tuple)
+    seed: int | None = num(None, ge=0, le=SEED_MAX)  # None: plant.seed
+    # None: the plant's initial temperature
+    start_C: float | None = num(None, ge=STAGE_MIN_C, le=STAGE_MAX_C)
+    faults: tuple[FaultConfig, ...] = num((), max_items=100)

@@ -12,7 +12,7 @@ from vo2rig.drivers.base import DriverError, Health, RawSample
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.plant.config import PlantConfig
 from vo2rig.plant.rig import SimRig
-from vo2rig.sensing.channels import ChannelsConfig
+from vo2rig.sensing.config import ChannelsConfig
 
 
 class SimDriver:
