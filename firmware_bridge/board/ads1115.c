@@ -1,6 +1,6 @@
 #include "ads1115.h"
 
-#include "hardware/i2c.h"
+#include "hw.h"
 #include "pins.h"
 
 #define REG_CONVERSION 0x00u
@@ -14,14 +14,14 @@
 static bool write_reg(uint8_t reg, uint16_t value)
 {
     uint8_t b[3] = {reg, (uint8_t)(value >> 8), (uint8_t)value};
-    return i2c_write_timeout_us(i2c1, ADS1115_ADDR, b, 3, false, I2C_TIMEOUT_US) == 3;
+    return hw_i2c_write(ADS1115_ADDR, b, 3, false, I2C_TIMEOUT_US);
 }
 
 static bool read_reg(uint8_t reg, uint16_t *value)
 {
     uint8_t b[2];
-    if (i2c_write_timeout_us(i2c1, ADS1115_ADDR, &reg, 1, true, I2C_TIMEOUT_US) != 1) return false;
-    if (i2c_read_timeout_us(i2c1, ADS1115_ADDR, b, 2, false, I2C_TIMEOUT_US) != 2) return false;
+    if (!hw_i2c_write(ADS1115_ADDR, &reg, 1, true, I2C_TIMEOUT_US)) return false;
+    if (!hw_i2c_read(ADS1115_ADDR, b, 2, I2C_TIMEOUT_US)) return false;
     *value = (uint16_t)((b[0] << 8) | b[1]);
     return true;
 }

@@ -1,20 +1,16 @@
 #include "ads1220.h"
 
-#include "hardware/gpio.h"
-#include "hardware/spi.h"
-#include "pico/stdlib.h"
+#include "hw.h"
 
 #define CMD_RESET 0x06u
 #define CMD_START 0x08u
 #define CMD_WREG(first, n) ((uint8_t)(0x40u | ((first) << 2) | ((n) - 1u)))
 
-static void chip_select(const ads1220_t *adc, bool on) { gpio_put(adc->cs, !on); }
-
 static void command(const ads1220_t *adc, const uint8_t *bytes, size_t n)
 {
-    chip_select(adc, true);
-    spi_write_blocking(spi0, bytes, n);
-    chip_select(adc, false);
+    hw_gpio_put(adc->cs, 0);
+    hw_spi_transfer(bytes, NULL, n);
+    hw_gpio_put(adc->cs, 1);
 }
 
 void ads1220_init(ads1220_t *adc, unsigned cs, unsigned drdy)
@@ -22,14 +18,11 @@ void ads1220_init(ads1220_t *adc, unsigned cs, unsigned drdy)
     uint8_t reset = CMD_RESET;
     adc->cs = cs;
     adc->drdy = drdy;
-    gpio_init(cs);
-    gpio_set_dir(cs, GPIO_OUT);
-    gpio_put(cs, 1);
-    gpio_init(drdy);
-    gpio_set_dir(drdy, GPIO_IN);
-    gpio_pull_up(drdy);
+    adc->last_us = hw_time_us();
+    hw_gpio_output(cs, 1);
+    hw_gpio_input_pullup(drdy, true);
     command(adc, &reset, 1);
-    sleep_us(100); /* 50 us + 32 t_CLK after RESET */
+    hw_delay_us(100); /* 50 us + 32 t_CLK after RESET */
 }
 
 void ads1220_configure(ads1220_t *adc, uint8_t r0, uint8_t r1, uint8_t r2, uint8_t r3)
@@ -42,17 +35,19 @@ void ads1220_configure(ads1220_t *adc, uint8_t r0, uint8_t r1, uint8_t r2, uint8
     adc->reg[3] = r3;
     command(adc, wr, sizeof(wr));
     command(adc, &start, 1); /* in continuous mode, START restarts the digital filter */
+    adc->last_us = hw_time_us();
 }
 
 bool ads1220_poll(ads1220_t *adc, int32_t *code)
 {
     uint8_t raw[3];
     uint32_t u;
-    if (gpio_get(adc->drdy)) return false; /* DRDY is low while a result waits */
-    chip_select(adc, true);
-    spi_read_blocking(spi0, 0x00, raw, 3); /* direct read: data shifts out on DRDY */
-    chip_select(adc, false);
+    if (hw_gpio_get(adc->drdy)) return false; /* DRDY is low while a result waits */
+    hw_gpio_put(adc->cs, 0);
+    hw_spi_transfer(NULL, raw, 3); /* direct read: data shifts out on DRDY */
+    hw_gpio_put(adc->cs, 1);
     u = ((uint32_t)raw[0] << 16) | ((uint32_t)raw[1] << 8) | raw[2];
     *code = (u & 0x800000u) ? (int32_t)(u | 0xFF000000u) : (int32_t)u;
+    adc->last_us = hw_time_us();
     return true;
 }

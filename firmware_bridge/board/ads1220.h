@@ -11,6 +11,7 @@ typedef struct {
     unsigned cs;
     unsigned drdy;
     uint8_t reg[4];
+    uint64_t last_us; /* last conversion read (or restart): DRDY watch */
 } ads1220_t;
 
 /* Register values, named after the datasheet fields (SBAS501). */

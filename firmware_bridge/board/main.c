@@ -1,36 +1,40 @@
 /* vo2rig DAQ board firmware: Raspberry Pi Pico (RP2040) + 2x ADS1220 + ADS1115
  * + MCP4725 driving an OPA548 Peltier current source. See ../README.md.
  *
- * One cooperative main loop, no interrupts of our own:
- *   - bytes from USB CDC go to the protocol core, replies go straight back;
+ * One cooperative main loop; interrupts only move received bytes into a ring
+ * buffer and wake the loop (UART0 receive, ADS1220 DRDY edges, a 1 ms timer
+ * tick), which otherwise sleeps in WFI:
+ *   - bytes from UART0 go to the protocol core, replies are queued to UART0;
  *   - the core's communication watchdog is polled every pass;
  *   - the ADCs convert continuously and their latest results are collected
  *     whenever they are ready, so a sample request is answered at once;
+ *   - the board's own faults (a DAC write that failed on I2C, an ADC without
+ *     conversions, the reason of the last reset) become status flags;
  *   - the RP2040 hardware watchdog (100 ms) reboots a hung firmware, and a
  *     reboot is the power-up state: output stage disabled, DAC at mid-scale.
- * Nothing but protocol frames is ever written to the USB port. */
-#include <stdio.h>
+ * Nothing but protocol frames is ever written to the host link. */
 #include <string.h>
-
-#include "hardware/gpio.h"
-#include "hardware/i2c.h"
-#include "hardware/spi.h"
-#include "hardware/watchdog.h"
-#include "pico/stdlib.h"
-#include "pico/unique_id.h"
 
 #include "ads1115.h"
 #include "ads1220.h"
 #include "core.h"
+#include "hw.h"
 #include "mcp4725.h"
 #include "pins.h"
+#include "probe.h"
+#include "rp2040.h"
 
 #define RX_BYTES_PER_PASS 256 /* at most this many received bytes between watchdog polls */
-#define FIRMWARE_VERSION "1.0.0"
+#define FIRMWARE_VERSION "1.1.0"
 #define BOARD_NAME "pico-ads1220"
+#ifndef BOARD_UID
+#define BOARD_UID 0x0000000000000001ULL /* set per board at build time: -DBOARD_UID=0x... */
+#endif
 #define ADS1115_CONVERSION_US 2200u /* 475 SPS */
 #define ADS1115_STUCK_US 20000u
+#define ADC_STALE_US 250000u /* no conversion for 5 ADS1220 periods (20 SPS): the ADC is lost */
 #define HW_WATCHDOG_MS 100u
+#define TICK_US 4000u /* wakes the loop for the ADS1115 and the watchdogs */
 
 /* Range index -> converter setting, in the order of the tables in core/scaling.c. */
 static const uint8_t FILM_GAIN_LOG2[] = {2, 1, 0, 0};          /* 0.512, 1.024, 2.048, 2.5 V */
@@ -46,18 +50,21 @@ typedef struct {
     uint8_t psd_pga;
     bool converting_psd;
     uint64_t ads1115_started_us;
+    uint64_t ads1115_done_us;
 } board_t;
 
 static board_t board;
 static vb_core_t core;
 static vb_ident_t ident;
 
+__attribute__((section(".probe"), used)) volatile vb_probe_t vb_probe;
+
 /* ---- the core's I/O ---------------------------------------------------------- */
 
 static uint64_t io_now_us(void *ctx)
 {
     (void)ctx;
-    return time_us_64();
+    return hw_time_us();
 }
 
 static void io_set_dac(void *ctx, uint16_t code)
@@ -66,14 +73,15 @@ static void io_set_dac(void *ctx, uint16_t code)
     if (code == VB_DAC_MID) {
         /* Zero current: shut the output stage down as well, so zero does not
          * depend on the DAC and the level shifter being exactly at mid-scale. */
-        gpio_put(PIN_DRIVE_ENABLE, 0);
-        (void)mcp4725_write(code);
+        hw_gpio_put(PIN_DRIVE_ENABLE, 0);
+        if (!mcp4725_write(code)) vb_core_board_fault(&core, VB_FLAG_DAC_FAULT);
         return;
     }
     if (mcp4725_write(code)) {
-        gpio_put(PIN_DRIVE_ENABLE, 1);
+        hw_gpio_put(PIN_DRIVE_ENABLE, 1);
     } else {
-        gpio_put(PIN_DRIVE_ENABLE, 0); /* the setpoint did not land: fail safe */
+        hw_gpio_put(PIN_DRIVE_ENABLE, 0); /* the setpoint did not land: fail safe */
+        vb_core_board_fault(&core, VB_FLAG_DAC_FAULT);
     }
 }
 
@@ -90,6 +98,7 @@ static void io_set_ranges(void *ctx, uint8_t film, uint8_t psd, uint8_t rtd)
                       ADS1220_VREF_REF0 | ADS1220_REJECT_50_60 | ADS1220_IDAC_500UA,
                       ADS1220_I1MUX_AIN0);
     board.psd_pga = PSD_PGA[psd];
+    board.ads1115_done_us = hw_time_us();
 }
 
 static void io_read_codes(void *ctx, vb_codes_t *out)
@@ -107,13 +116,13 @@ static void ads1115_next(void)
     board.converting_psd = !board.converting_psd;
     (void)ads1115_start(board.converting_psd ? ADS1115_MUX_AIN0_AIN1 : ADS1115_MUX_AIN2_AIN3,
                         board.converting_psd ? board.psd_pga : CURRENT_PGA);
-    board.ads1115_started_us = time_us_64();
+    board.ads1115_started_us = hw_time_us();
 }
 
 static void service_adcs(void)
 {
     int32_t code;
-    uint64_t now = time_us_64();
+    uint64_t now = hw_time_us();
     if (ads1220_poll(&board.rtd, &code)) {
         board.latest.rtd = code;
         board.latest.t_us = now;
@@ -130,57 +139,70 @@ static void service_adcs(void)
                 board.latest.cur = code;
             }
             board.latest.t_us = now;
+            board.ads1115_done_us = now;
             ads1115_next();
         } else if (now - board.ads1115_started_us > ADS1115_STUCK_US) {
             ads1115_next(); /* a bus hiccup lost the conversion: start over */
         }
     }
+    now = hw_time_us();
+    if (now - board.rtd.last_us > ADC_STALE_US || now - board.film.last_us > ADC_STALE_US ||
+        now - board.ads1115_done_us > ADC_STALE_US) {
+        vb_core_board_fault(&core, VB_FLAG_ADC_STALE);
+    }
 }
 
 /* ---- main ------------------------------------------------------------------------ */
 
-static void send(const uint8_t *frame, size_t n)
-{
-    fwrite(frame, 1, n, stdout);
-    fflush(stdout);
-}
-
 static void make_identity(void)
 {
-    pico_unique_board_id_t id;
-    pico_get_unique_board_id(&id);
     memset(&ident, 0, sizeof(ident));
     strncpy(ident.firmware, FIRMWARE_VERSION, sizeof(ident.firmware) - 1);
     strncpy(ident.board, BOARD_NAME, sizeof(ident.board) - 1);
-    for (int i = 0; i < PICO_UNIQUE_BOARD_ID_SIZE_BYTES && i < 8; i++) {
-        ident.uid = (ident.uid << 8) | id.id[i];
-    }
+    ident.uid = BOARD_UID;
+}
+
+static void publish(uint32_t pass_cycles)
+{
+    vb_probe.state = (uint32_t)core.state;
+    vb_probe.dac_code = core.dac_code;
+    vb_probe.rx_ok = core.rx_ok;
+    vb_probe.rx_bad = core.rx_bad;
+    vb_probe.flags = vb_core_flags(&core);
+    if (pass_cycles > vb_probe.loop_max_cycles) vb_probe.loop_max_cycles = pass_cycles;
+    vb_probe.loop_passes++;
 }
 
 int main(void)
 {
     static uint8_t reply[VB_FRAME_CAP];
+    uint16_t reset_flags = 0;
 
+    /* Why did we boot? Read before anything re-arms the watchdog. */
+    if (hw_reset_was_watchdog()) reset_flags |= VB_FLAG_RESET_WATCHDOG;
+    if (hw_reset_was_power_on()) reset_flags |= VB_FLAG_RESET_POWER;
+
+    hw_unreset(RESET_IO_BANK0 | RESET_PADS_BANK0);
     /* Safe before anything else: the output stage off (it is also pulled off in hardware). */
-    gpio_init(PIN_DRIVE_ENABLE);
-    gpio_put(PIN_DRIVE_ENABLE, 0);
-    gpio_set_dir(PIN_DRIVE_ENABLE, GPIO_OUT);
-    gpio_init(PIN_LED);
-    gpio_set_dir(PIN_LED, GPIO_OUT);
+    hw_gpio_output(PIN_DRIVE_ENABLE, 0);
+    hw_gpio_output(PIN_LED, 0);
 
-    stdio_init_all(); /* USB CDC only (see CMakeLists.txt), no CR/LF translation */
+    hw_clocks_init();
+    hw_unreset(RESET_TIMER | RESET_UART0 | RESET_SPI0 | RESET_I2C0);
+    memset((void *)&vb_probe, 0, sizeof(vb_probe));
 
-    i2c_init(i2c1, 400 * 1000);
-    gpio_set_function(PIN_I2C_SDA, GPIO_FUNC_I2C);
-    gpio_set_function(PIN_I2C_SCL, GPIO_FUNC_I2C);
-    gpio_pull_up(PIN_I2C_SDA); /* weak; the board has 4.7 kOhm pull-ups */
-    gpio_pull_up(PIN_I2C_SCL);
+    hw_i2c_init(400u * 1000u);
+    hw_gpio_function(PIN_I2C_SDA, FUNC_I2C, true); /* weak; the board has 4.7 kOhm pull-ups */
+    hw_gpio_function(PIN_I2C_SCL, FUNC_I2C, true);
 
-    spi_init(spi0, 1000 * 1000);
-    spi_set_format(spi0, 8, SPI_CPOL_0, SPI_CPHA_1, SPI_MSB_FIRST); /* ADS1220: mode 1 */
-    gpio_set_function(PIN_SPI_SCK, GPIO_FUNC_SPI);
-    gpio_set_function(PIN_SPI_MOSI, GPIO_FUNC_SPI);
-    gpio_set_function(PIN_SPI_MISO, GPIO_FUNC_SPI);
+    hw_spi_init(1000u * 1000u);
+    hw_gpio_function(PIN_SPI_SCK, FUNC_SPI, false);
+    hw_gpio_function(PIN_SPI_MOSI, FUNC_SPI, false);
+    hw_gpio_function(PIN_SPI_MISO, FUNC_SPI, false);
+
+    hw_uart_init(HOST_BAUD);
+    hw_gpio_function(PIN_UART_TX, FUNC_UART, false);
+    hw_gpio_function(PIN_UART_RX, FUNC_UART, true);
 
     (void)mcp4725_write(VB_DAC_MID);
     (void)mcp4725_ensure_powerup_code(VB_DAC_MID); /* a no-op after the first boot */
@@ -189,22 +211,31 @@ int main(void)
     ads1220_init(&board.film, PIN_CS_FILM, PIN_DRDY_FILM);
     make_identity();
     vb_core_power_up(&core, &IO, &ident); /* zero current, unconfigured, widest ranges */
+    vb_core_board_fault(&core, reset_flags);
     board.converting_psd = false;
     ads1115_next();
 
-    watchdog_enable(HW_WATCHDOG_MS, true);
+    hw_watchdog_start(HW_WATCHDOG_MS);
+    hw_tick_start(TICK_US);
+    hw_cycles_start();
+    vb_probe.magic = VB_PROBE_MAGIC;
     for (;;) {
         int c;
         int budget = RX_BYTES_PER_PASS; /* a byte flood must not starve the watchdogs */
-        watchdog_update();
-        while (budget-- > 0 && (c = getchar_timeout_us(0)) >= 0) {
+        uint32_t t0 = hw_cycles();
+        hw_watchdog_feed();
+        while (budget-- > 0 && (c = hw_uart_getc()) >= 0) {
             size_t n = vb_core_rx_byte(&core, (uint8_t)c, reply, sizeof(reply));
-            if (n > 0) send(reply, n);
+            if (n > 0) (void)hw_uart_write(reply, n);
         }
+        if (hw_uart_rx_overflowed()) vb_probe.rx_overflows++;
         vb_core_poll(&core);
         service_adcs();
+        hw_uart_pump();
         /* LED: steady while driving current, fast blink when the watchdog tripped. */
-        gpio_put(PIN_LED, core.state == VB_ST_ARMED ||
-                              (core.state == VB_ST_TRIPPED && (time_us_64() >> 17) & 1u));
+        hw_gpio_put(PIN_LED, core.state == VB_ST_ARMED ||
+                                 (core.state == VB_ST_TRIPPED && (hw_time_us() >> 17) & 1u));
+        publish((t0 - hw_cycles()) & 0x00ffffffu);
+        hw_wait_for_interrupt();
     }
 }

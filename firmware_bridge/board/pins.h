@@ -2,6 +2,11 @@
 #ifndef VB_PINS_H
 #define VB_PINS_H
 
+/* UART0 at 115200 8N1: the host link (a USB-UART adapter or a Pico debug probe). */
+#define PIN_UART_TX 0
+#define PIN_UART_RX 1
+#define HOST_BAUD 115200u
+
 /* SPI0: the two ADS1220 (mode 1, 1 MHz). */
 #define PIN_SPI_SCK 18
 #define PIN_SPI_MOSI 19
@@ -11,9 +16,9 @@
 #define PIN_DRDY_RTD 21 /* active low */
 #define PIN_DRDY_FILM 22
 
-/* I2C1 at 400 kHz: ADS1115 (PSD, current monitor) and MCP4725 (current setpoint). */
-#define PIN_I2C_SDA 14
-#define PIN_I2C_SCL 15
+/* I2C0 at 400 kHz: ADS1115 (PSD, current monitor) and MCP4725 (current setpoint). */
+#define PIN_I2C_SDA 4
+#define PIN_I2C_SCL 5
 #define ADS1115_ADDR 0x48 /* ADDR to GND */
 #define MCP4725_ADDR 0x60 /* A0 to GND (some breakouts: 0x62) */
 

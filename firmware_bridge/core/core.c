@@ -31,7 +31,16 @@ void vb_core_poll(vb_core_t *c)
     }
 }
 
-static void bad(vb_core_t *c) { c->rx_bad = (uint16_t)(c->rx_bad + 1u); }
+/* Saturating: a counter that wrapped would tell the host fewer frames went bad. */
+static void bad(vb_core_t *c)
+{
+    if (c->rx_bad < UINT16_MAX) c->rx_bad++;
+}
+
+void vb_core_board_fault(vb_core_t *c, uint16_t flags)
+{
+    c->board_flags = (uint16_t)(c->board_flags | (flags & VB_FLAGS_BOARD));
+}
 
 static size_t reply_error(uint8_t *out, size_t cap, uint8_t seq, int code, char type)
 {
@@ -42,9 +51,9 @@ static size_t reply_error(uint8_t *out, size_t cap, uint8_t seq, int code, char 
     return vb_frame_encode(out, cap, 'e', seq, v);
 }
 
-static uint16_t flags(const vb_core_t *c)
+uint16_t vb_core_flags(const vb_core_t *c)
 {
-    uint16_t f = 0;
+    uint16_t f = c->board_flags;
     if (c->state == VB_ST_TRIPPED) f |= VB_FLAG_WATCHDOG_TRIPPED;
     if (c->limited) f |= VB_FLAG_CURRENT_LIMITED;
     return f;
@@ -54,7 +63,7 @@ static size_t reply_sample(vb_core_t *c, uint8_t *out, size_t cap, uint8_t seq)
 {
     vb_codes_t k;
     vb_value_t v[8];
-    uint16_t f = flags(c);
+    uint16_t f = vb_core_flags(c);
     c->io->read_codes(c->io->ctx, &k);
     if (vb_at_rail(k.film, VB_FILM.bits) || vb_at_rail(k.psd, VB_PSD.bits) ||
         vb_at_rail(k.rtd, VB_RTD.bits) || vb_at_rail(k.cur, VB_CURRENT.bits)) {
@@ -90,6 +99,7 @@ static size_t configure(vb_core_t *c, uint8_t *out, size_t cap, uint8_t seq, con
     c->ilim_ua = (int32_t)v[6].i;
     c->host_minor = (uint8_t)v[1].i;
     c->state = VB_ST_IDLE;
+    c->board_flags = 0; /* a fault that persists is reported again at once */
     zero_current(c);
     r[0].i = VB_PROTO_MAJOR;
     r[1].i = VB_PROTO_MINOR;
@@ -170,7 +180,7 @@ static size_t handle_line(vb_core_t *c, const uint8_t *line, size_t n, uint8_t *
         r[0].i = (int64_t)(now % VB_T_US_MOD);
         r[1].t[0] = (char)c->state;
         r[1].t[1] = '\0';
-        r[2].i = flags(c);
+        r[2].i = vb_core_flags(c);
         r[3].i = c->rx_bad;
         return vb_frame_encode(out, cap, 'h', fr.seq, r);
     }

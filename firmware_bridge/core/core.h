@@ -21,6 +21,12 @@
 #define VB_FLAG_WATCHDOG_TRIPPED (1u << 0)
 #define VB_FLAG_ADC_OVERRANGE (1u << 1)
 #define VB_FLAG_CURRENT_LIMITED (1u << 2)
+/* Board faults (protocol 1.1), latched until the next configure: */
+#define VB_FLAG_DAC_FAULT (1u << 3)      /* a write to the current DAC failed (output stage off) */
+#define VB_FLAG_ADC_STALE (1u << 4)      /* an ADC stopped delivering conversions (no DRDY) */
+#define VB_FLAG_RESET_WATCHDOG (1u << 5) /* the last reset was the hardware watchdog's */
+#define VB_FLAG_RESET_POWER (1u << 6)    /* the last reset was power-on or brown-out */
+#define VB_FLAGS_BOARD 0x0078u
 
 #define VB_T_US_MOD 1000000000000ULL /* board timestamps wrap here (u12 on the wire) */
 
@@ -63,8 +69,9 @@ typedef struct {
     int32_t i_set_ua;
     uint16_t dac_code;
     bool limited;
+    uint16_t board_flags; /* VB_FLAGS_BOARD bits reported by the board layer */
     uint32_t rx_ok;
-    uint16_t rx_bad;
+    uint16_t rx_bad; /* saturates at 0xFFFF */
 } vb_core_t;
 
 /* Power-up state: current zero (DAC at mid-scale), unconfigured, widest ranges. */
@@ -73,6 +80,12 @@ void vb_core_power_up(vb_core_t *c, const vb_io_t *io, const vb_ident_t *ident);
 /* Feed one received byte. When it completes a frame that warrants a reply, the
  * reply is written to `reply` (cap >= VB_FRAME_CAP) and its length returned. */
 size_t vb_core_rx_byte(vb_core_t *c, uint8_t byte, uint8_t *reply, size_t cap);
+
+/* The board layer reports a fault (VB_FLAGS_BOARD bits); latched until a configure. */
+void vb_core_board_fault(vb_core_t *c, uint16_t flags);
+
+/* The status flags the next sample or heartbeat reply carries. */
+uint16_t vb_core_flags(const vb_core_t *c);
 
 /* The communication watchdog; call it from the main loop at least every few ms. */
 void vb_core_poll(vb_core_t *c);

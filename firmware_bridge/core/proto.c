@@ -91,8 +91,8 @@ static bool is_letter(uint8_t c)
 vb_err_t vb_frame_decode(const uint8_t *line, size_t n, vb_frame_t *out)
 {
     uint32_t seq, len, crc;
-    if (n == 0) return VB_ERR_OVERLONG;
-    if (line[0] != '$') return VB_ERR_SYNTAX;
+    if (n > VB_MAX_LINE) return VB_ERR_OVERLONG;
+    if (n == 0 || line[0] != '$') return VB_ERR_SYNTAX; /* an empty line is no frame */
     if (n < VB_MIN_LINE) return VB_ERR_LENGTH;
     if (!is_letter(line[1])) return VB_ERR_SYNTAX;
     if (!hex_parse(line + 2, 2, &seq) || !hex_parse(line + 4, 2, &len)) return VB_ERR_SYNTAX;

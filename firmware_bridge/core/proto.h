@@ -12,7 +12,7 @@
 #include <stdint.h>
 
 #define VB_PROTO_MAJOR 1
-#define VB_PROTO_MINOR 0
+#define VB_PROTO_MINOR 1
 
 #define VB_HEADER_LEN 6
 #define VB_TRAILER_LEN 5

@@ -36,7 +36,8 @@ int32_t vb_scale(int32_t code, uint8_t bits, int32_t fs)
 
 bool vb_at_rail(int32_t code, uint8_t bits)
 {
-    int32_t max = (int32_t)((1L << (bits - 1)) - 1);
+    /* int32_t, not long: the same width on the board (32 bit) and the host (64 bit). */
+    int32_t max = (int32_t)((INT32_C(1) << (bits - 1)) - 1);
     return code >= max || code <= -max - 1;
 }
 

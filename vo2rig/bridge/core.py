@@ -33,6 +33,13 @@ ST_TRIPPED: Final = "T"
 WF_WATCHDOG_TRIPPED: Final = 1 << 0
 WF_ADC_OVERRANGE: Final = 1 << 1
 WF_CURRENT_LIMITED: Final = 1 << 2
+# Board faults (protocol 1.1), reported by the board layer and latched until a configure.
+WF_DAC_FAULT: Final = 1 << 3  # a write to the current DAC failed; the output stage is off
+WF_ADC_STALE: Final = 1 << 4  # an ADC stopped delivering conversions (no DRDY)
+WF_RESET_WATCHDOG: Final = 1 << 5  # the last reset was the board's hardware watchdog
+WF_RESET_POWER: Final = 1 << 6  # the last reset was power-on or brown-out
+WF_BOARD_FAULTS: Final = WF_DAC_FAULT | WF_ADC_STALE | WF_RESET_WATCHDOG | WF_RESET_POWER
+RX_BAD_MAX: Final = 0xFFFF  # the rejected-frame counter saturates here
 
 T_US_MOD: Final = 10**12  # board timestamps wrap here (u12 on the wire, 11.6 days)
 
@@ -117,6 +124,7 @@ class BoardCore:
         self.i_set_uA = 0
         self.dac_code = ch.DAC_MID
         self.limited = False
+        self.board_flags = 0
         self.rx_ok = 0
         self.rx_bad = 0
         self.io.set_dac(ch.DAC_MID)
@@ -151,8 +159,14 @@ class BoardCore:
         self.limited = False
         self.io.set_dac(ch.DAC_MID)
 
+    def board_fault(self, flags: int) -> None:
+        """The board layer reports a fault (WF_BOARD_FAULTS bits); latched until a configure."""
+        self.board_flags |= flags & WF_BOARD_FAULTS
+
     def _bad(self) -> None:
-        self.rx_bad = (self.rx_bad + 1) & 0xFFFF
+        # Saturating: a counter that wrapped would tell the host fewer frames went bad.
+        if self.rx_bad < RX_BAD_MAX:
+            self.rx_bad += 1
 
     def _error(self, seq: int, code: int, type_: str) -> bytes:
         return p.encode("e", seq, [code, type_])
@@ -231,12 +245,13 @@ class BoardCore:
         self.ilim_uA = ilim
         self.host_minor = minor
         self.state = ST_IDLE
+        self.board_flags = 0  # a fault that persists is reported again at once
         self._zero_current()
         applied = [c.ranges[i] for c, i in zip(ch.ADC_CHANNELS, self.ranges, strict=True)]
         return p.encode("c", seq, [p.PROTO_MAJOR, p.PROTO_MINOR, wdt_ms, *applied, ilim])
 
     def _flags(self) -> int:
-        flags = 0
+        flags = self.board_flags
         if self.state == ST_TRIPPED:
             flags |= WF_WATCHDOG_TRIPPED
         if self.limited:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import Final, NamedTuple
 
 PROTO_MAJOR: Final = 1
-PROTO_MINOR: Final = 0
+PROTO_MINOR: Final = 1
 
 SOF: Final = 0x24  # '$'
 EOL: Final = 0x0A  # '\n'
@@ -296,11 +296,14 @@ def _hex(data: bytes | bytearray) -> int:
 def decode_line(line: bytes | bytearray) -> Frame:
     """Validate one line (without its '\\n') at the frame layer; raises FrameError.
 
-    An empty line stands for an overlong line that the deframer dropped.
+    A line longer than MAX_LINE (the deframer passes on the first MAX_LINE + 1
+    bytes of one) is `overlong`; an empty line is no frame (`syntax`).
     """
     n = len(line)
-    if n == 0:
+    if n > MAX_LINE:
         raise FrameError(K_OVERLONG, f"line longer than {MAX_LINE} bytes")
+    if n == 0:
+        raise FrameError(K_SYNTAX, "empty line")
     if line[0] != SOF:
         raise FrameError(K_SYNTAX, "no '$' at the start of the line")
     if n < MIN_LINE:
@@ -338,9 +341,9 @@ def parse_payload(
 class Deframer:
     """Splits a byte stream into lines, resynchronising at every '\\n'.
 
-    Garbage costs at most the line it is on. A line that grows past MAX_LINE is
-    dropped and reported once, as an empty line, when its '\\n' arrives; real
-    empty lines are skipped.
+    Garbage costs at most the line it is on. Of a line that grows past MAX_LINE
+    only the first MAX_LINE + 1 bytes are kept and passed on, once, when its
+    '\\n' arrives (`decode_line` rejects it as overlong); empty lines are skipped.
     """
 
     __slots__ = ("_buf", "_overlong")
@@ -364,11 +367,11 @@ class Deframer:
                 buf += data[start : n if end < 0 else end]
                 if len(buf) > MAX_LINE:
                     self._overlong = True
-                    buf.clear()
+                    del buf[MAX_LINE + 1 :]
             if end < 0:
                 break
             if self._overlong:
-                out.append(b"")
+                out.append(bytes(buf))
                 self._overlong = False
             elif buf:
                 out.append(bytes(buf))
