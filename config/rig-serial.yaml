@@ -11,7 +11,7 @@ loop:
 driver:
   type: serial
   port: /tmp/vo2rig-board    # or /dev/ttyACM0; pyserial URLs (loop://, socket://, spy://) work too
-  baudrate: 115200           # ignored by USB CDC and ptys
+  baudrate: 460800           # the board's UART0 (firmware_bridge/board/pins.h); ptys ignore it
   reply_timeout_s: 0.04      # one request-reply per tick, well below the 125 ms period
   watchdog_s: 0.5            # the board zeroes the current without a valid frame this long
   max_missed_ticks: 3        # consecutive missed replies ridden through before a driver fault

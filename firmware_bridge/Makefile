@@ -19,7 +19,7 @@ HDRS := $(wildcard core/*.h host/*.h)
 # ---- RP2040 (gcc-arm-none-eabi + libnewlib-arm-none-eabi, no SDK) ------------------
 ARM ?= arm-none-eabi-
 BOARD_OUT := build/board
-BOARD_SRC := board/startup.c board/hw.c board/ads1220.c board/ads1115.c board/mcp4725.c \
+BOARD_SRC := board/startup.c board/divider.S board/hw.c board/ads1220.c board/ads1115.c board/mcp4725.c \
              board/main.c $(CORE)
 BOARD_HDRS := $(wildcard board/*.h core/*.h)
 ARCH := -mcpu=cortex-m0plus -mthumb

@@ -34,7 +34,7 @@
 #define ADS1115_STUCK_US 20000u
 #define ADC_STALE_US 250000u /* no conversion for 5 ADS1220 periods (20 SPS): the ADC is lost */
 #define HW_WATCHDOG_MS 100u
-#define TICK_US 4000u /* wakes the loop for the ADS1115 and the watchdogs */
+#define TICK_US 10000u /* wakes the loop for the ADS1115 and the watchdogs */
 
 /* Range index -> converter setting, in the order of the tables in core/scaling.c. */
 static const uint8_t FILM_GAIN_LOG2[] = {2, 1, 0, 0};          /* 0.512, 1.024, 2.048, 2.5 V */

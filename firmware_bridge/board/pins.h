@@ -2,10 +2,10 @@
 #ifndef VB_PINS_H
 #define VB_PINS_H
 
-/* UART0 at 115200 8N1: the host link (a USB-UART adapter or a Pico debug probe). */
+/* UART0 at 460800 8N1: the host link (a USB-UART adapter or a Pico debug probe). */
 #define PIN_UART_TX 0
 #define PIN_UART_RX 1
-#define HOST_BAUD 115200u
+#define HOST_BAUD 460800u
 
 /* SPI0: the two ADS1220 (mode 1, 1 MHz). */
 #define PIN_SPI_SCK 18

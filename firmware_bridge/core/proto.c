@@ -264,11 +264,21 @@ static void put_hex(uint8_t *out, uint64_t v, uint8_t width)
 
 static bool put_dec(uint8_t *out, uint64_t v, uint8_t width)
 {
-    for (uint8_t i = 0; i < width; i++) {
+    /* 64-bit division is a library call of hundreds of cycles on a Cortex-M0+:
+     * use it only for the digits above 32 bits (t_us beyond 71 minutes). */
+    uint8_t i = 0;
+    uint32_t w;
+    for (; i < width && v > 0xFFFFFFFFu; i++) {
         out[width - 1 - i] = (uint8_t)('0' + (v % 10u));
         v /= 10u;
     }
-    return v == 0; /* false: did not fit */
+    if (v > 0xFFFFFFFFu) return false; /* did not fit */
+    w = (uint32_t)v;
+    for (; i < width; i++) {
+        out[width - 1 - i] = (uint8_t)('0' + (w % 10u));
+        w /= 10u;
+    }
+    return w == 0; /* false: did not fit */
 }
 
 static bool encode_field(const vb_field_t *f, const vb_value_t *v, uint8_t *out)

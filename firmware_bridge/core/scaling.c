@@ -22,10 +22,11 @@ const vb_channel_t *const VB_ADC_CHANNELS[VB_NCH] = {&VB_FILM, &VB_PSD, &VB_RTD}
 
 int64_t vb_floor_div_pow2(int64_t num, unsigned shift)
 {
-    /* >> of a negative value is implementation-defined in C; floor explicitly. */
-    int64_t d = (int64_t)1 << shift;
-    if (num >= 0) return num / d;
-    return -((-num + d - 1) / d);
+    /* >> of a negative value is implementation-defined in C: shift magnitudes
+     * only (a 64-bit division would be a slow library call on the Cortex-M0+). */
+    uint64_t mask = ((uint64_t)1 << shift) - 1u;
+    if (num >= 0) return (int64_t)((uint64_t)num >> shift);
+    return -(int64_t)((((uint64_t)0 - (uint64_t)num) + mask) >> shift);
 }
 
 int32_t vb_scale(int32_t code, uint8_t bits, int32_t fs)

@@ -26,7 +26,7 @@ const IMAGE = opt('--image');
 const VIRTUAL_S = opt('--virtual') === undefined ? null : Number(opt('--virtual'));
 const BUS_TIMING = args.includes('--bus-timing');
 const STATUS_MS = Number(opt('--status-ms', '20'));
-const BAUD = Number(opt('--baud', '115200'));
+const BAUD = Number(opt('--baud', '460800')); // the firmware's HOST_BAUD (pins.h)
 if (!IMAGE) {
   process.stderr.write('harness: --image FILE (.uf2 or .bin) is required\n');
   process.exit(2);
@@ -215,7 +215,10 @@ class ChipReset extends BasePeripheral {
   writeUint32() {}
 }
 
-let board = null; // { mcu, clock, baseNs }
+let board = null; // { mcu, clock }
+let started = false; // warm-up done, running on the wall clock
+let wall0 = 0n;
+let v0 = 0;
 let vbaseNs = 0; // virtual time before the current chip's clock
 let resets = 0;
 let lastReset = 'power-on';
@@ -245,8 +248,10 @@ function boot(reason) {
   }
   film.setDrdy(film.dataReady);
   rtd.setDrdy(rtd.dataReady);
-  if (resets > 0 || reason !== 'power-on') out({ event: 'reset', reason, t_us: Math.round(nowNs() / 1e3) });
-  resets += reason === 'power-on' && resets === 0 ? 0 : 1;
+  if (started) {
+    resets++;
+    out({ event: 'reset', reason, t_us: Math.round(nowNs() / 1e3) });
+  }
   lastReset = reason;
   drive = false;
   reportOutput();
@@ -396,6 +401,30 @@ function command(msg) {
   }
   if (msg.status) sendStatus();
   if (msg.quit) process.exit(0);
+  if (msg.start && !started) start(msg.warmup ?? '');
+}
+
+// Warm-up: run the given host frames and a second of virtual time as fast as possible,
+// so the JavaScript engine has compiled the emulator's hot paths before wall-clock
+// mode begins, then power the chip up afresh and start in step with the wall clock.
+function start(warmupHex) {
+  const t0 = Date.now();
+  for (const b of Buffer.from(warmupHex, 'hex')) rxQueue.push(b);
+  const end = nowNs() + 0.6e9;
+  while (nowNs() < end) runUntil(end);
+  txBuf = [];
+  rxQueue.length = 0;
+  resets = 0;
+  lastOutput = '';
+  board = null;
+  vbaseNs = 0;
+  boot('power-on');
+  lastReset = 'power-on';
+  started = true;
+  out({ event: 'started', warmup_wall_s: (Date.now() - t0) / 1e3 });
+  wall0 = process.hrtime.bigint();
+  v0 = nowNs();
+  step();
 }
 
 function sendStatus() {
@@ -423,8 +452,6 @@ rl.on('line', (line) => {
 });
 rl.on('close', () => process.exit(0));
 
-const wall0 = process.hrtime.bigint();
-const v0 = nowNs();
 let nextStatusNs = 0;
 function step() {
   const wallNs = Number(process.hrtime.bigint() - wall0);
@@ -436,4 +463,3 @@ function step() {
   if (nowNs() < target - 1e6) setImmediate(step);
   else setTimeout(step, 1);
 }
-step();

@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.reproduce",
     "vo2rig.cli.daemon",
     "vo2rig.bridge.cli",
+    "vo2rig.cli.board_sim",
 )
 
 

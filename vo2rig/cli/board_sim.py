@@ -1,0 +1,114 @@
+"""`vo2rig board-sim`: the board's firmware image, emulated, on a pty (firmware in the loop).
+
+    vo2rig board-sim [--link PATH] [--config F] [--image UF2] [--control FIFO]
+
+Runs firmware_bridge/build/board/vo2rig_board.uf2 (`make -C firmware_bridge
+board`) in rp2040js, with the board's converters and DAC modelled and the
+simulated rig of the config as the physics, and serves its UART0 on a pty
+linked at PATH (default: `driver.port` of the config, config/rig-serial.yaml).
+Prints {"event": "ready", ...}, then one JSON status line per second
+(current_A from the emulated DAC and drive pin, watchdog_tripped, frames_ok,
+frames_bad, flags, lag_ms, ...). Commands, one per line, on stdin and the
+optional control FIFO: those of bridge-emulator plus the board's own faults
+(`help` lists them). SIGTERM or SIGINT ends it with the current at zero and
+the link removed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from vo2rig.bridge.board_sim import BOARD_COMMANDS, DEFAULT_IMAGE, BoardSim, HarnessError
+from vo2rig.bridge.cli import DEFAULT_CONFIG, _load_driver_config, _make_inner, _open_fifo
+from vo2rig.bridge.emulator import COMMANDS
+from vo2rig.cli.errors import CliError
+from vo2rig.drivers.base import DriverError
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "board-sim",
+        help="run the board firmware image in an RP2040 emulator on a pseudo-terminal",
+        description=__doc__.split("\n\n")[0],
+        epilog="commands on stdin / the control FIFO:\n" + COMMANDS + "\n" + BOARD_COMMANDS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--link", help="symlink to create to the pty (default: driver.port of --config)")
+    p.add_argument("--config", help=f"rig config (default: {DEFAULT_CONFIG})")
+    p.add_argument("--image", default=str(DEFAULT_IMAGE),
+                   help="firmware image, .uf2 or raw .bin (default: the built one)")
+    p.add_argument("--inner", default="sim",
+                   help="the board's physics: 'sim' (the simulated rig of --config) or "
+                        "module:function returning a Driver")
+    p.add_argument("--control", help="also read commands from this FIFO (created if missing)")
+    p.add_argument("--status-interval", type=float, default=1.0, metavar="S",
+                   help="seconds between status lines (default 1)")
+    p.add_argument("--bus-timing", action="store_true",
+                   help="model SPI and I2C transfer times (slower to emulate)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the link fault injector")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config_path = args.config or DEFAULT_CONFIG
+    if args.config and not Path(config_path).exists():
+        raise CliError(f"{config_path}: no such file")
+    if not args.status_interval > 0:
+        raise CliError(f"--status-interval {args.status_interval}: must be positive")
+    cfg = _load_driver_config(config_path, required=not args.link)
+    link = args.link or (cfg.port if cfg else None)
+    if not link:
+        raise CliError(f"no --link given and no {config_path} naming driver.port")
+    if "://" in link:
+        raise CliError(f"the link must be a path, not the URL {link!r}")
+    inner = _make_inner(args.inner, config_path)
+    sim = BoardSim(inner, link, image=Path(args.image), status_interval_s=args.status_interval,
+                   status_out=sys.stdout, seed=args.seed, bus_timing=args.bus_timing)
+    try:
+        sim.start()
+    except HarnessError as exc:
+        sim.close()
+        raise CliError(f"board-sim: {exc}") from exc
+    except (OSError, DriverError) as exc:
+        sim.close()
+        raise CliError(f"cannot serve on {link}: {exc}") from exc
+
+    def stop(signum: int, frame: object) -> None:
+        sim.stop()
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    fifo = -1
+    stdin_fd, stdin_blocking = -1, True
+    try:
+        if sys.stdin is not None and not sys.stdin.closed:
+            with contextlib.suppress(OSError, ValueError):
+                stdin_fd = sys.stdin.fileno()
+                stdin_blocking = os.get_blocking(stdin_fd)
+                sim.add_control_fd(stdin_fd)
+        if args.control:
+            fifo = _open_fifo(args.control)
+            sim.add_control_fd(fifo)
+        print(json.dumps({"event": "ready", "link": str(sim.link), "pty": sim.pty_name,
+                          "inner": type(inner).__name__, "image": str(sim.image),
+                          "emulator": sim.harness_info.get("mode")}), flush=True)
+        try:
+            sim.serve()
+        except HarnessError as exc:
+            raise CliError(f"board-sim: {exc}") from exc
+    finally:
+        sim.close()
+        if fifo >= 0:
+            os.close(fifo)
+        if stdin_fd >= 0:
+            with contextlib.suppress(OSError):
+                os.set_blocking(stdin_fd, stdin_blocking)
+        print(json.dumps({"event": "stopped", "current_A": 0.0}), flush=True)
+    return 0
