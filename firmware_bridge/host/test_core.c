@@ -312,6 +312,10 @@ static void test_scenarios(const jnode_t *scenarios)
             state.codes.cur = (int32_t)codes->items[4]->i;
             if (json_get(st, "power_up")) vb_core_power_up(&core, &io, &ident);
             if (json_get(st, "poll")) vb_core_poll(&core);
+            if (json_get(st, "set_rx_bad")) core.rx_bad = (uint16_t)need(st, "set_rx_bad")->i;
+            if (json_get(st, "board_fault")) {
+                vb_core_board_fault(&core, (uint16_t)need(st, "board_fault")->i);
+            }
             if (rx_hex) {
                 size_t n = unhex(rx_hex->s, rx, sizeof(rx));
                 for (size_t b = 0; b < n; b++) {

@@ -223,6 +223,12 @@ def run_scenario(name: str, script: list[dict[str, Any]]) -> dict[str, Any]:
         if st.get("poll"):
             board.poll()
             step["poll"] = True
+        if "set_rx_bad" in st:  # start the counter near its top (saturation)
+            board.rx_bad = st["set_rx_bad"]
+            step["set_rx_bad"] = st["set_rx_bad"]
+        if "board_fault" in st:  # the board layer reports a fault (flag bits 3-6)
+            board.board_fault(st["board_fault"])
+            step["board_fault"] = st["board_fault"]
         if "rx" in st:
             tx = b"".join(board.rx(st["rx"]))
             step["rx_hex"] = st["rx"].hex()
@@ -288,8 +294,26 @@ def scenarios() -> list[dict[str, Any]]:
         {"t_us": 30, "rx": raw_frame("S", 0x33, b" +0001000 ")},  # not a field: rejected
         {"t_us": 40, "rx": raw_frame("C", 0x34, p.LAYOUTS["C"].format(CONFIG) + b" 77")},
     ]
+    faults = [
+        # power-up: the board layer reports why it booted; a configure clears it
+        {"t_us": 0, "codes": codes, "board_fault": core.WF_RESET_WATCHDOG | 0x0100,
+         "rx": e("H", 0x40)},
+        {"t_us": 10, "rx": e("C", 0x41, CONFIG)},
+        {"t_us": 20, "rx": e("S", 0x42, [-200_000])},
+        {"t_us": 30, "board_fault": core.WF_DAC_FAULT, "rx": e("Q", 0x43)},  # latched
+        {"t_us": 40, "rx": e("S", 0x44, [-100_000])},
+        {"t_us": 50, "board_fault": core.WF_ADC_STALE, "rx": e("H", 0x45)},
+        {"t_us": 60, "rx": e("C", 0x46, CONFIG)},  # cleared
+        {"t_us": 70, "rx": e("Q", 0x47)},
+        # rx_bad saturates at FFFF instead of wrapping to a small number
+        {"t_us": 80, "set_rx_bad": 0xFFFE, "rx": b"$Q0000*0000\n"},
+        {"t_us": 90, "rx": b"$Q0000*0000\n$Q0000*0000\n" + e("H", 0x48)},
+        # an empty line is no frame and not counted; an overlong one is counted
+        {"t_us": 100, "set_rx_bad": 0, "rx": b"\n\n" + e("H", 0x49)},
+        {"t_us": 110, "rx": b"$" + b"Q" * 127 + b"\n" + e("H", 0x4A)},
+    ]
     return [run_scenario("watchdog_lifecycle", wd), run_scenario("bad_input", bad),
-            run_scenario("newer_minor_host", newer)]
+            run_scenario("newer_minor_host", newer), run_scenario("board_faults", faults)]
 
 
 def layouts() -> dict[str, list[list[Any]]]:

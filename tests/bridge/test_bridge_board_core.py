@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge import core
 from vo2rig.bridge import protocol as p
@@ -25,6 +27,10 @@ def test_python_core_replays_the_shared_scenarios(vectors: dict[str, Any]) -> No
                 board.power_up()
             if step.get("poll"):
                 board.poll()
+            if "set_rx_bad" in step:
+                board.rx_bad = step["set_rx_bad"]
+            if "board_fault" in step:
+                board.board_fault(step["board_fault"])
             tx = b"".join(board.rx(bytes.fromhex(step["rx_hex"]))) if "rx_hex" in step else b""
             where = f"{sc['name']} step {k}"
             assert tx.hex() == step["tx_hex"], (where, tx)
@@ -109,3 +115,29 @@ def test_bad_frames_get_no_reply_and_are_counted() -> None:
     assert board.rx(b"\x00garbage\n") == []
     _, sample = _ask(board, "Q")
     assert sample[p.S_RXBAD] == 2
+
+
+def test_board_faults_and_saturation_are_in_the_shared_scenarios(vectors: dict[str, Any]) -> None:
+    """The scenario the C core also replays covers each nit it exists for."""
+    (sc,) = [s for s in vectors["scenarios"] if s["name"] == "board_faults"]
+    steps = sc["steps"]
+    replies = [p.decode_line(bytes.fromhex(st["tx_hex"])[:-1]) for st in steps
+               if st["tx_hex"] and bytes.fromhex(st["tx_hex"]).count(b"\n") == 1]
+    flags = [int(p.parse_payload(f, p.BOARD_TYPES)[p.H_FLAGS if f.type == "h" else p.S_FLAGS])
+             for f in replies if f.type in "hs"]
+    assert flags[0] == core.WF_RESET_WATCHDOG  # only the board-fault bits are taken
+    assert core.WF_DAC_FAULT in flags and core.WF_DAC_FAULT | core.WF_ADC_STALE in flags
+    assert flags[-1] == 0  # a configure cleared them
+    assert max(st["rx_bad"] for st in steps) == core.RX_BAD_MAX  # saturated, not wrapped
+    assert steps[-2]["rx_bad"] == 0 and steps[-1]["rx_bad"] == 1  # empty: not counted
+
+
+def test_an_empty_line_is_a_syntax_error_and_a_long_one_overlong() -> None:
+    with pytest.raises(p.FrameError) as empty:
+        p.decode_line(b"")
+    assert empty.value.kind == p.K_SYNTAX
+    (line,) = p.Deframer().feed(b"$" + b"Q" * 300 + b"\n")
+    assert len(line) == p.MAX_LINE + 1
+    with pytest.raises(p.FrameError) as long:
+        p.decode_line(line)
+    assert long.value.kind == p.K_OVERLONG

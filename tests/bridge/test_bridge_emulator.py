@@ -28,12 +28,12 @@ def test_the_link_is_a_raw_tty_that_pyserial_opens(bench: Bench, client: RawClie
     assert bench.link.is_symlink() and os.readlink(bench.link).startswith("/dev/pts/")
     assert os.isatty(client.port.fileno())
     frame, ident = client.ask("I")
-    assert frame.type == "i" and ident[:4] == (1, 0, "1.0.0", "vo2rig-emu")
+    assert frame.type == "i" and ident[:4] == (1, 1, "1.1.0", "vo2rig-emu")
 
 
 def test_configure_and_set_current_reach_the_inner_rig(bench: Bench, client: RawClient) -> None:
     _, applied = client.ask("C", CONFIG)
-    assert applied == CONFIG
+    assert applied == (1, p.PROTO_MINOR, *CONFIG[2:])  # the board reports its own version
     frame, sample = client.ask("S", (-300_000,))
     assert frame.type == "s" and sample[p.S_ISET] == -300_000
     assert bench.rig.current_A == -0.3

@@ -38,8 +38,8 @@ def test_open_identifies_configures_and_leaves_zero_current(bench: Bench) -> Non
     drv = bench.driver(current_limit_A=0.8, psd_range_V=5.0)
     drv.open()
     h = drv.health()
-    assert h.ok and "vo2rig-emu firmware 1.0.0 protocol 1.0" in h.detail
-    assert drv.identity == (1, 0, "1.0.0", "vo2rig-emu", EMULATOR_IDENTITY.uid)
+    assert h.ok and "vo2rig-emu firmware 1.1.0 protocol 1.1" in h.detail
+    assert drv.identity == (1, 1, "1.1.0", "vo2rig-emu", EMULATOR_IDENTITY.uid)
     assert drv.applied == {"watchdog_s": 0.5, "film_range_V": 2.5, "psd_range_V": 5.12,
                            "rtd_range_ohm": 202.5, "current_limit_A": 0.8}
     assert bench.emu.core.state == core.ST_IDLE and bench.rig.current_A == 0.0
@@ -230,7 +230,7 @@ class _BoardOfAnotherMajor:
 
 def test_open_refuses_another_protocol_major() -> None:
     drv = SerialDriver(SerialDriverConfig(port="fake"), serial_factory=_BoardOfAnotherMajor)
-    with pytest.raises(DriverError, match=r"protocol 2\.0, this host speaks 1\.0"):
+    with pytest.raises(DriverError, match=r"protocol 2\.0, this host speaks 1\.1"):
         drv.open()
 
 

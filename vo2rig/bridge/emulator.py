@@ -33,7 +33,7 @@ from vo2rig.bridge import channels as ch
 from vo2rig.bridge.core import ST_ARMED, BoardCore, Codes, Identity
 from vo2rig.drivers.base import Driver, DriverError
 
-EMULATOR_IDENTITY = Identity(firmware="1.0.0", board="vo2rig-emu", uid=0x00000000000000E1)
+EMULATOR_IDENTITY = Identity(firmware="1.1.0", board="vo2rig-emu", uid=0x00000000000000E1)
 
 _MAX_GARBAGE = 65536
 

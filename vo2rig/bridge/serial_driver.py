@@ -47,13 +47,37 @@ import serial
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge import protocol as p
 from vo2rig.bridge.config import SerialDriverConfig
-from vo2rig.bridge.core import ST_TRIPPED, ST_UNCONFIGURED, T_US_MOD, WF_WATCHDOG_TRIPPED
+from vo2rig.bridge.core import (
+    ST_TRIPPED,
+    ST_UNCONFIGURED,
+    T_US_MOD,
+    WF_ADC_STALE,
+    WF_BOARD_FAULTS,
+    WF_DAC_FAULT,
+    WF_RESET_POWER,
+    WF_RESET_WATCHDOG,
+    WF_WATCHDOG_TRIPPED,
+)
 from vo2rig.drivers.base import FLAG_STALE, DriverError, Health, RawSample
 
 # Host-side flag: this sample is the last good one repeated because the link missed.
 # Bits 0-2 come from the board (FLAG_WATCHDOG_TRIPPED, FLAG_ADC_OVERRANGE,
 # FLAG_CURRENT_LIMITED); bit 3 is ours and is never taken from the wire.
 _WIRE_FLAGS: Final = 0x7
+
+# The board's own faults (protocol 1.1, flag bits 3-6): each one is a DriverError at once.
+_BOARD_FAULT_TEXT: Final = (
+    (WF_DAC_FAULT, "a write to its current DAC failed (output stage off)"),
+    (WF_ADC_STALE, "an ADC stopped converting (no DRDY)"),
+    (WF_RESET_WATCHDOG, "its hardware watchdog reset it (the firmware hung)"),
+    (WF_RESET_POWER, "it was powered up again (power-on or brown-out)"),
+)
+
+
+def describe_board_faults(flags: int) -> str:
+    """The board-fault bits of a flags word in words, '; '-separated ('' if none)."""
+    return "; ".join(text for bit, text in _BOARD_FAULT_TEXT if flags & bit)
+
 
 _POLL_S: Final = 0.005  # read granularity while waiting for a reply
 _SAFE_ATTEMPTS: Final = 3  # zero-current commands sent until one is acknowledged
@@ -64,7 +88,7 @@ _COUNTERS: Final = (
     "type_errors", "field_errors", "seq_errors", "unexpected", "timeouts", "retries",
     "error_replies",
     "missed_reads", "missed_writes", "stale_samples", "disconnects", "reconnects",
-    "reconnect_failures", "board_resets", "setpoint_mismatch", "board_rx_bad",
+    "reconnect_failures", "board_resets", "board_faults", "setpoint_mismatch", "board_rx_bad",
     "read_us_last", "read_us_max", "write_us_last", "write_us_max",
 )
 _KIND_COUNTER: Final = {
@@ -212,6 +236,7 @@ class SerialDriver:
             return
         self._write_misses = 0
         flags = int(values[p.S_FLAGS])
+        self._check_board(flags)
         expected = ch.command_current(i_uA, self._configure_values[6]).i_set_uA
         if not flags & WF_WATCHDOG_TRIPPED and int(values[p.S_ISET]) != expected:
             self.counters["setpoint_mismatch"] += 1
@@ -440,9 +465,28 @@ class SerialDriver:
             self.counters["board_resets"] += 1
             self._need_handshake = True
             self._next_attempt = self._clock()
+            cause = self._reset_cause()
             raise DriverError(f"serial driver: the board on {self.config.port} reset "
-                              f"(answered {request} with: {name}); its current went to zero")
+                              f"(answered {request} with: {name}{cause}); its current went "
+                              "to zero")
         raise DriverError(f"serial driver: the board refused {request}: {name}")
+
+    def _reset_cause(self) -> str:
+        """', cause' from the flags of a heartbeat of a board that just reset, or ''."""
+        try:
+            _, hb = self._exchange("H", (), "h", self.config.reply_timeout_s)
+        except Exception:  # noqa: BLE001 - the cause is a courtesy; the reset is the fault
+            return ""
+        text = describe_board_faults(int(hb[p.H_FLAGS]))
+        return f", {text}" if text else ""
+
+    def _check_board(self, flags: int) -> None:
+        """A board fault in a reply's flags is a DriverError (the loop then zeroes the current)."""
+        bad = flags & WF_BOARD_FAULTS
+        if bad:
+            self.counters["board_faults"] += 1
+            raise DriverError(f"serial driver: the board on {self.config.port} reports a fault: "
+                              f"{describe_board_faults(bad)}")
 
     # -- samples --------------------------------------------------------------------------
 
@@ -455,8 +499,10 @@ class SerialDriver:
                 self._need_handshake = True
                 self._next_attempt = self._clock()
                 self._t_raw_last = -1
+                cause = describe_board_faults(int(v[p.S_FLAGS]))
                 raise DriverError(f"serial driver: the board on {self.config.port} reset "
-                                  "(its clock restarted); its current went to zero")
+                                  f"(its clock restarted{', ' + cause if cause else ''}); its "
+                                  "current went to zero")
             self._t_wraps += 1
         self._t_raw_last = t_raw
         s = self._sample
@@ -468,6 +514,7 @@ class SerialDriver:
         s.flags = int(v[p.S_FLAGS]) & _WIRE_FLAGS
         self.counters["board_rx_bad"] = int(v[p.S_RXBAD])
         self._have_sample = True
+        self._check_board(int(v[p.S_FLAGS]))
 
     def _cost(self, last_key: str, max_key: str, t0_ns: int) -> None:
         us = (time.perf_counter_ns() - t0_ns) // 1000
