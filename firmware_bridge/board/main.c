@@ -51,6 +51,7 @@ typedef struct {
     bool converting_psd;
     uint64_t ads1115_started_us;
     uint64_t ads1115_done_us;
+    uint8_t range[VB_NCH]; /* the range index each channel's converter is set to */
 } board_t;
 
 static board_t board;
@@ -85,9 +86,25 @@ static void io_set_dac(void *ctx, uint16_t code)
     }
 }
 
+/* The latest code of a channel re-expressed at a new full scale (saturating at the
+ * rails, which then read as overrange): until the converter's first result at the
+ * new setting arrives, a sample must not scale an old code with the new range. */
+static int32_t rescale(int32_t code, const vb_channel_t *ch, uint8_t from, uint8_t to)
+{
+    int64_t max = ((int64_t)1 << (ch->bits - 1)) - 1;
+    int64_t v = (int64_t)code * ch->ranges[from] / ch->ranges[to];
+    return (int32_t)(v > max ? max : v < -max - 1 ? -max - 1 : v);
+}
+
 static void io_set_ranges(void *ctx, uint8_t film, uint8_t psd, uint8_t rtd)
 {
     (void)ctx;
+    board.latest.film = rescale(board.latest.film, &VB_FILM, board.range[VB_CH_FILM], film);
+    board.latest.psd = rescale(board.latest.psd, &VB_PSD, board.range[VB_CH_PSD], psd);
+    board.latest.rtd = rescale(board.latest.rtd, &VB_RTD, board.range[VB_CH_RTD], rtd);
+    board.range[VB_CH_FILM] = film;
+    board.range[VB_CH_PSD] = psd;
+    board.range[VB_CH_RTD] = rtd;
     ads1220_configure(&board.film,
                       ADS1220_MUX_AIN0_AVSS | ADS1220_GAIN(FILM_GAIN_LOG2[film]) |
                           ADS1220_PGA_BYPASS,
@@ -207,6 +224,9 @@ int main(void)
     (void)mcp4725_write(VB_DAC_MID);
     (void)mcp4725_ensure_powerup_code(VB_DAC_MID); /* a no-op after the first boot */
 
+    for (int k = 0; k < VB_NCH; k++) {
+        board.range[k] = (uint8_t)(VB_ADC_CHANNELS[k]->nranges - 1);
+    }
     ads1220_init(&board.rtd, PIN_CS_RTD, PIN_DRDY_RTD);
     ads1220_init(&board.film, PIN_CS_FILM, PIN_DRDY_FILM);
     make_identity();

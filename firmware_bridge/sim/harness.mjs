@@ -314,6 +314,9 @@ function wire(mcu) {
   };
   i2c.onWriteByte = (value) => {
     bytes.push(value);
+    // The ADS1115's first byte is its pointer, in effect at once: a read after a
+    // repeated start (no STOP) reads the register just pointed at.
+    if (target === ADDR.ADS1115 && bytes.length === 1) ads1115.pointer = value & 3;
     later(() => i2c.completeWrite(target !== null), 9);
   };
   i2c.onReadByte = () => {
@@ -323,7 +326,6 @@ function wire(mcu) {
   i2c.onStop = () => {
     if (target === ADDR.MCP4725 && mode === I2CMode.Write) mcp4725.apply(bytes);
     if (target === ADDR.ADS1115 && mode === I2CMode.Write && bytes.length) {
-      ads1115.pointer = bytes[0] & 3;
       if (bytes.length >= 3 && ads1115.pointer === 1) {
         ads1115.config = (bytes[1] << 8) | bytes[2];
         if (ads1115.config & 0x8000) ads1115.startConversion(nowNs());
@@ -351,13 +353,11 @@ const rxQueue = [];
 const BYTE_NS = 10e9 / BAUD; // 8N1
 let rxNextNs = 0;
 const CYCLE_NS = 8; // 125 MHz
-const stats = { instr: 0, loops: 0 };
 
 function runUntil(targetNs) {
   const { mcu, clock } = board;
   const core = mcu.core;
   while (nowNs() < targetNs) {
-    stats.loops++;
     const t = nowNs();
     if (rxQueue.length && t >= rxNextNs && !mcu.uart[0].rxFIFO.full) {
       mcu.uart[0].feedByte(rxQueue.shift());
@@ -376,7 +376,13 @@ function runUntil(targetNs) {
       const step = horizon - t;
       clock.tick(Math.max(1, toAlarm > 0 ? Math.min(step, toAlarm) : step));
     } else {
-      for (let i = 0; i < 4096 && !core.waiting && !pendingReset && !txBuf.length; i++) { clock.tick(core.executeInstruction() * CYCLE_NS); stats.instr++; }
+      // Instructions in batches of 8 between clock ticks: the timer and the alarms then
+      // see time at most 8 instructions late, and the clock's bookkeeping costs an eighth.
+      for (let i = 0; i < 512 && !core.waiting && !pendingReset && !txBuf.length; i++) {
+        let cycles = 0;
+        for (let j = 0; j < 8 && !core.waiting; j++) cycles += core.executeInstruction();
+        clock.tick(cycles * CYCLE_NS);
+      }
     }
     if (pendingReset) {
       const why = pendingReset;
@@ -384,12 +390,23 @@ function runUntil(targetNs) {
       boot(why);
       return;
     }
-    if (txBuf.length) { out({ tx: Buffer.from(txBuf).toString('hex') }); txBuf = []; }
+    if (txBuf.length) {
+      out({ tx: Buffer.from(txBuf).toString('hex') });
+      txBuf = [];
+      if (turn.since !== null && !rxQueue.length) { // request in, reply out: wall time here
+        const ms = performance.now() - turn.since;
+        turn.n++; turn.sum += ms; turn.max = Math.max(turn.max, ms); turn.since = null;
+      }
+    }
   }
 }
 
+const turn = { n: 0, sum: 0, max: 0, since: null };
 function command(msg) {
-  if (msg.rx) for (const b of Buffer.from(msg.rx, 'hex')) rxQueue.push(b);
+  if (msg.rx) {
+    for (const b of Buffer.from(msg.rx, 'hex')) rxQueue.push(b);
+    if (turn.since === null) turn.since = performance.now();
+  }
   if (msg.analog) Object.assign(analog, msg.analog);
   if (msg.fault) {
     const f = msg.fault;
@@ -429,6 +446,7 @@ function start(warmupHex) {
 
 function sendStatus() {
   out({ status: { ...probe(), t_us: Math.round(nowNs() / 1e3), lag_ms: lagMs, resets,
+    turnaround_ms: { n: turn.n, mean: turn.n ? turn.sum / turn.n : 0, max: turn.max },
     last_reset: lastReset, dac: mcp4725.dac, pd: mcp4725.pd, drive,
     dac_writes: mcp4725.writes, dac_failed_writes: mcp4725.failedWrites,
     conversions: { rtd: rtd.conversions, film: film.conversions } } });
@@ -442,7 +460,7 @@ if (VIRTUAL_S !== null) {
   const t0 = Date.now();
   runUntil(VIRTUAL_S * 1e9);
   sendStatus();
-  out({ event: 'done', stats, virtual_s: VIRTUAL_S, wall_s: (Date.now() - t0) / 1e3 });
+  out({ event: 'done', virtual_s: VIRTUAL_S, wall_s: (Date.now() - t0) / 1e3 });
   process.exit(0);
 }
 
@@ -456,7 +474,7 @@ let nextStatusNs = 0;
 function step() {
   const wallNs = Number(process.hrtime.bigint() - wall0);
   const target = v0 + wallNs;
-  const sliceEnd = Math.min(target, nowNs() + 20e6); // yield to I/O at least every 20 ms virtual
+  const sliceEnd = Math.min(target, nowNs() + 2e6); // yield to I/O at least every 2 ms virtual
   runUntil(sliceEnd);
   lagMs = Math.max(0, (target - nowNs()) / 1e6);
   if (wallNs >= nextStatusNs) { sendStatus(); nextStatusNs = wallNs + STATUS_MS * 1e6; }

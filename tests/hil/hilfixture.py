@@ -1,4 +1,11 @@
-"""The emulated board as a subprocess on a pty, and configs pointing at it."""
+"""The emulated board as a subprocess on a pty, and configs pointing at it.
+
+Two boards: `bridge-emulator` (the protocol core in Python) and `board-sim` (the
+firmware image itself in the RP2040 emulator). The firmware one needs the
+cross-built image and the harness's npm packages (`make firmware-deps board`);
+without them its tests are skipped as NOT RUN, except under CI=true, where a
+missing prerequisite fails them.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +24,24 @@ from pathlib import Path
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
+FIRMWARE_UF2 = REPO / "firmware_bridge" / "build" / "board" / "vo2rig_board.uf2"
+RP2040JS = REPO / "firmware_bridge" / "sim" / "node_modules" / "rp2040js"
+BOARDS = ("emulator", "firmware")
+_COMMAND = {"emulator": "bridge-emulator", "firmware": "board-sim"}
+
+
+def require_firmware() -> None:
+    """Skip (NOT RUN) or, under CI, fail when the firmware-in-the-loop tier cannot run."""
+    import pytest
+
+    missing = [str(p.relative_to(REPO)) for p in (FIRMWARE_UF2, RP2040JS) if not p.exists()]
+    if not missing:
+        return
+    why = (f"firmware tests NOT RUN: missing {', '.join(missing)} "
+           "(make firmware-deps board, as root or after installing the packages it names)")
+    if os.environ.get("CI") == "true":
+        pytest.fail(why)
+    pytest.skip(why)
 
 
 def serial_config(tmp: Path, link: Path) -> Path:
@@ -51,10 +76,13 @@ class Emulator:
 
 
 @contextlib.contextmanager
-def emulator(tmp: Path, config: Path) -> Iterator[Emulator]:
+def emulator(tmp: Path, config: Path, board: str = "emulator") -> Iterator[Emulator]:
+    """The board `board` ("emulator" or "firmware") serving the config's port."""
+    if board == "firmware":
+        require_firmware()
     link = Path(yaml.safe_load(config.read_text())["driver"]["port"])
     proc = subprocess.Popen(
-        [sys.executable, "-m", "vo2rig", "bridge-emulator", "--config", str(config),
+        [sys.executable, "-m", "vo2rig", _COMMAND[board], "--config", str(config),
          "--link", str(link), "--status-interval", "0.05"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONPATH": str(REPO)})
@@ -71,9 +99,15 @@ def emulator(tmp: Path, config: Path) -> Iterator[Emulator]:
 
     threading.Thread(target=pump, daemon=True).start()
     try:
-        deadline = time.monotonic() + 20.0
+        # the firmware board warms its emulator up and waits until it keeps the wall clock
+        deadline = time.monotonic() + (20.0 if board == "emulator" else 60.0)
         while True:
-            obj = emu.lines.get(timeout=max(0.1, deadline - time.monotonic()))
+            try:
+                obj = emu.lines.get(timeout=max(0.1, deadline - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"{_COMMAND[board]} not ready: "
+                                     f"{proc.stderr.read() if proc.poll() is not None else ''}"
+                                     ) from None
             if obj.get("event") == "ready":
                 break
         yield emu

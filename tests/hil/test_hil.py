@@ -24,7 +24,7 @@ from vo2rig.experiments.simulate import simulate
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request
 
-from hilfixture import REPO, emulator, serial_config  # noqa: F401
+from hilfixture import BOARDS, REPO, emulator, serial_config  # noqa: F401
 
 # Small steps about a settled operating point: the metrics then measure tracking, not the
 # steepest climb through the transition, where a few ms of timing move the deflection most.
@@ -36,9 +36,16 @@ def _bench(cfg: Path, tmp: Path) -> Bench:
     return Bench(load_config(cfg), WallClock(), runs_dir=str(tmp / "runs"))
 
 
-def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: Path) -> None:
+@pytest.fixture(params=BOARDS)
+def board(request: pytest.FixtureRequest) -> str:
+    """Each HIL test runs against the Python emulator and against the firmware image."""
+    return str(request.param)
+
+
+def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: Path,
+                                                                    board: str) -> None:
     cfg = serial_config(tmp_path, tmp_path / "board")
-    with emulator(tmp_path, cfg):
+    with emulator(tmp_path, cfg, board):
         bench = _bench(cfg, tmp_path)
         prepared = bench.prepare("step", "pid", STEP)
         bench.open()
@@ -65,9 +72,10 @@ def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: P
     assert hil["effort_sd_ma"] == pytest.approx(sim["effort_sd_ma"], abs=2.0)
 
 
-def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path) -> None:
+def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path,
+                                                               board: str) -> None:
     cfg = serial_config(tmp_path, tmp_path / "board")
-    with emulator(tmp_path, cfg) as emu:
+    with emulator(tmp_path, cfg, board) as emu:
         bench = _bench(cfg, tmp_path)
         prepared = bench.prepare("multisine", "hinf-paper", {"duration_s": 60.0,
                                                              "initial_s": 0.0})
@@ -94,9 +102,10 @@ def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path) -
     assert last["current_A"] == 0.0
 
 
-def test_daemon_killed_mid_run_board_current_zero_within_the_watchdog(tmp_path: Path) -> None:
+def test_daemon_killed_mid_run_board_current_zero_within_the_watchdog(tmp_path: Path,
+                                                                      board: str) -> None:
     cfg = serial_config(tmp_path, tmp_path / "board")
-    with emulator(tmp_path, cfg) as emu:
+    with emulator(tmp_path, cfg, board) as emu:
         sock = tmp_path / "ctl.sock"
         daemon = subprocess.Popen(
             [sys.executable, "-m", "vo2rig", "daemon", "--config", str(cfg), "--socket",

@@ -373,6 +373,7 @@ class BoardSim(PtyEmulator):
             "flags": b.get("flags", 0),
             "board_resets": list(self.board_resets),
             "lag_ms": round(float(b.get("lag_ms", 0.0)), 1),
+            "turnaround_ms": b.get("turnaround_ms"),
             "loop_max_cycles": b.get("loop_max_cycles", 0),
             "dac_failed_writes": b.get("dac_failed_writes", 0),
             "replies": self.replies_sent,
