@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint venv clean
+.PHONY: demo test lint venv clean firmware-deps board firmware-report
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,9 +18,43 @@ demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
 	$(BIN)/vo2rig reproduce --out out/reproduce
 
-test: $(STAMP)
+test: $(STAMP) board
 	$(BIN)/ruff check vo2rig tests bench
 	$(BIN)/python -m pytest
+	@$(MAKE) --no-print-directory firmware-report
+
+# ---- the board firmware: cross toolchain, emulator harness, build ---------------------------
+# Installed with apt-get when missing and running as root; otherwise the packages are named
+# and the firmware-in-the-loop tests are reported NOT RUN (and fail under CI=true).
+FIRMWARE_APT := gcc-arm-none-eabi libnewlib-arm-none-eabi nodejs npm
+FIRMWARE_UF2 := firmware_bridge/build/board/vo2rig_board.uf2
+RP2040JS := firmware_bridge/sim/node_modules/rp2040js
+
+firmware-deps:
+	@if ! command -v arm-none-eabi-gcc >/dev/null || ! command -v npm >/dev/null \
+	    || [ ! -f /usr/lib/arm-none-eabi/newlib/libc.a ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "firmware: installing $(FIRMWARE_APT)"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(FIRMWARE_APT); \
+	  else \
+	    echo "firmware: missing packages; install them with: sudo apt-get install $(FIRMWARE_APT)"; \
+	  fi; \
+	fi
+	@if command -v npm >/dev/null && [ ! -d $(RP2040JS) ]; then \
+	  npm ci --prefix firmware_bridge/sim --no-audit --no-fund --loglevel=error; fi
+
+board: firmware-deps
+	@if command -v arm-none-eabi-gcc >/dev/null; then $(MAKE) --no-print-directory -C firmware_bridge board; \
+	else echo "firmware: no cross compiler, board image not built"; fi
+
+firmware-report:
+	@if [ ! -f $(FIRMWARE_UF2) ] || [ ! -d $(RP2040JS) ]; then \
+	  echo; echo "!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!"; \
+	  echo "!!  firmware-in-the-loop tests NOT RUN: no $(FIRMWARE_UF2) or no $(RP2040JS)"; \
+	  echo "!!  install: sudo apt-get install $(FIRMWARE_APT); then: make board"; \
+	  echo "!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!"; \
+	  if [ "$$CI" = true ]; then exit 1; fi; \
+	else echo "firmware-in-the-loop tests ran against $(FIRMWARE_UF2)"; fi
 
 clean:
 	rm -rf $(VENV) out

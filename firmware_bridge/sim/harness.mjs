@@ -226,6 +226,7 @@ const nowNs = () => vbaseNs + board.clock.nanos;
 
 function boot(reason) {
   if (board) vbaseNs += board.clock.nanos;
+  faults.hangUntilNs = 0; // a reset ends a hang
   // A fresh chip and clock: the Simulator builds them (its own run loop is not used).
   const { rp2040: mcu, clock } = new Simulator();
   mcu.logger = quietLogger;
@@ -365,12 +366,18 @@ function runUntil(targetNs) {
     }
     film.tick(t);
     rtd.tick(t);
-    let horizon = Math.min(targetNs, film.nextNs, rtd.nextNs);
+    let horizon = targetNs;
+    for (const dev of [film, rtd]) if (dev.converting && dev.nextNs > t) horizon = Math.min(horizon, dev.nextNs);
     if (rxQueue.length) horizon = Math.min(horizon, Math.max(rxNextNs, t + 1000));
+    loops++;
     if (faults.hangUntilNs > t) { // a hung firmware: time passes, no instruction runs
       const step = Math.min(horizon, faults.hangUntilNs) - t;
       const toAlarm = clock.nanosToNextAlarm;
       clock.tick(Math.max(1, toAlarm > 0 ? Math.min(step, toAlarm) : step));
+    } else if (core.waiting && (core.pendingInterrupts & core.enabledInterrupts)) {
+      // WFI ends on any pending enabled interrupt, PRIMASK or not (ARMv6-M B1.5.19);
+      // rp2040js wakes the core only when an interrupt becomes pending while it sleeps.
+      core.waiting = false;
     } else if (core.waiting) {
       const toAlarm = clock.nanosToNextAlarm;
       const step = horizon - t;
@@ -453,6 +460,7 @@ function sendStatus() {
 }
 
 let lagMs = 0;
+let loops = 0;
 boot('power-on');
 out({ event: 'ready', image: IMAGE, bytes: image.length, mode: VIRTUAL_S === null ? 'wall-clock' : 'virtual', bus_timing: BUS_TIMING });
 
@@ -475,7 +483,13 @@ function step() {
   const wallNs = Number(process.hrtime.bigint() - wall0);
   const target = v0 + wallNs;
   const sliceEnd = Math.min(target, nowNs() + 2e6); // yield to I/O at least every 2 ms virtual
+  const w0 = performance.now();
+  const v0s = nowNs();
+  loops = 0;
   runUntil(sliceEnd);
+  if (process.env.HARNESS_DEBUG && performance.now() - w0 > 30) {
+    process.stderr.write(`slow slice: ${(performance.now() - w0).toFixed(0)} ms wall for ${((nowNs() - v0s) / 1e6).toFixed(2)} ms virtual, ${loops} loops, PC ${board.mcu.core.PC.toString(16)}\n`);
+  }
   lagMs = Math.max(0, (target - nowNs()) / 1e6);
   if (wallNs >= nextStatusNs) { sendStatus(); nextStatusNs = wallNs + STATUS_MS * 1e6; }
   if (nowNs() < target - 1e6) setImmediate(step);
