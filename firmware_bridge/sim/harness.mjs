@@ -26,7 +26,9 @@ const IMAGE = opt('--image');
 const VIRTUAL_S = opt('--virtual') === undefined ? null : Number(opt('--virtual'));
 const BUS_TIMING = args.includes('--bus-timing');
 const STATUS_MS = Number(opt('--status-ms', '20'));
-const BAUD = Number(opt('--baud', '460800')); // the firmware's HOST_BAUD (pins.h)
+const BAUD = Number(opt('--baud', '460800'));
+const RX_FILE = opt('--rx-file'); // virtual mode: host lines fed one per --rx-period-ms
+const RX_PERIOD_NS = Number(opt('--rx-period-ms', '62.5')) * 1e6; // the firmware's HOST_BAUD (pins.h)
 if (!IMAGE) {
   process.stderr.write('harness: --image FILE (.uf2 or .bin) is required\n');
   process.exit(2);
@@ -466,7 +468,15 @@ out({ event: 'ready', image: IMAGE, bytes: image.length, mode: VIRTUAL_S === nul
 
 if (VIRTUAL_S !== null) {
   const t0 = Date.now();
-  runUntil(VIRTUAL_S * 1e9);
+  const lines = RX_FILE ? readFileSync(RX_FILE, 'latin1').split('\n').filter((l) => l).map((l) => l + '\n') : [];
+  started = true;
+  let k = 0;
+  for (let t = 0.2e9; t < VIRTUAL_S * 1e9; t += lines.length ? RX_PERIOD_NS : 1e9) {
+    while (nowNs() < t) runUntil(t);
+    if (lines.length) for (const b of Buffer.from(lines[k++ % lines.length], 'latin1')) rxQueue.push(b);
+    txBuf = [];
+  }
+  while (nowNs() < VIRTUAL_S * 1e9) runUntil(VIRTUAL_S * 1e9);
   sendStatus();
   out({ event: 'done', virtual_s: VIRTUAL_S, wall_s: (Date.now() - t0) / 1e3 });
   process.exit(0);

@@ -361,6 +361,7 @@ class BoardSim(PtyEmulator):
         now = time.monotonic()
         return {
             "t_s": round(now - self._t0, 3),
+            "unix_s": round(time.time(), 3),
             "link": str(self.link),
             "pty": self.pty_name if self._master >= 0 else None,
             "state": b.get("state", "?"),
