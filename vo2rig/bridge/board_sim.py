@@ -115,7 +115,8 @@ class BoardSim(PtyEmulator):
 
     def start(self) -> None:
         node = check_prerequisites(self.image)
-        cmd = [node, str(HARNESS), "--image", str(self.image), "--status-ms", "50"]
+        cmd = [node, *os.environ.get("HARNESS_NODE_FLAGS", "").split(), str(HARNESS),
+               "--image", str(self.image), "--status-ms", "50"]
         if self.bus_timing:
             cmd.append("--bus-timing")
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -169,8 +170,35 @@ class BoardSim(PtyEmulator):
                     calm_since = now
                 elif now - calm_since >= SETTLE_S:
                     break
+            self._prime(sel, deadline)
         finally:
             sel.close()
+
+    def _prime(self, sel: selectors.BaseSelector, deadline: float) -> None:
+        """A host's first contact, in step with the wall clock, before anyone can connect.
+
+        The first frames answered in wall-clock mode took 0.1-0.6 s here (once per
+        process, whatever the warm-up ran), longer than a host's handshake waits; so the
+        harness meets them now, and the chip is then powered up afresh.
+        """
+        assert self._proc is not None
+        for k, (t, v) in enumerate(_WARMUP):
+            self._tx_line.clear()
+            self.replies_sent = 0
+            self._to_harness({"rx": p.encode(t, 0x80 + k, v).hex()})
+            while b"\n" not in self._tx_line and time.monotonic() < deadline:
+                if self._proc.poll() is not None:
+                    raise HarnessError(f"the emulator harness exited ({self._proc.returncode})")
+                sel.select(0.05)
+                self._read_harness()
+        resets = self.resets
+        self._to_harness({"fault": "reset"})
+        while self.resets == resets and time.monotonic() < deadline:
+            sel.select(0.05)
+            self._read_harness()
+        self._tx_line.clear()
+        self.resets = 0
+        self.board_resets.clear()
 
     def close(self) -> None:
         if self._closed:
@@ -246,7 +274,8 @@ class BoardSim(PtyEmulator):
         elif msg.get("event") == "reset":
             self.board_resets.append(str(msg.get("reason")))
             self.resets += 1
-            self._emit({"event": "board-reset", "reason": msg.get("reason")})
+            if self._running:
+                self._emit({"event": "board-reset", "reason": msg.get("reason")})
 
     def _on_tx(self, data: bytes) -> None:
         """UART0 output: whole lines go through the link's fault injection, as replies."""
@@ -257,10 +286,11 @@ class BoardSim(PtyEmulator):
             end = line.find(b"\n")
             if end < 0:
                 break
+            if self._master < 0:
+                return  # not serving yet (priming): keep the line for _prime to see
             frame = bytes(line[: end + 1])
             del line[: end + 1]
-            if self._master >= 0:
-                self._send_reply(frame, now)
+            self._send_reply(frame, now)
 
     # -- the plant -----------------------------------------------------------------
 
