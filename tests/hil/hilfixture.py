@@ -44,10 +44,17 @@ def require_firmware() -> None:
     pytest.skip(why)
 
 
-def serial_config(tmp: Path, link: Path) -> Path:
+# The emulated firmware answers in 6-35 ms (median, loaded 2-core machine) where the board
+# takes ~1 ms: its tests allow 60 ms per reply, the most two replies per 125 ms tick permit.
+FIRMWARE_REPLY_TIMEOUT_S = 0.06
+
+
+def serial_config(tmp: Path, link: Path, board: str = "emulator") -> Path:
     """config/rig-serial.yaml with its port at `link` and repo paths made absolute."""
     data = yaml.safe_load((REPO / "config" / "rig-serial.yaml").read_text())
     data["driver"]["port"] = str(link)
+    if board == "firmware":
+        data["driver"]["reply_timeout_s"] = FIRMWARE_REPLY_TIMEOUT_S
     data["sensing"]["model_file"] = str(REPO / "config" / "models" / "self_sensing.yaml")
     data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
     cfg_dir = tmp / "etc"

@@ -33,7 +33,7 @@ CONFIG = (1, p.PROTO_MINOR, 500, 2_500_000, 10_240_000, 202_500_000, 1_000_000)
 @pytest.fixture(scope="module")
 def board(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Emulator]:
     tmp = tmp_path_factory.mktemp("firmware")
-    cfg = serial_config(tmp, tmp / "board")
+    cfg = serial_config(tmp, tmp / "board", "firmware")
     with emulator(tmp, cfg, "firmware") as emu:
         emu.config = cfg  # type: ignore[attr-defined]
         yield emu
@@ -131,6 +131,25 @@ def _status(board: Emulator, wait_s: float = 0.3) -> dict[str, Any]:
     return board.last_status()
 
 
+def _ready_after_reset(board: Emulator, timeout_s: float = 15.0) -> None:
+    """Wait until the freshly reset board answers heartbeats again, then one second more.
+
+    The emulator's first frames on a new chip are slow (a one-off per chip of 0.1-0.6 s of
+    wall time in rp2040js), longer than a host's handshake waits; a real board answers at once.
+    """
+    time.sleep(0.3)
+    link = Link(board.link)
+    try:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if any(line.startswith(b"$hEE") for line in link.ask(p.encode("H", 0xEE), 1, 1.0)):
+                time.sleep(1.0)
+                return
+        raise AssertionError("the board did not answer after its reset")
+    finally:
+        link.close()
+
+
 def _driving(drv: SerialDriver, board: Emulator, current_A: float, timeout_s: float = 3.0) -> bool:
     """Command `current_A` every 0.1 s until board-sim's DAC reports it (or the timeout)."""
     end = time.monotonic() + timeout_s
@@ -165,7 +184,7 @@ def test_a_board_fault_becomes_a_host_fault_with_the_current_at_zero(
         board.command("dac-fail off")
         board.command("drdy-resume")
         board.command("brownout")
-        time.sleep(0.3)
+        _ready_after_reset(board)
 
 
 def test_a_hung_firmware_is_reset_by_the_hardware_watchdog_and_the_host_says_so(
@@ -179,6 +198,7 @@ def test_a_hung_firmware_is_reset_by_the_hardware_watchdog_and_the_host_says_so(
         while time.monotonic() - t0 < 3.0 and _status(board, 0.02)["current_A"] != 0.0:
             pass
         zero_after = time.monotonic() - t0
+        _ready_after_reset(board)
         with pytest.raises(DriverError, match="hardware watchdog reset it"):
             _drive(drv, -0.3, 3.0)
         st = _status(board, 0.5)
@@ -189,7 +209,7 @@ def test_a_hung_firmware_is_reset_by_the_hardware_watchdog_and_the_host_says_so(
     finally:
         drv.close()
         board.command("brownout")
-        time.sleep(0.3)
+        _ready_after_reset(board)
 
 
 def test_a_brownout_mid_run_is_a_board_reset_on_the_host(board: Emulator) -> None:
@@ -197,6 +217,7 @@ def test_a_brownout_mid_run_is_a_board_reset_on_the_host(board: Emulator) -> Non
     try:
         assert _driving(drv, board, -0.1)
         board.command("brownout")
+        _ready_after_reset(board)
         with pytest.raises(DriverError, match="reset"):
             _drive(drv, -0.1, 3.0)
         st = _status(board, 0.5)

@@ -44,7 +44,7 @@ def board(request: pytest.FixtureRequest) -> str:
 
 def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: Path,
                                                                     board: str) -> None:
-    cfg = serial_config(tmp_path, tmp_path / "board")
+    cfg = serial_config(tmp_path, tmp_path / "board", board)
     with emulator(tmp_path, cfg, board):
         bench = _bench(cfg, tmp_path)
         prepared = bench.prepare("step", "pid", STEP)
@@ -74,7 +74,7 @@ def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: P
 
 def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path,
                                                                board: str) -> None:
-    cfg = serial_config(tmp_path, tmp_path / "board")
+    cfg = serial_config(tmp_path, tmp_path / "board", board)
     with emulator(tmp_path, cfg, board) as emu:
         bench = _bench(cfg, tmp_path)
         prepared = bench.prepare("multisine", "hinf-paper", {"duration_s": 60.0,
@@ -104,7 +104,7 @@ def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path,
 
 def test_daemon_killed_mid_run_board_current_zero_within_the_watchdog(tmp_path: Path,
                                                                       board: str) -> None:
-    cfg = serial_config(tmp_path, tmp_path / "board")
+    cfg = serial_config(tmp_path, tmp_path / "board", board)
     with emulator(tmp_path, cfg, board) as emu:
         sock = tmp_path / "ctl.sock"
         daemon = subprocess.Popen(

@@ -70,7 +70,7 @@ _BOARD_FAULT_TEXT: Final = (
     (WF_DAC_FAULT, "a write to its current DAC failed (output stage off)"),
     (WF_ADC_STALE, "an ADC stopped converting (no DRDY)"),
     (WF_RESET_WATCHDOG, "its hardware watchdog reset it (the firmware hung)"),
-    (WF_RESET_POWER, "it was powered up again (power-on or brown-out)"),
+    (WF_RESET_POWER, "it was reset by a power-on or brown-out"),
 )
 
 
