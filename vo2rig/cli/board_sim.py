@@ -26,8 +26,13 @@ from pathlib import Path
 from typing import Any
 
 from vo2rig.bridge.board_sim import BOARD_COMMANDS, DEFAULT_IMAGE, BoardSim, HarnessError
-from vo2rig.bridge.cli import DEFAULT_CONFIG, _load_driver_config, _make_inner, _open_fifo
 from vo2rig.bridge.emulator import COMMANDS
+from vo2rig.cli.bridge_emulator import (
+    DEFAULT_CONFIG,
+    _load_driver_config,
+    _make_inner,
+    _open_fifo,
+)
 from vo2rig.cli.errors import CliError
 from vo2rig.drivers.base import DriverError
 

@@ -9,7 +9,14 @@ only queue requests to the loop; they never touch the driver.
 Shutdown (SIGTERM, SIGINT): stop the experiment (ramp to zero within the slew
 limit, finalise the record), end the loop, leave the driver safe, exit 0. A
 crash of the loop thread: safe state, the fault recorded, exit 1 so systemd
-restarts the service.
+restarts the service. A death of the control thread (which the server is built
+never to suffer) is treated the same way: the watchdog pings stop at once, the
+run is stopped (ramp to zero), exit 1.
+
+The control thread never blocks on the loop or the disk: `stop`/`abort`/`reset`
+are queued to the loop and their reply is polled (`Waiting`); `start` (loading
+and preparing the run) and `runs` (reading the records) run on the server's
+worker thread (`Offload`).
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -27,15 +35,25 @@ from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon import protocol
 from vo2rig.daemon.notify import Notifier, watchdog_interval_s
-from vo2rig.daemon.server import ControlServer
+from vo2rig.daemon.server import ControlServer, Offload, Reply, Waiting
+from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.controllers import UnknownController
-from vo2rig.experiments.session import Bench, PreparedRun
+from vo2rig.experiments.session import PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
 from vo2rig.loop.realtime import realtime_setup
+from vo2rig.loop.status import StatusPublisher
 
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
 _READY_TICKS = 3
+# How long a thread may hold the interpreter while another wants it (CPython's default is
+# 5 ms): the loop thread waking for its tick waits at most this for the control thread.
+_SWITCH_INTERVAL_S = 0.001
+# The control thread keeps off the interpreter from this long before each tick's deadline to
+# this long after it: the loop wakes to a free interpreter lock (a `status` costs up to ~4 ms
+# of interpreter time on a loaded machine; a tick's compute is under 1 ms).
+_QUIET_BEFORE_S = 0.005
+_QUIET_AFTER_S = 0.002
 
 
 def _num(x: float) -> float | None:
@@ -50,10 +68,15 @@ class Daemon:
                            background_finalise=True)
         self.cycle = self.bench.cycle
         self.runner = self.bench.runner
+        # Other threads read the loop only through this snapshot (see vo2rig.loop.status).
+        self.loop_status = StatusPublisher(self.cycle)
         self.socket_path = socket_path
         self.notifier = Notifier()
         self.server: ControlServer | None = None
         self.loop_error: BaseException | None = None
+        self.control_error: BaseException | None = None
+        self._status_key: tuple[Any, ...] | None = None
+        self._status_reply = b""
         self.shutdown = threading.Event()
         self.last_run_dir: str | None = None
         self._loop_thread: threading.Thread | None = None
@@ -63,9 +86,14 @@ class Daemon:
     def run(self) -> int:
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda signum, frame: self.shutdown.set())
-        self.bench.open()
+        sys.setswitchinterval(_SWITCH_INTERVAL_S)
+        # the socket first: a path that is not ours to take refuses the start before the
+        # driver is touched (SocketPathError, nothing removed)
+        self.server = ControlServer(self.socket_path, self.handle, self.log,
+                                    on_crash=self._control_died, quiet=self._quiet_s)
         try:
-            self.server = ControlServer(self.socket_path, self.handle, self.log)
+            self.bench.open()
+            self.cycle.listeners.append(self.loop_status)
             self.cycle.listeners.append(self._publish)
             self._loop_thread = threading.Thread(target=self._loop, name="vo2rig-loop")
             self._loop_thread.start()
@@ -90,6 +118,18 @@ class Daemon:
                 self.log("loop_crashed", error=f"{type(exc).__name__}: {exc}")
                 self.shutdown.set()
 
+    def _quiet_s(self, now: float) -> float:
+        """Seconds the control thread should stay off the interpreter from `now` (0: none)."""
+        sched = self.runner.scheduler
+        deadline = sched.t0 + sched.k * sched.period_s  # the tick running or slept for
+        if deadline - _QUIET_BEFORE_S <= now < deadline + _QUIET_AFTER_S:
+            return deadline + _QUIET_AFTER_S - now
+        return 0.0  # between ticks, or the loop is late: never starve the clients
+
+    def _control_died(self, exc: BaseException) -> None:
+        self.control_error = exc
+        self.shutdown.set()
+
     def _wait_ticks(self, n: int, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while self.runner.ticks < n:
@@ -102,6 +142,9 @@ class Daemon:
         interval = watchdog_interval_s()
         last_tick, last_ping, last_status = -1, 0.0, ""
         while not self.shutdown.wait(min(0.1, interval or 0.1)):
+            if self.server is not None and not self.server.alive and self.control_error is None:
+                self.control_error = self.server.error or RuntimeError("control thread ended")
+                break
             now = time.monotonic()
             status = self._status_line()
             if status != last_status:
@@ -113,6 +156,11 @@ class Daemon:
             if interval is not None and tick != last_tick and now - last_ping >= interval:
                 self.notifier.watchdog()
                 last_tick, last_ping = tick, now
+        if self.control_error is not None:
+            # no more WATCHDOG=1 from here on: if the stop below hangs, systemd restarts us
+            self.log("control_lost", error=f"{type(self.control_error).__name__}: "
+                     f"{self.control_error}", action="watchdog stopped, run stopped, exit 1")
+            self.notifier.status("control socket failed: stopping")
 
     def _shutdown(self) -> int:
         self.notifier.stopping()
@@ -130,8 +178,9 @@ class Daemon:
         if self.server is not None:
             self.server.close()
         self.notifier.close()
-        self.log("exit", error=repr(self.loop_error) if self.loop_error else None)
-        return 1 if self.loop_error is not None else 0
+        error = self.loop_error or self.control_error
+        self.log("exit", error=repr(error) if error else None)
+        return 1 if error is not None else 0
 
     # -- live samples ------------------------------------------------------------------------
 
@@ -149,22 +198,37 @@ class Daemon:
 
     # -- requests (control thread) -----------------------------------------------------------
 
-    def handle(self, req: dict[str, Any], uid: int) -> bytes:
+    def handle(self, req: dict[str, Any], uid: int) -> Reply:
         cmd = req["cmd"]
-        if cmd == "status":
-            return protocol.ok(**self.status())
+        if cmd == "status":  # computed once per tick however many clients ask
+            key = (self.runner.ticks, self.cycle.state, self.last_run_dir, id(self.bench.current))
+            if key != self._status_key:
+                self._status_reply, self._status_key = protocol.ok(**self.status()), key
+            return self._status_reply
         if cmd == "runs":
-            return protocol.ok(runs=list_runs(self.bench.runs_dir, req.get("limit")))
+            return Offload(lambda: self._runs_page(req.get("limit"), req.get("offset")))
         self.log("command", cmd=cmd, uid=uid, args={k: v for k, v in req.items() if k != "cmd"})
         if cmd == "start":
-            return self._start(req)
+            return Offload(lambda: self._start(req))
         request = self.cycle.submit(Request(cmd))
-        if not request.done.wait(_REQUEST_TIMEOUT_S):
-            return protocol.error("internal", "the loop did not answer")
-        if request.error:
-            code = "not_running" if cmd in ("stop", "abort") else "bad_request"
-            return protocol.error(code, request.error)
-        return protocol.ok(state=self.cycle.state)
+
+        def reply(done: bool) -> bytes:
+            if not done:
+                return protocol.error("internal", "the loop did not answer")
+            if request.error:
+                return protocol.error(request.code or "bad_request", request.error)
+            return protocol.ok(state=self.cycle.state)
+
+        return Waiting(request.done, reply, _REQUEST_TIMEOUT_S)
+
+    def _runs_page(self, limit: int | None, offset: int | None) -> bytes:
+        """One page of the run list, newest first (worker thread)."""
+        limit = limit or protocol.RUNS_PAGE_DEFAULT
+        offset = offset or 0
+        runs = list_runs(self.bench.runs_dir, offset + limit + 1)
+        more = len(runs) > offset + limit
+        return protocol.ok(runs=runs[offset:offset + limit], offset=offset,
+                           next_offset=offset + limit if more else None)
 
     def _start(self, req: dict[str, Any]) -> bytes:
         if self.cycle.state == FAULTED:
@@ -176,17 +240,16 @@ class Daemon:
         try:
             prepared = self.bench.prepare(req["experiment"], req.get("controller"),
                                           req.get("set") or None, req.get("seed"))
-        except UnknownController as exc:
-            return protocol.error("unknown_controller", str(exc))
-        except ConfigError as exc:
-            code = ("unknown_experiment" if "unknown experiment" in str(exc)
-                    else "invalid_parameter")
-            return protocol.error(code, str(exc))
+        except (UnknownController, ConfigError) as exc:
+            # the error's kind is the reply code (unknown experiment or controller); any
+            # other config error is a bad parameter
+            return protocol.error(getattr(exc, "kind", "invalid_parameter"), str(exc))
         request = self.cycle.submit(Request("start", prepared.run))
         if not request.done.wait(_REQUEST_TIMEOUT_S) or request.error:
             prepared.writer.close()
             _discard(prepared)
-            return protocol.error("busy", request.error or "the loop did not answer")
+            return protocol.error(request.code or "busy", request.error or
+                                  "the loop did not answer")
         self.bench.current = prepared
         self.last_run_dir = str(prepared.run_dir)
         return protocol.ok(state=self.cycle.state, run_dir=str(prepared.run_dir),
@@ -194,46 +257,43 @@ class Daemon:
                            controller=prepared.binding.name)
 
     def status(self) -> dict[str, Any]:
-        cycle = self.cycle
-        rec = cycle.rec
+        """The daemon's state from the loop's last published snapshot (any thread)."""
+        snap = self.loop_status.latest
         prepared: PreparedRun | None = self.bench.current
-        run = cycle.run
-        elapsed = progress = None
-        if run is not None:
-            elapsed = max(0.0, rec.t_s - run.t_start_s)
-            progress = min(1.0, elapsed / run.program.duration_s)
+        running = prepared is not None and snap.run is not None
+        # the timing statistics are ring buffers of floats: read as they stand, at worst a tick
+        # behind (the percentiles are too costly to compute on the loop thread every tick)
         stats = self.runner.scheduler.stats.summary()
-        fault = cycle.fault
         return {
-            "state": cycle.state,
-            "experiment": prepared.experiment.name if prepared and run else None,
-            "controller": prepared.binding.name if prepared and run else None,
-            "run_dir": str(prepared.run_dir) if prepared and run else self.last_run_dir,
-            "elapsed_s": elapsed,
-            "progress": progress,
+            "state": snap.state,
+            "experiment": prepared.experiment.name if prepared and running else None,
+            "controller": prepared.binding.name if prepared and running else None,
+            "run_dir": str(prepared.run_dir) if prepared and running else self.last_run_dir,
+            "elapsed_s": snap.elapsed_s,
+            "progress": snap.progress,
             "last": {
-                "t_s": rec.t_s, "reference_um": _num(rec.reference),
-                "deflection_self_um": _num(rec.deflection_self_um),
-                "deflection_actual_um": _num(rec.deflection_actual_um),
-                "temperature_C": _num(rec.temperature_C),
-                "resistance_ohm": _num(rec.resistance_ohm), "current_A": rec.current_A,
+                "t_s": snap.t_s, "reference_um": _num(snap.reference),
+                "deflection_self_um": _num(snap.deflection_self_um),
+                "deflection_actual_um": _num(snap.deflection_actual_um),
+                "temperature_C": _num(snap.temperature_C),
+                "resistance_ohm": _num(snap.resistance_ohm), "current_A": snap.current_A,
             },
             "loop": {"lateness_p99_ms": stats["lateness_p99_ms"],
                      "compute_p99_ms": stats["compute_p99_ms"],
                      "driver_io_p99_ms": stats["io_p99_ms"],
                      "overruns": stats["overruns"], "ticks": stats["ticks"],
-                     "clamps": cycle.limiter.clamps},
-            "fault": fault.as_dict() if fault else None,
-            "driver": self.bench.driver.health().counters,
+                     "clamps": snap.clamps},
+            "fault": snap.fault.as_dict() if snap.fault else None,
+            "driver": dict(snap.driver),
         }
 
     def _status_line(self) -> str:
-        s = self.cycle.state
-        if s == FAULTED and self.cycle.fault:
-            return f"faulted: {self.cycle.fault.code}"
-        if s in (RUNNING, STOPPING) and self.cycle.run is not None:
-            return f"{s}: {self.cycle.run.name}"
-        return s
+        snap = self.loop_status.latest
+        if snap.state == FAULTED and snap.fault:
+            return f"faulted: {snap.fault.code}"
+        if snap.state in (RUNNING, STOPPING) and snap.run is not None:
+            return f"{snap.state}: {snap.run}"
+        return snap.state
 
 
 def _discard(prepared: PreparedRun) -> None:
