@@ -235,7 +235,11 @@ function boot(reason) {
   mcu.flash.set(image, 0);
   mcu.peripherals[0x40064] = new ChipReset(mcu, 'VREG_AND_CHIP_RESET_BASE', reason === 'power-on');
   if (reason === 'watchdog') mcu.peripherals[0x40058].reason = 1; // REASON.TIMER
-  mcu.peripherals[0x40058].onWatchdogTrigger = () => { pendingReset = 'watchdog'; };
+  // The trigger resets the chip: stop its countdown too. Left running, rp2040js re-arms the
+  // alarm of a decrementing timer that has reached its target 0 ns ahead, and the clock's
+  // tick() would call it again forever (the emulator hung on every watchdog reset).
+  const wdog = mcu.peripherals[0x40058];
+  wdog.onWatchdogTrigger = () => { wdog.alarm.enable = false; pendingReset = 'watchdog'; };
   // What the boot ROM does once boot2 has set up XIP: vector into the application.
   const vtor = FLASH_BASE + 0x100;
   mcu.core.VTOR = vtor;

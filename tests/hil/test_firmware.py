@@ -134,8 +134,9 @@ def _status(board: Emulator, wait_s: float = 0.3) -> dict[str, Any]:
 def _ready_after_reset(board: Emulator, timeout_s: float = 15.0) -> None:
     """Wait until the freshly reset board answers heartbeats again, then one second more.
 
-    The emulator's first frames on a new chip are slow (a one-off per chip of 0.1-0.6 s of
-    wall time in rp2040js), longer than a host's handshake waits; a real board answers at once.
+    The test's driver must meet the board after its boot, not during it: a request that lands
+    while the chip boots goes unanswered, a miss, not the reset the test is about. The
+    emulated board answered 4-27 ms after a watchdog reset here; the margin is for the load.
     """
     time.sleep(0.3)
     link = Link(board.link)
