@@ -91,8 +91,8 @@ static bool is_letter(uint8_t c)
 vb_err_t vb_frame_decode(const uint8_t *line, size_t n, vb_frame_t *out)
 {
     uint32_t seq, len, crc;
-    if (n == 0) return VB_ERR_OVERLONG;
-    if (line[0] != '$') return VB_ERR_SYNTAX;
+    if (n > VB_MAX_LINE) return VB_ERR_OVERLONG;
+    if (n == 0 || line[0] != '$') return VB_ERR_SYNTAX; /* an empty line is no frame */
     if (n < VB_MIN_LINE) return VB_ERR_LENGTH;
     if (!is_letter(line[1])) return VB_ERR_SYNTAX;
     if (!hex_parse(line + 2, 2, &seq) || !hex_parse(line + 4, 2, &len)) return VB_ERR_SYNTAX;
@@ -264,11 +264,21 @@ static void put_hex(uint8_t *out, uint64_t v, uint8_t width)
 
 static bool put_dec(uint8_t *out, uint64_t v, uint8_t width)
 {
-    for (uint8_t i = 0; i < width; i++) {
+    /* 64-bit division is a library call of hundreds of cycles on a Cortex-M0+:
+     * use it only for the digits above 32 bits (t_us beyond 71 minutes). */
+    uint8_t i = 0;
+    uint32_t w;
+    for (; i < width && v > 0xFFFFFFFFu; i++) {
         out[width - 1 - i] = (uint8_t)('0' + (v % 10u));
         v /= 10u;
     }
-    return v == 0; /* false: did not fit */
+    if (v > 0xFFFFFFFFu) return false; /* did not fit */
+    w = (uint32_t)v;
+    for (; i < width; i++) {
+        out[width - 1 - i] = (uint8_t)('0' + (w % 10u));
+        w /= 10u;
+    }
+    return w == 0; /* false: did not fit */
 }
 
 static bool encode_field(const vb_field_t *f, const vb_value_t *v, uint8_t *out)

@@ -24,7 +24,7 @@ from vo2rig.experiments.simulate import simulate
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import FAULTED, Request
 
-from _hil_helpers import REPO, emulator, serial_config
+from _hil_helpers import BOARDS, REPO, emulator, serial_config
 
 pytestmark = [pytest.mark.hil, pytest.mark.wallclock, pytest.mark.subprocess]
 
@@ -40,9 +40,16 @@ def _bench(cfg: Path, tmp: Path) -> Bench:
     return Bench(load_config(cfg), WallClock(), runs_dir=str(tmp / "runs"))
 
 
-def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: Path) -> None:
-    cfg = serial_config(tmp_path, tmp_path / "board")
-    with emulator(tmp_path, cfg):
+@pytest.fixture(params=BOARDS)
+def board(request: pytest.FixtureRequest) -> str:
+    """Each HIL test runs against the Python emulator and against the firmware image."""
+    return str(request.param)
+
+
+def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: Path,
+                                                                    board: str) -> None:
+    cfg = serial_config(tmp_path, tmp_path / "board", board)
+    with emulator(tmp_path, cfg, board):
         bench = _bench(cfg, tmp_path)
         prepared = bench.prepare("step", "pid", STEP)
         bench.open()
@@ -71,9 +78,10 @@ def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: P
     assert hil["effort_sd_ma"] == pytest.approx(sim["effort_sd_ma"], abs=2.0)
 
 
-def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path) -> None:
-    cfg = serial_config(tmp_path, tmp_path / "board")
-    with emulator(tmp_path, cfg) as emu:
+def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path,
+                                                               board: str) -> None:
+    cfg = serial_config(tmp_path, tmp_path / "board", board)
+    with emulator(tmp_path, cfg, board) as emu:
         bench = _bench(cfg, tmp_path)
         prepared = bench.prepare("multisine", "hinf-paper", {"duration_s": 60.0,
                                                              "initial_s": 0.0})
@@ -102,9 +110,10 @@ def test_rides_through_short_bursts_and_trips_on_a_long_outage(tmp_path: Path) -
     assert last["current_A"] == 0.0
 
 
-def test_daemon_killed_mid_run_board_current_zero_within_the_watchdog(tmp_path: Path) -> None:
-    cfg = serial_config(tmp_path, tmp_path / "board")
-    with emulator(tmp_path, cfg) as emu:
+def test_daemon_killed_mid_run_board_current_zero_within_the_watchdog(tmp_path: Path,
+                                                                      board: str) -> None:
+    cfg = serial_config(tmp_path, tmp_path / "board", board)
+    with emulator(tmp_path, cfg, board) as emu:
         sock = tmp_path / "ctl.sock"
         daemon = subprocess.Popen(
             [sys.executable, "-m", "vo2rig", "daemon", "--config", str(cfg), "--socket",

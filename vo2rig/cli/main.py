@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.reproduce",
     "vo2rig.cli.daemon",
     "vo2rig.cli.bridge_emulator",
+    "vo2rig.cli.board_sim",
 )
 
 
