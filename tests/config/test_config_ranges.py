@@ -251,7 +251,7 @@ def test_a_config_that_passes_builds_a_rig_that_runs(change: tuple[str, Any]) ->
 
 def test_config_loading_imports_no_plant_loop_or_experiments() -> None:
     code = ("import sys; import vo2rig.config.rig as r; r.load_config(sys.argv[1]); "
-            "print(' '.join(sorted(m for m in sys.modules if m.startswith('vo2rig'))))")
+            "print(' '.join(sorted(m for m in sys.modules if m.startswith(('vo2rig', 'numpy')))))")
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.run([sys.executable, "-c", code, str(RIG_YAML)], capture_output=True,
                           text=True, env=env, timeout=60, check=True)
@@ -263,6 +263,7 @@ def test_config_loading_imports_no_plant_loop_or_experiments() -> None:
                                                   "vo2rig.daemon.", "vo2rig.bridge."))
               and not m.endswith(".config")]
     assert upward == []
+    assert "numpy" not in modules  # a config is checked without the numeric stack
 
 
 
