@@ -17,10 +17,6 @@ the link removed.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
-import os
-import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -29,9 +25,9 @@ from vo2rig.bridge.board_sim import BOARD_COMMANDS, DEFAULT_IMAGE, BoardSim, Har
 from vo2rig.bridge.emulator import COMMANDS
 from vo2rig.cli.bridge_emulator import (
     DEFAULT_CONFIG,
-    _load_driver_config,
     _make_inner,
-    _open_fifo,
+    config_and_link,
+    serve_board,
 )
 from vo2rig.cli.errors import CliError
 from vo2rig.drivers.base import DriverError
@@ -62,17 +58,9 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    config_path = args.config or DEFAULT_CONFIG
-    if args.config and not Path(config_path).exists():
-        raise CliError(f"{config_path}: no such file")
     if not args.status_interval > 0:
         raise CliError(f"--status-interval {args.status_interval}: must be positive")
-    cfg = _load_driver_config(config_path, required=not args.link)
-    link = args.link or (cfg.port if cfg else None)
-    if not link:
-        raise CliError(f"no --link given and no {config_path} naming driver.port")
-    if "://" in link:
-        raise CliError(f"the link must be a path, not the URL {link!r}")
+    config_path, link = config_and_link(args)
     inner = _make_inner(args.inner, config_path)
     sim = BoardSim(inner, link, image=Path(args.image), status_interval_s=args.status_interval,
                    status_out=sys.stdout, seed=args.seed, bus_timing=args.bus_timing)
@@ -85,35 +73,6 @@ def run(args: argparse.Namespace) -> int:
         sim.close()
         raise CliError(f"cannot serve on {link}: {exc}") from exc
 
-    def stop(signum: int, frame: object) -> None:
-        sim.stop()
-
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
-    fifo = -1
-    stdin_fd, stdin_blocking = -1, True
-    try:
-        if sys.stdin is not None and not sys.stdin.closed:
-            with contextlib.suppress(OSError, ValueError):
-                stdin_fd = sys.stdin.fileno()
-                stdin_blocking = os.get_blocking(stdin_fd)
-                sim.add_control_fd(stdin_fd)
-        if args.control:
-            fifo = _open_fifo(args.control)
-            sim.add_control_fd(fifo)
-        print(json.dumps({"event": "ready", "link": str(sim.link), "pty": sim.pty_name,
-                          "inner": type(inner).__name__, "image": str(sim.image),
-                          "emulator": sim.harness_info.get("mode")}), flush=True)
-        try:
-            sim.serve()
-        except HarnessError as exc:
-            raise CliError(f"board-sim: {exc}") from exc
-    finally:
-        sim.close()
-        if fifo >= 0:
-            os.close(fifo)
-        if stdin_fd >= 0:
-            with contextlib.suppress(OSError):
-                os.set_blocking(stdin_fd, stdin_blocking)
-        print(json.dumps({"event": "stopped", "current_A": 0.0}), flush=True)
-    return 0
+    return serve_board(sim, {"inner": type(inner).__name__, "image": str(sim.image),
+                             "emulator": sim.harness_info.get("mode")},
+                       args.control, errors=(HarnessError,), label="board-sim")

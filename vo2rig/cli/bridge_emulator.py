@@ -129,7 +129,9 @@ def _open_fifo(path: str) -> int:
         raise CliError(f"--control {path}: {exc.strerror or exc}") from exc
 
 
-def run(args: argparse.Namespace) -> int:
+def config_and_link(args: argparse.Namespace) -> tuple[str, str]:
+    """The rig config an emulated board reads and the pty path it serves (`--link`, else
+    the config's `driver.port`)."""
     config_path = args.config or DEFAULT_CONFIG
     if args.config and not Path(config_path).exists():
         raise CliError(f"{config_path}: no such file")
@@ -139,6 +141,11 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"no --link given and no {config_path} naming driver.port")
     if "://" in link:
         raise CliError(f"the link must be a path, not the URL {link!r}")
+    return config_path, link
+
+
+def run(args: argparse.Namespace) -> int:
+    config_path, link = config_and_link(args)
     inner = _make_inner(args.inner, config_path)
     emu = PtyEmulator(inner, link, status_interval_s=args.status_interval, status_out=sys.stdout,
                       seed=args.seed)
@@ -146,6 +153,17 @@ def run(args: argparse.Namespace) -> int:
         emu.start()
     except (OSError, DriverError) as exc:
         raise CliError(f"cannot serve on {link}: {exc}") from exc
+
+    return serve_board(emu, {"inner": type(inner).__name__}, args.control)
+
+
+def serve_board(emu: PtyEmulator, ready: dict[str, Any], control: str | None,
+                errors: tuple[type[Exception], ...] = (), label: str = "") -> int:
+    """Serve `emu` until SIGTERM/SIGINT, with commands from stdin and the `--control` FIFO.
+
+    Prints the `ready` JSON line (the link and pty plus `ready`) once serving and the
+    `stopped` line at the end, whatever ends it; an error in `errors` becomes one CLI message.
+    """
 
     def stop(signum: int, frame: object) -> None:
         emu.stop()
@@ -160,12 +178,15 @@ def run(args: argparse.Namespace) -> int:
                 stdin_fd = sys.stdin.fileno()
                 stdin_blocking = os.get_blocking(stdin_fd)
                 emu.add_control_fd(stdin_fd)
-        if args.control:
-            fifo = _open_fifo(args.control)
+        if control:
+            fifo = _open_fifo(control)
             emu.add_control_fd(fifo)
         print(json.dumps({"event": "ready", "link": str(emu.link), "pty": emu.pty_name,
-                          "inner": type(inner).__name__}), flush=True)
-        emu.serve()
+                          **ready}), flush=True)
+        try:
+            emu.serve()
+        except errors as exc:
+            raise CliError(f"{label}: {exc}") from exc
     finally:
         emu.close()
         if fifo >= 0:
