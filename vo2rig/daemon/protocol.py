@@ -32,9 +32,8 @@ from __future__ import annotations
 
 import json
 import re
+from itertools import accumulate
 from typing import Any
-
-import numpy as np
 
 MAX_REQUEST_BYTES = 4 * 1024  # a start with a dozen overrides is under 1 KiB
 MAX_DEPTH = 16  # nesting of objects and arrays, the request object itself counts 1
@@ -64,7 +63,7 @@ RANGES: dict[tuple[str, str], tuple[int, int]] = {
 # brackets nested 17 deep, even inside a string.
 _LONG_NUMBER = re.compile(rb"[-+0-9.eE]{%d,}" % (MAX_NUMBER_CHARS + 1))
 _NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
-_DELTA = bytes.maketrans(b"[{]}", bytes([1, 1, 255, 255]))  # int8: +1 open, -1 close
+_OPENING = frozenset(b"[{")
 
 
 class ProtocolError(Exception):
@@ -81,10 +80,10 @@ def check_bounds(line: bytes | bytearray) -> None:
     if _LONG_NUMBER.search(line):
         raise ProtocolError("too_large", f"a number longer than {MAX_NUMBER_CHARS} characters")
     brackets = bytes(line).translate(None, _NOT_BRACKETS)
-    if brackets.count(b"[") + brackets.count(b"{") > MAX_DEPTH:
-        depth = np.frombuffer(brackets.translate(_DELTA), dtype=np.int8).cumsum()
-        if int(depth.max()) > MAX_DEPTH:
-            raise ProtocolError("too_large", f"nesting deeper than {MAX_DEPTH}")
+    # at most MAX_REQUEST_BYTES brackets: a plain pass keeps numpy out of the client
+    if (brackets.count(b"[") + brackets.count(b"{") > MAX_DEPTH
+            and max(accumulate(1 if b in _OPENING else -1 for b in brackets)) > MAX_DEPTH):
+        raise ProtocolError("too_large", f"nesting deeper than {MAX_DEPTH}")
 
 
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
