@@ -175,6 +175,7 @@ def test_unmutated_configs_pass() -> None:
         assert check_config(base)[0] == 0
 
 
+@pytest.mark.subprocess
 def test_empty_structural_list_fails_simulate_the_same_way(tmp_path: Path) -> None:
     """`plant.film.structural: []` used to pass check-config and crash `simulate`."""
     p = _mutate(tmp_path, RIG_YAML, {"plant.film.structural": []})
@@ -188,6 +189,7 @@ def test_empty_structural_list_fails_simulate_the_same_way(tmp_path: Path) -> No
     assert not (tmp_path / "runs").exists()
 
 
+@pytest.mark.subprocess
 def test_current_limit_1000_in_a_child_process(tmp_path: Path) -> None:
     p = _mutate(tmp_path, RIG_YAML, {"safety.current_limit_A": 1000})
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -220,6 +222,7 @@ def _one_value_in_range(draw: st.DrawFn) -> tuple[str, Any]:
     return key, draw(_in_range(tp, meta))
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(_one_value_in_range())
@@ -249,6 +252,7 @@ def test_a_config_that_passes_builds_a_rig_that_runs(change: tuple[str, Any]) ->
     driver.close()
 
 
+@pytest.mark.subprocess
 def test_config_loading_imports_no_plant_loop_or_experiments() -> None:
     code = ("import sys; import vo2rig.config.rig as r; r.load_config(sys.argv[1]); "
             "print(' '.join(sorted(m for m in sys.modules if m.startswith(('vo2rig', 'numpy')))))")

@@ -11,6 +11,9 @@ import pytest
 
 from vo2rig.cli.main import main
 
+# tier: see "Tests and checks" in the README
+pytestmark = [pytest.mark.slow]
+
 
 def run_cli(*argv: str) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()

@@ -19,6 +19,9 @@ from vo2rig.recording import load_run
 
 from _daemon_helpers import make_config
 
+# tier: see "Tests and checks" in the README
+pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
+
 
 class Boom(BaseException):
     """Not an Exception: gets past every per-connection guard, as a real bug of the server might."""

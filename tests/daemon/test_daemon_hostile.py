@@ -21,6 +21,9 @@ from vo2rig.cli.errors import EXIT_FAILURE, EXIT_USAGE
 
 from _daemon_helpers import Daemon, cli, env, make_config, running_daemon
 
+# tier: see "Tests and checks" in the README
+pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
+
 STOP = b'{"cmd":"stop"}\n'
 
 

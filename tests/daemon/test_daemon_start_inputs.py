@@ -8,7 +8,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from _daemon_helpers import running_daemon
+
+# tier: see "Tests and checks" in the README
+pytestmark = [pytest.mark.subprocess]
 
 INVALID_NAME = ("experiment: invalid name: expected letters, digits, '_' or '-' (at most 64), "
                 "the name of a file in the experiments directory")

@@ -18,6 +18,9 @@ from vo2rig.daemon.server import ControlServer, SocketPathError, bind_socket
 
 from _daemon_server import Scripted, read_replies, read_reply, serving
 
+# tier: see "Tests and checks" in the README
+pytestmark = [pytest.mark.wallclock]
+
 STOP = b'{"cmd":"stop"}\n'
 STATUS = b'{"cmd":"status"}\n'
 

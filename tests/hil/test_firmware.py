@@ -23,6 +23,9 @@ from vo2rig.drivers.base import DriverError
 
 from _hil_helpers import REPO, Emulator, emulator, serial_config
 
+# tier: see "Tests and checks" in the README
+pytestmark = [pytest.mark.hil, pytest.mark.subprocess]
+
 VECTORS = json.loads((REPO / "firmware_bridge" / "vectors" / "frames.json").read_text())
 HOST_FRAMES = [v for v in VECTORS["frames"] if v["dir"] == "to_board"]
 ERROR_CODE = {p.K_TYPE: p.E_UNKNOWN_TYPE, p.K_LENGTH: p.E_BAD_LENGTH, p.K_FIELD: p.E_BAD_FIELD}

@@ -189,6 +189,7 @@ def test_parallel_creations_get_distinct_directories(tmp_path: Path) -> None:
         assert json.loads((d / "meta.json").read_text())["run_id"] == d.name
 
 
+@pytest.mark.subprocess
 def test_eight_simulations_at_once_into_one_runs_directory(tmp_path: Path) -> None:
     runs = tmp_path / "runs"
     env = {**os.environ, "PYTHONPATH": str(REPO)}

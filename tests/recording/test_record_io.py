@@ -30,6 +30,9 @@ from vo2rig.recording import RecordError, RunWriter, list_runs, load_run
 
 from _recording_disk import IS_ROOT, Disk, FaultyDisk, fill, full_disk, small_tmpfs, uninstall
 
+# tier: see "Tests and checks" in the README
+pytestmark = [pytest.mark.subprocess]
+
 REPO = Path(__file__).resolve().parents[2]
 LONG_STEP = {"hold_s": 30.0, "initial_s": 1.0, "settle_s": 1.0}
 SHORT_STEP = ["--set", "hold_s=1", "--set", "initial_s=1", "--set", "settle_s=1"]
