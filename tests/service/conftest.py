@@ -31,6 +31,7 @@ from _service_install import install_script
 from _service_root import CACHE, booted, ensure_root, missing_tools
 
 _not_run: list[str] = []
+_ran: list[str] = []  # what the booted tier did, for the closing summary
 HOST_CA = "/etc/ssl/certs/ca-certificates.crt"
 
 
@@ -47,6 +48,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 def pytest_terminal_summary(terminalreporter: Any) -> None:
+    for line in _ran:
+        terminalreporter.write_line(line, bold=True)
     if _not_run:
         bar = "!" * 78
         terminalreporter.write_line(bar, red=True, bold=True)
@@ -110,8 +113,9 @@ def service() -> Iterator[Service]:
                 journal = c.run("journalctl -u vo2rig --no-pager -n 60").stdout
                 pytest.fail(f"the README's install section failed (exit {r.returncode}):\n"
                             f"{log[-4000:]}\n--- journal ---\n{journal}", pytrace=False)
-            print(f"service tier: root ready + boot {t1 - t0:.1f} s, README install "
-                  f"{install_s:.1f} s")
+            _ran.append(f"service tier ran: systemd booted as PID 1 in a container "
+                        f"(root ready + boot {t1 - t0:.1f} s), the README's install section "
+                        f"in {install_s:.1f} s; logs in {ARTIFACTS}")
             svc = Service(c, board, log, install_s)
             yield svc
             (ARTIFACTS / "journal.txt").write_text(
