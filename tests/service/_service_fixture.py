@@ -123,9 +123,15 @@ class Service:
             time.sleep(0.5)
         raise AssertionError(f"state {s.get('state')!r} after {timeout_s} s, not {state!r}: {s}")
 
-    def wait_answering(self, timeout_s: float, not_pid: str = "") -> tuple[float, str]:
-        """Poll `vo2rig status` until it answers from a main PID other than not_pid."""
-        t0 = time.monotonic()
+    def wait_answering(
+        self, timeout_s: float, not_pid: str = "", since: float | None = None
+    ) -> tuple[float, str]:
+        """Poll `vo2rig status` until it answers from a main PID other than not_pid.
+
+        Returns the seconds from `since` (a time.monotonic() value; default: now)
+        to the first answer, and the answering main PID.
+        """
+        t0 = time.monotonic() if since is None else since
         while time.monotonic() - t0 < timeout_s:
             pid = self.show("MainPID")["MainPID"]
             if pid not in ("0", not_pid):

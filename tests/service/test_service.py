@@ -220,11 +220,13 @@ def test_kill9_restarts_and_the_run_is_recorded_interrupted(service: Service) ->
     time.sleep(2)
     restarts = int(service.show("NRestarts")["NRestarts"])
     pid = service.show("MainPID")["MainPID"]
-    service.sh(f"kill -9 {pid}")
+    # timed from before the kill is sent: systemd's RestartSec counts from the
+    # death, which happens while `sh` is still returning
     t_kill = time.monotonic()
+    service.sh(f"kill -9 {pid}")
     # the board's own watchdog zeroes the current meanwhile
     assert service.board.status_after(t_kill + 1.0)["current_A"] == 0.0
-    answered_s, new_pid = service.wait_answering(60, not_pid=pid)
+    answered_s, new_pid = service.wait_answering(60, not_pid=pid, since=t_kill)
     FIGURES["kill9_to_status_s"] = answered_s
     print(f"kill -9 -> restarted daemon answers status: {answered_s:.2f} s")
     assert int(service.show("NRestarts")["NRestarts"]) == restarts + 1
