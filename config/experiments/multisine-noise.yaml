@@ -2,7 +2,7 @@ kind: multisine
 description: >
   The multisine with white actuation noise of at most +-0.01 A added to the controller's effort
   (I_d in Fig. 4; paper Sec. V-C, Table IV). Seeded.
-controllers: [pid, hinf-paper, hinf, hinf-integral]
+controllers: [pid, hinf-paper, hinf, hinf-integral, cascade]
 default_controller: hinf
 params:
   frequencies_Hz: [0.001, 0.005, 0.01]

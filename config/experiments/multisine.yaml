@@ -2,7 +2,7 @@ kind: multisine
 description: >
   Sum of sines at 0.001, 0.005 and 0.01 Hz, 20 um peak about 35 um, one period of the slowest
   component (paper Sec. V-B, Table III).
-controllers: [pid, hinf-paper, hinf, hinf-integral]
+controllers: [pid, hinf-paper, hinf, hinf-integral, cascade]
 default_controller: hinf
 params:
   frequencies_Hz: [0.001, 0.005, 0.01]

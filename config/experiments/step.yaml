@@ -2,7 +2,7 @@ kind: step
 description: >
   Three setpoints held 15 s each from the idle state (paper Sec. V-A, Table II). The paper does
   not state its setpoints; these span the actuation range in the steep part of the transition.
-controllers: [pid, hinf-paper, hinf, hinf-integral]
+controllers: [pid, hinf-paper, hinf, hinf-integral, cascade]
 default_controller: hinf
 params:
   setpoints_um: [20.0, 40.0, 55.0]

@@ -16,6 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a sweep parameter, e.g. rate_C_per_s=0.1")
     p.add_argument("--no-minor-loops", action="store_true", help="skip the validation cycle")
+    p.add_argument("--no-reversal-curves", action="store_true",
+                   help="skip the FORC cycle (no deflection-temperature model: no `cascade`)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE", help="write the Fig. 3 analogue as PNG")
     p.set_defaults(func=run)
@@ -31,12 +33,17 @@ def run(args: argparse.Namespace) -> int:
     loaded = load_config(args.config)
     try:
         cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir,
-                        overrides=parse_overrides(args.set), minor_loops=not args.no_minor_loops)
+                        overrides=parse_overrides(args.set), minor_loops=not args.no_minor_loops,
+                        reversal_curves=not args.no_reversal_curves)
     except CalibrationError as exc:
         raise CliError(f"calibration failed: {exc}", EXIT_FAILURE) from None
     summary = {**cal.result.summary(), "model_path": str(cal.model_path),
                "major_loop_run": str(cal.major_run),
-               "minor_loop_run": str(cal.minor_run) if cal.minor_run else None}
+               "minor_loop_run": str(cal.minor_run) if cal.minor_run else None,
+               "reversal_curves_run": str(cal.forc_run) if cal.forc_run else None,
+               "actuation_model": ({k: (None if v is None else round(v, 4))
+                                    for k, v in cal.actuation.items()}
+                                   if cal.actuation else None)}
     if args.plot:
         plot(cal.result, args.plot)
         summary["plot"] = args.plot
@@ -46,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     keys = ("degree", "input", "max_error_um", "max_error_heating_um", "max_error_cooling_um",
             "mid_range_max_error_um", "within_2um_fraction", "hysteresis_model",
             "hysteresis_model_max_error_um", "polynomial_minor_loop_max_error_um",
-            "hysteresis_model_minor_loop_max_error_um", "model_path")
+            "hysteresis_model_minor_loop_max_error_um", "actuation_model", "model_path")
     for k in keys:
         print(f"  {k:42s} {summary[k]}")
     return 0

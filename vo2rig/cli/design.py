@@ -59,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
     if controllers_dir is None:
         p = Path(cfg.controllers_dir)
         controllers_dir = p if p.is_absolute() else base / p
+    if name == "cascade":
+        return _design_cascade(args, cfg, controllers_dir)
     try:
         res = design(name, cfg, controllers_dir=controllers_dir)
     except SynthesisError as exc:
@@ -76,6 +78,36 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(res.report, allow_nan=False))
     else:
         print(format_summary(res.report))
+    return 0
+
+
+def _design_cascade(args: argparse.Namespace, cfg: ControlConfig, controllers_dir: Path) -> int:
+    """`cascade`: from the rig's calibration (its model file's hysteresis model)."""
+    from vo2rig.config.rig import find_config, load_config
+    from vo2rig.control.design import design_cascade_file
+    from vo2rig.experiments.bench import load_sensing_models
+    from vo2rig.experiments.controllers import actuation_params
+
+    loaded = load_config(args.config if args.config else find_config(None))
+    models = load_sensing_models(loaded)
+    res = design_cascade_file(cfg, actuation_params(models), controllers_dir=controllers_dir)
+    if args.json:
+        print(json.dumps(res.report, allow_nan=False))
+        return 0
+    r = res.report
+    same = " (unchanged: it held this controller)" if r.get("file_written") is False else ""
+    print("\n".join([
+        "controller cascade",
+        f"  outer integral gain        {r['gains']['outer_ki']:.4g} per tick",
+        f"  preview                    {r['preview_ticks']} ticks",
+        f"  robust-stability bound     {r['robust_stability_bound']:.4g} (small gain, "
+        f"hysteresis gain +-{r['uncertainty']['hysteresis_gain']:g}, over delta and stage "
+        "gain)",
+        f"  closed loop max |pole|     {r['closed_loop_max_pole_abs']:.4f} nominal, "
+        f"{r['closed_loop_max_pole_abs_worst']:.4f} worst",
+        f"  robustly stable            {r['robustly_stable']}",
+        f"  saved                      {r['saved_to']}{same}",
+    ]))
     return 0
 
 

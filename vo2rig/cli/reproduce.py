@@ -27,7 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_reproduce(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
-    from vo2rig.experiments.reproduce import markdown_table, reproduce, write_outputs
+    from vo2rig.experiments.reproduce import (
+        extra_table,
+        markdown_table,
+        reproduce,
+        write_outputs,
+    )
 
     loaded = load_config(args.config)
     out = Path(args.out)
@@ -42,6 +47,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
     print(markdown_table(result, "on"))
     if not args.no_feedforward_comparison:
         print(markdown_table(result, "off"))
+    print(extra_table(result))
     for name, path in files.items():
         print(f"{name}: {path}")
     return 0

@@ -32,9 +32,13 @@ _RAD_S_MAX = 1e9  # corner frequencies, poles and zeros (rad/s)
 
 # The deflection controllers, the one list of their names (the experiments' controller
 # registry, `vo2rig.experiments.controllers.CONTROLLERS`, adds the temperature PID and open loop).
-ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral"]
+ControllerName = Literal["pid", "hinf-paper", "hinf", "hinf-integral", "cascade"]
 CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
 SYNTHESISED: tuple[str, ...] = ("hinf", "hinf-integral")  # synthesised offline, loaded from files
+PAPER_CONTROLLERS: tuple[str, ...] = ("pid", "hinf-paper", "hinf", "hinf-integral")  # Tables II-IV
+# designed by `vo2rig design` from the calibration's deflection-temperature hysteresis model
+# and saved; the law needs the RTD temperature and the program's preview (`vo2rig.control.cascade`)
+CASCADE: tuple[str, ...] = ("cascade",)
 
 
 @dataclass(frozen=True)
@@ -141,6 +145,41 @@ class IntegralConfig:
     def __post_init__(self) -> None:
         if not self.pole_rad_s < self.corner_rad_s:
             raise ValueError("pole_rad_s must be below corner_rad_s")
+
+
+@dataclass(frozen=True)
+class CascadeConfig:
+    """`cascade`: inverse hysteresis + preview + inner temperature loop (`control.cascade`).
+
+    `vo2rig design --controller cascade` takes the stage model from `control.model` and
+    `control.feedforward.peltier`, the hysteresis model from the calibration, and chooses
+    the outer gain: the largest on `outer_ki_grid` whose robust-stability bound over the
+    claimed uncertainty is at most `robust_bound_max` (see `vo2rig.control.cascade_design`).
+    """
+
+    closed_loop_s: float = num(1.0, ge=0, le=60, doc="inner approach time constant; 0 deadbeat")
+    # extra preview ticks; null: round(closed_loop_s / sample_time_s), which cancels the
+    # approach's lag on a ramp
+    preview_extra_ticks: int | None = num(None, ge=0, le=400)
+    bias_time_s: float = num(2.0, gt=0, le=600, doc="temperature bias (integral) time constant")
+    outer_ki_grid: tuple[float, ...] = num(
+        (0.005, 0.01, 0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2), gt=0, le=1, min_items=1,
+        max_items=100, doc="outer integral gains per tick tried, um per um")
+    # the uncertainty the robust-stability bound covers, besides delta in [-1, 1]
+    hysteresis_gain_uncertainty: float = num(0.5, ge=0, lt=1,
+                                             doc="|dy/dT actual / model - 1| at most this")
+    stage_gain_uncertainty: float = num(0.3, ge=0, lt=1,
+                                        doc="|dT/dI actual / Peltier map - 1| at most this")
+    robust_bound_max: float = num(0.8, gt=0, le=1)
+    tracking_band_C: float = num(0.3, gt=0, le=50,
+                                 doc="the outer loop integrates while |T - T_ref| <= this")
+    correction_max_um: float = num(10.0, gt=0, le=100, doc="bound of the outer correction")
+    temperature_min_C: float = num(20.0, ge=STAGE_MIN_C, le=STAGE_MAX_C)
+    temperature_max_C: float = num(88.0, ge=STAGE_MIN_C, le=STAGE_MAX_C)
+
+    def __post_init__(self) -> None:
+        if not self.temperature_min_C < self.temperature_max_C:
+            raise ValueError("cascade: temperature_min_C must be below temperature_max_C")
 
 
 @dataclass(frozen=True)
@@ -266,6 +305,7 @@ class ControlConfig:
     hinf_paper: PaperControllerConfig = field(default_factory=PaperControllerConfig)
     synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
     hinf_integral: IntegralConfig = field(default_factory=IntegralConfig)
+    cascade: CascadeConfig = field(default_factory=CascadeConfig)
     pid: PidConfig = field(default_factory=PidConfig)
     state_space: StateSpaceLawConfig = field(default_factory=StateSpaceLawConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)

@@ -5,6 +5,7 @@ Used by `vo2rig design`; returns plain data so the CLI only formats it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,7 +15,7 @@ import numpy as np
 
 from vo2rig.config.schema import to_plain
 from vo2rig.control.analysis import Analysis, analyse
-from vo2rig.control.config import CONTROLLER_NAMES, SYNTHESISED, ControlConfig
+from vo2rig.control.config import CASCADE, CONTROLLER_NAMES, SYNTHESISED, ControlConfig
 from vo2rig.control.controllers import controller_models
 from vo2rig.control.lti import DiscreteController, StateSpace, discretise
 
@@ -91,6 +92,66 @@ def round_sig(v: float, digits: int) -> float:
     return float(f"{float(v):.{digits}g}")
 
 
+@dataclass
+class CascadeDesignResult:
+    name: str
+    report: dict[str, Any]
+    saved_to: Path | None
+
+
+def design_cascade_file(cfg: ControlConfig, actuation: Any, *,
+                        controllers_dir: str | Path | None = None) -> CascadeDesignResult:
+    """Design `cascade` from the calibration's hysteresis model, save it, report it."""
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.control.cascade_design import design_cascade
+    from vo2rig.control.store import (
+        cascade_fingerprint,
+        controller_path,
+        hysteresis_fingerprint,
+        save_cascade,
+    )
+
+    if actuation is None:
+        raise ConfigError("sensing.model_file", "actuation",
+                          "the self-sensing model file has no deflection-temperature hysteresis "
+                          "model: run `vo2rig calibrate` (with its reversal curves) first")
+    dt = cfg.sample_time_s
+    gains, an, tried = design_cascade(cfg, dt)
+    sha = hysteresis_fingerprint(actuation)
+    c = cfg.cascade
+    uncertainty = {"delta": [-1.0, 1.0], "tau_uncertainty": cfg.model.tau_uncertainty,
+                   "stage_gain": c.stage_gain_uncertainty,
+                   "hysteresis_gain": c.hysteresis_gain_uncertainty}
+    summary = {k: v for k, v in an.as_dict().items() if k != "per_delta"}
+    prov = {
+        "method": "inverse Preisach feedforward with preview, IMC inner temperature loop, "
+                  "integral outer deflection loop; outer gain the largest meeting the "
+                  "robust-stability bound",
+        "hysteresis_sha256": sha,
+        "design_fingerprint": cascade_fingerprint(cfg, dt, sha),
+        "uncertainty": uncertainty,
+        "robust_stability": {k: (round_sig(v, 6) if isinstance(v, float) else v)
+                             for k, v in summary.items()},
+        "outer_ki_tried": [{k: round_sig(v, 6) for k, v in t.items()} for t in tried],
+    }
+    path = controller_path(cfg, "cascade", controllers_dir)
+    written = save_cascade(path, gains, actuation, prov)
+    report: dict[str, Any] = {
+        "controller": "cascade",
+        "gains": dataclasses.asdict(gains),
+        "preview_ticks": gains.preview_ticks,
+        "uncertainty": uncertainty,
+        **an.as_dict(),
+        "outer_ki_tried": tried,
+        "hysteresis_cells": actuation.cells,
+        "hysteresis_grid_C": [actuation.grid_start_C,
+                              actuation.grid_start_C + actuation.cells * actuation.grid_step_C],
+        "saved_to": str(path),
+        "file_written": written,
+    }
+    return CascadeDesignResult("cascade", _clean(report), path)
+
+
 def design(
     name: str, cfg: ControlConfig, *, controllers_dir: str | Path | None = None,
     synthesise: bool = True,
@@ -99,8 +160,9 @@ def design(
 
     With `synthesise=False`, a synthesised controller is loaded from its file instead.
     Raises SynthesisError (synthesis), ConfigError (config/files), ValueError (name).
+    `cascade` is designed by `design_cascade_file`.
     """
-    if name not in CONTROLLER_NAMES:
+    if name not in CONTROLLER_NAMES or name in CASCADE:
         raise ValueError(f"unknown controller {name!r}")
     saved: Path | None = None
     written = False

@@ -6,8 +6,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vo2rig.config.schema import ConfigError
+from typing import Any
+
 from vo2rig.control.base import NO_LIMITS, Law, Limits
-from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
+from vo2rig.control.config import CASCADE, CONTROLLER_NAMES, ControlConfig
 from vo2rig.control.controllers import controller_models, pid_law
 from vo2rig.control.feedforward import FeedforwardLaw, feedforward_from_config
 from vo2rig.control.laws import StateSpaceLaw
@@ -20,6 +22,7 @@ def make_law(
     *,
     branch_curve: tuple[Sequence[float], Sequence[float]] | None = None,
     controllers_dir: str | Path | None = None,
+    actuation: Any | None = None,
 ) -> Law:
     """A ready law for controller `name` at loop period `dt_s`.
 
@@ -30,6 +33,11 @@ def make_law(
     `cfg.feedforward.enabled`, the law is wrapped in the operating-point
     feedforward, using `branch_curve` = (deflection_um, temperature_C) from the
     self-sensing calibration, or the config's inline curve.
+
+    `cascade` is loaded from its file too and checked against `actuation`, the
+    calibration's deflection-temperature model (`HysteresisParams`, None without one);
+    it carries its own feedforward (the inverse hysteresis), so
+    `control.feedforward.enabled` does not wrap it.
 
     Raises ConfigError (naming the file or key) for an unknown name, a
     missing/corrupt/mismatched controller file, or a missing feedforward curve.
@@ -42,6 +50,8 @@ def make_law(
     if not dt_s > 0:
         raise ConfigError("control", "sample_time_s", f"loop period must be > 0, got {dt_s!r}")
     limits = Limits.from_config(cfg.limits)
+    if name in CASCADE:
+        return cascade_law(cfg, dt_s, limits, controllers_dir, actuation)
     inner_limits = NO_LIMITS if cfg.feedforward.enabled else limits
     law: Law
     if name == "pid":
@@ -56,3 +66,14 @@ def make_law(
             raise ConfigError("control", "feedforward", str(exc)) from None
         law = FeedforwardLaw(law, ff, limits, dt_s)
     return law
+
+
+def cascade_law(cfg: ControlConfig, dt_s: float, limits: Limits,
+                controllers_dir: str | Path | None, actuation: Any | None) -> Law:
+    from vo2rig.control.cascade import CascadeLaw
+    from vo2rig.control.store import controller_path, hysteresis_fingerprint, load_cascade
+
+    sha = None if actuation is None else hysteresis_fingerprint(actuation)
+    gains, hyst, _ = load_cascade(controller_path(cfg, "cascade", controllers_dir), cfg, dt_s,
+                                  sha)
+    return CascadeLaw("cascade", gains, hyst, cfg.feedforward.peltier, limits)

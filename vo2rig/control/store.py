@@ -263,3 +263,144 @@ def load_controller(
     if np.max(np.abs(disc.poles()), initial=0.0) > 1.0 + 1e-9:
         raise ConfigError(src, "discrete.A", f"the saved controller is unstable; {redo}")
     return cont, disc, prov
+
+
+# -- the cascade controller (`vo2rig.control.cascade`): format vo2rig-controller/2 ----------
+
+CASCADE_FORMAT = "vo2rig-controller/2"
+
+
+def hysteresis_fingerprint(params: Any) -> str:
+    """sha256 of a hysteresis model's numbers (`HysteresisParams`), as written."""
+    plain = {k: ([canonical(v) for v in val] if isinstance(val, tuple) else
+                 (canonical(val) if isinstance(val, float) else val))
+             for k, val in to_plain(params).items()}
+    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()
+
+
+def cascade_fingerprint(cfg: ControlConfig, dt_s: float, hysteresis_sha: str) -> str:
+    """sha256 of what a cascade design depends on: stage model, map, settings, hysteresis."""
+    parts = {
+        "controller": "cascade",
+        "model": to_plain(cfg.model),
+        "peltier": to_plain(cfg.feedforward.peltier),
+        "cascade": to_plain(cfg.cascade),
+        "limits": to_plain(cfg.limits),
+        "sample_time_s": dt_s,
+        "hysteresis": hysteresis_sha,
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
+
+
+def _cascade_checksum(body: dict[str, Any]) -> str:
+    keyed = {k: body[k] for k in ("controller", "law", "gains", "hysteresis")}
+    return hashlib.sha256(json.dumps(keyed, sort_keys=True).encode()).hexdigest()
+
+
+def save_cascade(path: Path, gains: Any, hysteresis: Any, provenance: dict[str, Any]) -> bool:
+    """Write a cascade controller file atomically; False (untouched) if it holds this one."""
+    hyst = {k: ([canonical(v) for v in val] if isinstance(val, tuple) else
+                (canonical(val) if isinstance(val, float) else val))
+            for k, val in to_plain(hysteresis).items()}
+    body: dict[str, Any] = {
+        "format": CASCADE_FORMAT,
+        "controller": "cascade",
+        "law": "cascade",
+        "provenance": {
+            "created_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            **provenance,
+        },
+        "gains": {k: (canonical(v) if isinstance(v, float) else v)
+                  for k, v in to_plain(gains).items()},
+        "hysteresis": hyst,
+    }
+    body["checksum_sha256"] = _cascade_checksum(body)
+    if path.exists() and _unchanged_cascade(path, body):
+        return False
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write("# cascade: written by `vo2rig design --controller cascade`; do not edit.\n")
+            yaml.safe_dump(body, fh, sort_keys=False, default_flow_style=None, width=100)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return True
+
+
+def _unchanged_cascade(path: Path, body: dict[str, Any]) -> bool:
+    try:
+        old = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False
+    if not isinstance(old, dict) or not isinstance(old.get("provenance"), dict):
+        return False
+    skip = ("created_utc", "software")
+
+    def comparable(b: dict[str, Any]) -> dict[str, Any]:
+        return {**b, "provenance": {k: v for k, v in b["provenance"].items() if k not in skip}}
+
+    return _same(comparable(old), comparable(body))
+
+
+def load_cascade(path: Path, cfg: ControlConfig, dt_s: float,
+                 hysteresis_sha: str | None) -> tuple[Any, Any, dict[str, Any]]:
+    """(CascadeGains, HysteresisParams, provenance) from a saved file, checked against `cfg`.
+
+    `hysteresis_sha`: the fingerprint of the calibration's hysteresis model the rig has now
+    (None: no model with one); a file designed from another calibration is refused.
+    """
+    from vo2rig.control.cascade import CascadeGains
+    from vo2rig.control.hysteresis import HysteresisParams
+
+    src = str(path)
+    redo = "run `vo2rig design --controller cascade` to (re)create it"
+    body, _ = read_yaml(path, missing=f"no saved controller 'cascade'; {redo}")
+    if not isinstance(body, dict):
+        raise ConfigError(src, "", f"not a controller file (expected a mapping); {redo}")
+    if body.get("format") != CASCADE_FORMAT:
+        raise ConfigError(src, "format",
+                          f"expected {CASCADE_FORMAT!r}, got {body.get('format')!r}")
+    if body.get("controller") != "cascade" or body.get("law") != "cascade":
+        raise ConfigError(src, "controller", f"expected 'cascade', got {body.get('controller')!r}")
+    for key in ("provenance", "gains", "hysteresis"):
+        if not isinstance(body.get(key), dict):
+            raise ConfigError(src, key, f"missing or not a mapping; {redo}")
+    try:
+        ok = body.get("checksum_sha256") == _cascade_checksum(body)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ConfigError(src, "checksum_sha256", f"does not match the contents (edited or "
+                          f"damaged file); {redo}")
+    g, h, prov = body["gains"], body["hysteresis"], body["provenance"]
+    try:
+        gains = CascadeGains(**{k: (int(v) if k in ("dead_ticks", "preview_extra") else float(v))
+                                for k, v in g.items()})
+        hyst = HysteresisParams(**{k: (tuple(float(x) for x in v) if isinstance(v, list) else
+                                       (int(v) if k == "cells" else float(v)))
+                                   for k, v in h.items()})
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(src, "", f"malformed controller file ({exc}); {redo}") from None
+    values = [*hyst.masses_um, *hyst.table_um, *(float(v) for v in g.values())]
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError(src, "", f"contains non-finite numbers; {redo}")
+    if not math.isclose(gains.sample_time_s, dt_s, rel_tol=1e-9, abs_tol=1e-12):
+        raise ConfigError(src, "gains.sample_time_s",
+                          f"built for {gains.sample_time_s:g} s, but the loop runs at "
+                          f"{dt_s:g} s; {redo}")
+    if hysteresis_sha is None:
+        raise ConfigError(src, "provenance.hysteresis_sha256",
+                          "the self-sensing model file has no deflection-temperature hysteresis "
+                          "model: run `vo2rig calibrate`, then `vo2rig design --controller "
+                          "cascade`")
+    if prov.get("hysteresis_sha256") != hysteresis_sha:
+        raise ConfigError(src, "provenance.hysteresis_sha256",
+                          f"designed from another calibration than the rig's model file; {redo}")
+    if prov.get("design_fingerprint") != cascade_fingerprint(cfg, dt_s, hysteresis_sha):
+        raise ConfigError(src, "provenance.design_fingerprint",
+                          f"designed from a different config (control.model, "
+                          f"feedforward.peltier, cascade or limits changed since); {redo}")
+    return gains, hyst, prov

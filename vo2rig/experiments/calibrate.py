@@ -1,16 +1,23 @@
 """The self-sensing calibration: record the cycle under temperature control, fit, save.
 
-Two recordings, both through the configured driver and the same loop as every
+Three recordings, all through the configured driver and the same loop as every
 experiment, with the temperature PID on the RTD (the paper's DAQ mode 1): the
-major loop (`sweep`) that both models are fitted on, and minor loops
-(`sweep-minor`) used only to validate them.
+major loop (`sweep`) that both self-sensing models are fitted on, minor loops
+(`sweep-minor`) used only to validate them, and first-order reversal curves
+(`sweep-forc`). The deflection-temperature hysteresis model that the `cascade`
+controller inverts (`vo2rig.control.hysteresis`) is fitted on the major loop and the
+reversal curves and validated on the minor loops; it goes into the same model file.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from vo2rig.clock import VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig
@@ -21,7 +28,7 @@ from vo2rig.loop.cycle import Request
 from vo2rig.recording import load_run
 from vo2rig.sensing.branches import Recording
 from vo2rig.sensing.calibration import CalibrationResult, fit_all
-from vo2rig.sensing.model_file import save_models
+from vo2rig.sensing.model_file import ActuationModel, ActuationStatistics, save_models
 
 
 @dataclass(frozen=True)
@@ -30,6 +37,8 @@ class Calibration:
     model_path: Path
     major_run: Path
     minor_run: Path | None
+    forc_run: Path | None = None
+    actuation: dict[str, Any] | None = None  # the hysteresis model's error figures
 
 
 def record_cycle(bench: Bench, experiment: str, overrides: dict[str, Any] | None) -> Path:
@@ -49,9 +58,37 @@ def _recording(run_dir: Path) -> Recording:
                      data["deflection_actual_um"], source=run_dir.name)
 
 
+def _errors(model_um: np.ndarray, rec: Recording, smoothing_s: float) -> tuple[float, float]:
+    """(max, rms) of the model minus the PSD on a centred moving average (as for sensing)."""
+    from vo2rig.sensing.branches import moving_average, window_samples
+
+    n = window_samples(rec, smoothing_s) if smoothing_s > 0 else 1
+    e = moving_average(model_um - rec.deflection_um, n)
+    return float(np.max(np.abs(e))), float(math.sqrt(float(np.mean(e**2))))
+
+
+def fit_actuation(major: Recording, forc: Recording, minor: Recording | None,
+                  smoothing_s: float = 1.0) -> tuple[ActuationModel, dict[str, Any]]:
+    """The deflection-temperature hysteresis model, fitted on the major loop and FORCs."""
+    from vo2rig.control.hysteresis import fit_hysteresis, run_model
+
+    params = fit_hysteresis([(major.temperature_C, major.deflection_um),
+                             (forc.temperature_C, forc.deflection_um)])
+    figs: dict[str, Any] = {}
+    for label, rec in (("major_loop", major), ("reversal_curves", forc), ("validation", minor)):
+        if rec is None:
+            figs[f"{label}_max_error_um"] = figs[f"{label}_rms_error_um"] = None
+            continue
+        mx, rms = _errors(run_model(params, rec.temperature_C), rec, smoothing_s)
+        figs[f"{label}_max_error_um"], figs[f"{label}_rms_error_um"] = mx, rms
+    model = ActuationModel(kind="preisach-temperature", **dataclasses.asdict(params),
+                           statistics=ActuationStatistics(**figs))
+    return model, figs
+
+
 def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | None = None,
               overrides: dict[str, Any] | None = None, minor_loops: bool = True,
-              log: Any = None) -> Calibration:
+              reversal_curves: bool = True, log: Any = None) -> Calibration:
     simulated = isinstance(loaded.rig.driver, SimDriverConfig)
     clock = VirtualClock() if simulated else WallClock()
     bench = Bench(loaded, clock, runs_dir=runs_dir, log=log, self_sensing=False)
@@ -59,12 +96,21 @@ def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | N
     try:
         major = record_cycle(bench, "sweep", overrides)
         minor = record_cycle(bench, "sweep-minor", overrides) if minor_loops else None
+        forc = record_cycle(bench, "sweep-forc", overrides) if reversal_curves else None
     finally:
         bench.close()
-    result = fit_all(_recording(major), _recording(minor) if minor else None,
-                     config=loaded.rig.sensing, rig_id=loaded.rig.rig_id,
+    major_rec = _recording(major)
+    minor_rec = _recording(minor) if minor else None
+    result = fit_all(major_rec, minor_rec, config=loaded.rig.sensing, rig_id=loaded.rig.rig_id,
                      recording_id=major.name)
+    models = result.models
+    figs = None
+    if forc is not None:
+        act, figs = fit_actuation(major_rec, _recording(forc), minor_rec,
+                                  loaded.rig.sensing.error_smoothing_s)
+        models = dataclasses.replace(models, actuation=act)
+        result = dataclasses.replace(result, models=models)
     model_path = Path(out) if out else loaded.resolve(loaded.rig.sensing.model_file)
     model_path.parent.mkdir(parents=True, exist_ok=True)
-    save_models(model_path, result.models)
-    return Calibration(result, model_path, major, minor)
+    save_models(model_path, models)
+    return Calibration(result, model_path, major, minor, forc, figs)

@@ -38,14 +38,17 @@ class Binding:
 
 
 def _deflection_law(name: str, rig: RigConfig, controllers_dir: Path,
-                    branch_curve: tuple[Any, Any] | None) -> Binding:
+                    branch_curve: tuple[Any, Any] | None, extras: Extras) -> Binding:
     law = make_law(name, rig.control, rig.loop.period_s, branch_curve=branch_curve,
-                   controllers_dir=controllers_dir)
+                   controllers_dir=controllers_dir, actuation=extras.actuation)
+    set_program = getattr(law, "set_program", None)
+    if set_program is not None and extras.program is not None:
+        set_program(extras.program.reference)  # the preview: programs are known ahead
     return Binding(name, law, {"name": name, **law.describe()})
 
 
 def _temperature_law(name: str, rig: RigConfig, controllers_dir: Path,
-                     branch_curve: tuple[Any, Any] | None) -> Binding:
+                     branch_curve: tuple[Any, Any] | None, extras: Extras) -> Binding:
     tc = rig.temperature_control
     peltier = PeltierMap(rig.control.feedforward.peltier) if tc.feedforward else None
     law = TemperatureLaw(tc, peltier, rig.loop.period_s)
@@ -53,14 +56,23 @@ def _temperature_law(name: str, rig: RigConfig, controllers_dir: Path,
 
 
 def _open_loop(name: str, rig: RigConfig, controllers_dir: Path,
-               branch_curve: tuple[Any, Any] | None) -> Binding:
+               branch_curve: tuple[Any, Any] | None, extras: Extras) -> Binding:
     return Binding(name, None, {"name": "open-loop", "mode": "current"})
+
+
+@dataclass(frozen=True)
+class Extras:
+    """What some laws take besides the config: the program (preview), the calibration's
+    deflection-temperature model (`HysteresisParams`, for `cascade`)."""
+
+    program: Any = None
+    actuation: Any = None
 
 
 @dataclass(frozen=True)
 class Controller:
     mode: str  # the program mode it runs: "deflection", "temperature" or "current"
-    bind: Callable[[str, RigConfig, Path, tuple[Any, Any] | None], Binding]
+    bind: Callable[[str, RigConfig, Path, tuple[Any, Any] | None, Extras], Binding]
 
 
 # Every controller by name: the deflection laws of `vo2rig.control` (their names are
@@ -73,7 +85,8 @@ CONTROLLERS: dict[str, Controller] = {
 
 
 def bind_controller(name: str, mode: str, rig: RigConfig, controllers_dir: Path,
-                    branch_curve: tuple[Any, Any] | None = None) -> Binding:
+                    branch_curve: tuple[Any, Any] | None = None, *,
+                    extras: Extras | None = None) -> Binding:
     """The law for controller `name` on a program of `mode`.
 
     `controllers_dir` is resolved against the rig config's directory;
@@ -84,4 +97,13 @@ def bind_controller(name: str, mode: str, rig: RigConfig, controllers_dir: Path,
     if controller is None or controller.mode != mode:
         names = ", ".join(n for n, c in CONTROLLERS.items() if c.mode == mode)
         raise UnknownController(f"{mode} programs run with {names}, not {name!r}")
-    return controller.bind(name, rig, controllers_dir, branch_curve)
+    return controller.bind(name, rig, controllers_dir, branch_curve, extras or Extras())
+
+
+def actuation_params(models: Any) -> Any:
+    """The calibration's deflection-temperature model as `HysteresisParams`, or None."""
+    if models is None or getattr(models, "actuation", None) is None:
+        return None
+    from vo2rig.control.hysteresis import HysteresisParams
+
+    return HysteresisParams(**models.actuation.params())

@@ -190,7 +190,8 @@ def _sysid_program(p: SysidParams, period_s: float, seed: int | None) -> Program
 
 
 def _tracking_metrics(data: RunData, run: ActiveRun,
-                      step_info: tuple[float, Any, float] | None) -> dict[str, Any]:
+                      step_info: tuple[float, Any, float] | None,
+                      before: float | None = None) -> dict[str, Any]:
     """Deflection tracking over the scored part: from the program's scored_from_s to its end."""
     from vo2rig.experiments.metrics import run_metrics
 
@@ -200,13 +201,14 @@ def _tracking_metrics(data: RunData, run: ActiveRun,
     keep = (t >= t0 - 1e-9) & (t < program.duration_s)
     metrics = run_metrics(
         t[keep] - t0, data["reference"][keep], data["deflection_actual_um"][keep],
-        data["deflection_self_um"][keep], data["controller_A"][keep], step_info)
+        data["deflection_self_um"][keep], data["controller_A"][keep], step_info, before)
     metrics["scored_from_s"] = t0
     return metrics
 
 
 def _score_step(data: RunData, run: ActiveRun, p: StepParams) -> dict[str, Any]:
-    return _tracking_metrics(data, run, (p.hold_s, p.setpoints_um, p.settle_s))
+    return _tracking_metrics(data, run, (p.hold_s, p.setpoints_um, p.settle_s),
+                             p.initial_um if p.initial_s > 0 else None)
 
 
 def _score_multisine(data: RunData, run: ActiveRun, p: MultisineParams) -> dict[str, Any]:

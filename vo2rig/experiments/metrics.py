@@ -5,6 +5,9 @@ e(t) = reference - actual deflection over the ticks the program ran:
 - max_error_um = max |e|
 - steady_state_error_um (steps only) = mean over setpoints of |mean(e) over the last
   `settle_s` of each step|
+- overshoot_um (steps only) = the largest excursion of the actual deflection beyond a
+  setpoint, in the direction of the step into it (the first setpoint counts from the
+  initial hold's reference), over the steps; 0 when none overshoots
 - effort_sd_ma = 1000 * std(controller output), the controller's own effort (without the
   injected noise), as the paper's "control effort SD"
 - self_sensing_rmse_um = sqrt(mean((self-sensed - actual)^2))
@@ -41,6 +44,19 @@ def steady_state_error(t_s: np.ndarray, e: np.ndarray, hold_s: float, n_steps: i
     return float(np.mean(errs)) if errs else float("nan")
 
 
+def overshoot(t_s: np.ndarray, actual: np.ndarray, reference: np.ndarray, hold_s: float,
+              setpoints: Sequence[float], before: float | None) -> float:
+    worst = 0.0
+    prev = before
+    for i, sp in enumerate(setpoints):
+        mask = (t_s >= i * hold_s) & (t_s < (i + 1) * hold_s)
+        if prev is not None and sp != prev and mask.any():
+            direction = 1.0 if sp > prev else -1.0
+            worst = max(worst, float(np.max(direction * (actual[mask] - sp))))
+        prev = sp
+    return worst
+
+
 def effort_sd_ma(controller_A: np.ndarray) -> float:
     return float(np.std(controller_A) * 1e3) if len(controller_A) else float("nan")
 
@@ -55,8 +71,10 @@ def spectrum(e: np.ndarray, period_s: float) -> tuple[np.ndarray, np.ndarray]:
 def run_metrics(t_s: np.ndarray, reference: np.ndarray, actual: np.ndarray,
                 self_sensed: np.ndarray, controller_A: np.ndarray,
                 step: tuple[float, Sequence[float], float] | None = None,
+                before: float | None = None,
                 ) -> dict[str, float | None]:
-    """All scalar metrics; `step` = (hold_s, setpoints, settle_s) for step experiments."""
+    """All scalar metrics; `step` = (hold_s, setpoints, settle_s) for step experiments,
+    `before` the reference held before the first setpoint (for the overshoot)."""
     e = tracking_error(reference, actual)
     out: dict[str, float | None] = {
         "rmse_um": rmse(e),
@@ -68,4 +86,5 @@ def run_metrics(t_s: np.ndarray, reference: np.ndarray, actual: np.ndarray,
     if step is not None:
         hold, setpoints, settle = step
         out["steady_state_error_um"] = steady_state_error(t_s, e, hold, len(setpoints), settle)
+        out["overshoot_um"] = overshoot(t_s, actual, reference, hold, setpoints, before)
     return out

@@ -4,6 +4,12 @@ Every run goes through `simulate` (the daemon's loop on the virtual clock), so
 each row has a run record behind it. The paper's numbers are hardware
 results; ours come from the simulated rig, whose physics is set from the
 paper's Fig. 2-3 and Table I only, never from Tables II-IV.
+
+Beside them, the controllers beyond the paper (`EXTRA_CONTROLLERS`: `cascade`) run the
+same experiments at delta = -1, 0 and +1 (the stage's time constant 20, 25, 30 s, heating
+and cooling), rows with a `delta` key and the step's overshoot; they carry their own
+feedforward, so they run once (`feedforward: "own"`), and the paper's figures keep the
+paper's four controllers.
 """
 
 from __future__ import annotations
@@ -16,11 +22,19 @@ from typing import Any
 import yaml
 
 from vo2rig.config.rig import LoadedConfig, RigConfig
-from vo2rig.control.config import CONTROLLER_NAMES
+from vo2rig.control.config import CASCADE, PAPER_CONTROLLERS
 from vo2rig.experiments.simulate import simulate
 
 EXPERIMENTS = ("step", "multisine", "multisine-noise")
-CONTROLLERS = CONTROLLER_NAMES  # the four deflection controllers, as in Tables II-IV
+CONTROLLERS = PAPER_CONTROLLERS  # the four deflection controllers, as in Tables II-IV
+EXTRA_CONTROLLERS = CASCADE  # beyond the paper: run at each of EXTRA_DELTAS
+EXTRA_DELTAS = (-1.0, 0.0, 1.0)
+EXTRA_METRICS = {
+    "step": ("rmse_um", "steady_state_error_um", "overshoot_um", "max_error_um",
+             "effort_sd_ma"),
+    "multisine": ("max_error_um", "rmse_um", "effort_sd_ma"),
+    "multisine-noise": ("max_error_um", "rmse_um", "effort_sd_ma"),
+}
 # Which metrics each of the paper's tables reports.
 TABLE_METRICS = {
     "step": ("rmse_um", "steady_state_error_um"),
@@ -51,7 +65,7 @@ def _with_feedforward(loaded: LoadedConfig, enabled: bool) -> LoadedConfig:
 
 def reproduce(loaded: LoadedConfig, out: Path, *, quick: bool = False, seed: int = 1,
               feedforward_off_too: bool = True, reference_yaml: Path | None = None,
-              ) -> dict[str, Any]:
+              extra: bool = True) -> dict[str, Any]:
     runs_dir = out / "runs"
     variants = [("on", True)] + ([("off", False)] if feedforward_off_too else [])
     rows = []
@@ -62,9 +76,21 @@ def reproduce(loaded: LoadedConfig, out: Path, *, quick: bool = False, seed: int
                 res = simulate(cfg, exp, ctrl, seed=seed, runs_dir=str(runs_dir),
                                overrides=QUICK[exp] if quick else None)
                 s = res.summary()
+                metrics = {k: v for k, v in s["metrics"].items() if k != "overshoot_um"}
                 rows.append({"experiment": exp, "controller": ctrl, "feedforward": ff_label,
                              "outcome": s["outcome"], "run_dir": s["run_dir"],
-                             "ticks": s["ticks"], **s["metrics"]})
+                             "ticks": s["ticks"], **metrics})
+    if extra:
+        for exp in EXPERIMENTS:
+            for ctrl in EXTRA_CONTROLLERS:
+                for delta in EXTRA_DELTAS:
+                    res = simulate(loaded, exp, ctrl, seed=seed, delta=delta,
+                                   runs_dir=str(runs_dir),
+                                   overrides=QUICK[exp] if quick else None)
+                    s = res.summary()
+                    rows.append({"experiment": exp, "controller": ctrl, "feedforward": "own",
+                                 "delta": delta, "outcome": s["outcome"],
+                                 "run_dir": s["run_dir"], "ticks": s["ticks"], **s["metrics"]})
     paper = paper_results(reference_yaml)
     return {"quick": quick, "seed": seed, "rows": rows, "paper": paper,
             "improvement_vs_pid_percent": improvements(rows)}
@@ -73,7 +99,8 @@ def reproduce(loaded: LoadedConfig, out: Path, *, quick: bool = False, seed: int
 def improvements(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """(PID - controller) / PID * 100 for each table metric: positive means better than PID."""
     out = []
-    index = {(r["experiment"], r["controller"], r["feedforward"]): r for r in rows}
+    index = {(r["experiment"], r["controller"], r["feedforward"]): r for r in rows
+             if "delta" not in r}
     for (exp, ctrl, ff), r in index.items():
         pid = index.get((exp, "pid", ff))
         if ctrl == "pid" or pid is None:
@@ -135,6 +162,40 @@ def markdown_table(result: dict[str, Any], feedforward: str = "on") -> str:
     return "\n".join(lines)
 
 
+def extra_table(result: dict[str, Any]) -> str:
+    """The controllers beyond the paper at each delta, beside the paper's PID and robust."""
+    rows = [r for r in result["rows"] if "delta" in r]
+    if not rows:
+        return ""
+    paper = result["paper"]
+    nominal = {(r["experiment"], r["controller"]): r for r in result["rows"]
+               if "delta" not in r and r["feedforward"] == "on"}
+    lines = []
+    for exp in EXPERIMENTS:
+        metrics = EXTRA_METRICS[exp]
+        lines.append(f"**{exp}**, controllers beyond the paper, at delta -1 / 0 / +1\n")
+        lines.append(f"| controller | delta | {' | '.join(metrics)} |")
+        lines.append("|---" * (len(metrics) + 2) + "|")
+        table = paper.get(PAPER_KEYS[exp]) or {}
+        for label, key in (("paper PID", "PID"), ("paper robust (Eq. 11)", "Hinf")):
+            if key in table:
+                vals = " | ".join(_f(table[key].get(PAPER_METRIC.get(m, m))) for m in metrics)
+                lines.append(f"| {label} | | {vals} |")
+        for ctrl in ("pid", "hinf-integral"):
+            r = nominal.get((exp, ctrl))
+            if r is not None:
+                vals = " | ".join(_f(r.get(m)) for m in metrics)
+                lines.append(f"| sim {ctrl} (feedforward on) | 0 | {vals} |")
+        for r in rows:
+            if r["experiment"] != exp:
+                continue
+            vals = " | ".join(_f(r.get(m)) for m in metrics)
+            outcome = "" if r["outcome"] == "completed" else f" ({r['outcome']})"
+            lines.append(f"| sim {r['controller']}{outcome} | {r['delta']:+g} | {vals} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def write_outputs(result: dict[str, Any], out: Path) -> dict[str, str]:
     from vo2rig.experiments.report import report_figure
 
@@ -143,11 +204,14 @@ def write_outputs(result: dict[str, Any], out: Path) -> dict[str, str]:
     md = markdown_table(result, "on")
     if any(r["feedforward"] == "off" for r in result["rows"]):
         md += "\n" + markdown_table(result, "off")
+    extra = extra_table(result)
+    if extra:
+        md += "\n" + extra
     (out / "table.md").write_text(md)
     files = {"table_json": str(out / "table.json"), "table_md": str(out / "table.md")}
     for exp in EXPERIMENTS:
         dirs = [Path(r["run_dir"]) for r in result["rows"]
-                if r["experiment"] == exp and r["feedforward"] == "on"]
+                if r["experiment"] == exp and r["feedforward"] == "on" and "delta" not in r]
         png = out / f"{exp}.png"
         try:
             report_figure(dirs, png, title=f"{exp}: simulated rig, feedforward on")

@@ -25,7 +25,13 @@ from vo2rig import __version__
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError, to_plain
 from vo2rig.experiments import definitions as defs
-from vo2rig.experiments.controllers import Binding, UnknownController, bind_controller
+from vo2rig.experiments.controllers import (
+    Binding,
+    Extras,
+    UnknownController,
+    actuation_params,
+    bind_controller,
+)
 from vo2rig.loop.cycle import ActiveRun
 from vo2rig.loop.safety import Fault
 from vo2rig.recording import COLUMNS, RunWriter, catalog, create_run, load_run
@@ -132,7 +138,8 @@ class Session:
         program = defs.KINDS[exp.kind].program(exp.params, self.rig.loop.period_s, seed)
         binding = bind_controller(
             ctrl, program.mode, self.rig, self.loaded.resolve(self.rig.control.controllers_dir),
-            self.models.feedforward_arrays() if self.models is not None else None)
+            self.models.feedforward_arrays() if self.models is not None else None,
+            extras=Extras(program=program, actuation=actuation_params(self.models)))
         if program.mode == "deflection" and self.models is None:
             raise ConfigError(str(self.loaded.resolve(self.rig.sensing.model_file)), "",
                               "no self-sensing model: run `vo2rig calibrate` first")
@@ -163,7 +170,8 @@ class Session:
         writer = create_run(self.runs_dir, f"{stamp}-{name}-{ctrl}", meta,
                             self.rig.recording.fsync_interval_s)
         run = ActiveRun(program=program, law=binding.law, record=writer.record,
-                        name=f"{name}/{ctrl}")
+                        name=f"{name}/{ctrl}",
+                        temperature_input=getattr(binding.law, "set_temperature", None))
         prepared = PreparedRun(exp, binding, run, writer, meta)
         run.finish = functools.partial(self._finish, prepared)
         return prepared

@@ -37,7 +37,8 @@ class SimulationResult:
             "run_dir": str(p.run_dir),
             "record_error": p.record_error,
             "metrics": {k: m.get(k) for k in ("rmse_um", "max_error_um", "steady_state_error_um",
-                                               "effort_sd_ma", "self_sensing_rmse_um")},
+                                               "overshoot_um", "effort_sd_ma",
+                                               "self_sensing_rmse_um")},
             **({"sysid": m["steps"]} if "steps" in m else {}),
         }
 

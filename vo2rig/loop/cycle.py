@@ -104,6 +104,8 @@ class ActiveRun:
     record: Callable[[TickRecord], None] | None = None
     finish: Callable[[str, Fault | None], None] | None = None
     name: str = ""
+    # laws that also use the RTD (the cascade's inner loop) get each tick's temperature
+    temperature_input: Callable[[float], None] | None = None
     t_start_s: float = 0.0
     outcome: str | None = None
     fault: Fault | None = None
@@ -307,6 +309,8 @@ class ControlCycle:
                 if run.law is not None:
                     mode = run.program.mode
                     y = s.deflection_self_um if mode == "deflection" else s.temperature_C
+                    if run.temperature_input is not None:
+                        run.temperature_input(s.temperature_C)
                     command = run.law.step(r - y, y)
                 else:
                     command = r  # open loop: the program is the current

@@ -30,7 +30,8 @@ from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num, to_plain
 
 FORMAT: Final = "vo2rig-self-sensing-models"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # 1: without the deflection-temperature (actuation) model
 INPUT: Final = "log10_R"  # x = log10(R / ohm)
 
 _HEADER = (
@@ -94,6 +95,44 @@ class Feedforward:
 
 
 @dataclass(frozen=True)
+class ActuationStatistics:
+    """Errors of the deflection-temperature model (um, 1 s moving average, as for sensing)."""
+
+    major_loop_max_error_um: float = num(ge=0)
+    major_loop_rms_error_um: float = num(ge=0)
+    reversal_curves_max_error_um: float = num(ge=0)  # the FORCs it was fitted on
+    reversal_curves_rms_error_um: float = num(ge=0)
+    validation_max_error_um: float | None = num(None, ge=0)  # minor loops not fitted on
+    validation_rms_error_um: float | None = num(None, ge=0)
+
+
+@dataclass(frozen=True)
+class ActuationModel:
+    """Deflection vs heater temperature with memory (`vo2rig.control.hysteresis`).
+
+    y = f(T) + Preisach[T]: f a table on a uniform grid, the Preisach density piecewise
+    constant on `cells` x `cells` threshold cells (alpha >= beta), masses listed by rows
+    of the lower triangle. Fitted on the major loop and the reversal curves.
+    """
+
+    kind: Literal["preisach-temperature"]
+    grid_start_C: float = num()
+    grid_step_C: float = num(gt=0)
+    cells: int = num(ge=1, le=500)
+    masses_um: tuple[float, ...] = num(max_items=125_250)
+    table_start_C: float = num()
+    table_step_C: float = num(gt=0)
+    table_um: tuple[float, ...] = num(min_items=2, max_items=10_000)
+    statistics: ActuationStatistics = num()
+
+    def params(self) -> dict[str, Any]:
+        """The numbers as keyword arguments of `vo2rig.control.hysteresis.HysteresisParams`."""
+        return {k: getattr(self, k) for k in ("grid_start_C", "grid_step_C", "cells",
+                                              "masses_um", "table_start_C", "table_step_C",
+                                              "table_um")}
+
+
+@dataclass(frozen=True)
 class SensingModels:
     format: Literal["vo2rig-self-sensing-models"]
     format_version: int
@@ -105,6 +144,7 @@ class SensingModels:
     polynomial: PolynomialModel
     hysteresis: PreisachModel
     feedforward: Feedforward | None = None
+    actuation: ActuationModel | None = None  # format_version 2
 
     @property
     def log10_range(self) -> tuple[float, float]:
@@ -168,6 +208,11 @@ def check_models(m: SensingModels, source: str) -> None:
             _fail(source, f"hysteresis.relay_high[{i}]",
                   f"expected >= relay_low[{i}] = {rl:.6g}, got {rh:.6g}")
 
+    act = m.actuation
+    if act is not None and len(act.masses_um) != act.cells * (act.cells + 1) // 2:
+        _fail(source, "actuation.masses_um",
+              f"expected {act.cells * (act.cells + 1) // 2} values for {act.cells} cells, got "
+              f"{len(act.masses_um)}")
     f = m.feedforward
     if f is not None:
         if len(f.deflection_um) != len(f.temperature_C) or len(f.deflection_um) < 2:
@@ -190,10 +235,12 @@ def models_from_data(data: Any, source: str) -> SensingModels:
               f"expected {FORMAT!r} (a vo2rig self-sensing model file), got "
               f"{'nothing' if got is None else repr(got)}")
     version = data.get("format_version")
-    if isinstance(version, bool) or version != FORMAT_VERSION:
+    if isinstance(version, bool) or version not in READABLE_VERSIONS:
         _fail(source, "format_version",
-              f"expected {FORMAT_VERSION} (the version this vo2rig reads), got "
-              f"{'nothing' if version is None else repr(version)}")
+              f"expected one of {', '.join(map(str, READABLE_VERSIONS))} (the versions this "
+              f"vo2rig reads), got {'nothing' if version is None else repr(version)}")
+    if version == 1 and "actuation" in data:
+        _fail(source, "actuation", "not part of format_version 1 (expected format_version 2)")
     models = build(SensingModels, data, source)
     check_models(models, source)
     return models

@@ -1,0 +1,266 @@
+"""`cascade`: hysteresis-compensating deflection control with the Pt100 in an inner loop.
+
+Per tick k (period dt, plant dead time d ticks, preview N = d + 1 + m ticks):
+
+outer (deflection, um)
+    e = r - y_self;  c += ki e  only while |T_meas - T_ref(k)| <= the tracking band (what
+                                is left while the stage is still on its way is lag, not
+                                model error) and not against a clamp; |c| bounded
+    r' = r(k + N) + c           the reference N ticks ahead (programs are known ahead;
+                                without a program, the present reference)
+inverse hysteresis (memory)
+    T_ref(k + N) = H^-1(r'): the fitted Preisach model of deflection vs temperature,
+    inverted from its present memory and then driven with that temperature, so its
+    memory follows the temperature the stage is asked for. At a reversal of r' the
+    temperature reference crosses the hysteresis gap at once.
+inner (temperature, C): model following with a predictor
+    P(k + d + 1) = a P(k + d) + (1 - a) S(u(k))       nominal stage: lag a = exp(-dt/tau),
+                                                        static map S (Table I), dead time d
+    b += (1 - exp(-dt/tau_b)) (T_meas(k) - P(k) - b)   the model's bias (integral action)
+    z = Q + lam (T_ref(k + d + 1 + m) - Q),  Q = P(k + d) + b    a first-order approach of
+                                                        the predicted temperature (lam from
+                                                        tau_cl); m ticks of preview make up
+                                                        its lag on ramps
+    u = S^-1((z - b - a P(k + d)) / (1 - a))           then clamped; P is driven with the
+                                                        current actually applied
+So the two degrees of freedom are the preview feedforward (reference -> current, through
+the inverse hysteresis and the inverted lag and dead time) and the feedback: the bias b
+(temperature) and c (deflection). The prediction P is driven by the applied current, so
+a clamp or the loop's slew limit never winds anything up; `reset(u0)` starts the
+prediction from the measured temperature with u0 held (bumpless: the first output is u0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from vo2rig.control.base import NO_LIMITS, LawOutput, Limits
+from vo2rig.control.config import PeltierMapConfig
+from vo2rig.control.feedforward import PeltierMap
+from vo2rig.control.hysteresis import HysteresisModel, HysteresisParams
+
+
+@dataclass(frozen=True)
+class CascadeGains:
+    """The numbers of one cascade design (what `vo2rig design` saves)."""
+
+    sample_time_s: float
+    tau_s: float  # nominal stage time constant
+    dead_ticks: int  # plant dead time in ticks
+    closed_loop_s: float  # tau_cl: the inner loop's approach time constant (0: deadbeat)
+    preview_extra: int  # m: ticks of preview beyond the dead time and the step
+    bias_time_s: float  # tau_b: time constant of the temperature bias (integral action)
+    outer_ki: float  # per tick, um of correction per um of error
+    temperature_min_C: float  # the temperature reference stays within these
+    temperature_max_C: float
+    tracking_band_C: float = 0.3  # the outer loop integrates while |T - T_ref| <= this
+    correction_max_um: float = 10.0  # |c| at most this
+
+    @property
+    def preview_ticks(self) -> int:
+        return self.dead_ticks + 1 + self.preview_extra
+
+    @property
+    def lam(self) -> float:
+        if self.closed_loop_s <= 0:
+            return 1.0
+        return 1.0 - math.exp(-self.sample_time_s / self.closed_loop_s)
+
+    @property
+    def bias_gain(self) -> float:
+        return 1.0 - math.exp(-self.sample_time_s / self.bias_time_s)
+
+
+class CascadeLaw:
+    """The law of the module doc; `set_program` and `set_temperature` feed it the extras."""
+
+    needs_temperature = True
+
+    def __init__(self, name: str, gains: CascadeGains, hysteresis: HysteresisParams,
+                 peltier: PeltierMapConfig, limits: Limits = NO_LIMITS) -> None:
+        self.name = name
+        self.gains = gains
+        self.limits = limits
+        self.hysteresis = hysteresis
+        self.model = HysteresisModel(hysteresis)  # driven by the temperature reference
+        self.peltier_cfg = peltier
+        self._map = PeltierMap(peltier)
+        # the static map and its inverse as dense tables (Python floats, one interpolation)
+        import numpy as np
+
+        i = np.linspace(-peltier.max_current_A, peltier.max_current_A, 4801)
+        t = self._map.temperature(i)
+        order = np.argsort(t)
+        self._ti = [float(v) for v in t[order]]
+        self._ii = [float(v) for v in i[order]]
+        self._i0 = float(i[0])
+        self._ih = float(i[1] - i[0])
+        self._tt = [float(v) for v in t]
+        self._a = math.exp(-gains.sample_time_s / gains.tau_s)
+        self._lam = gains.lam
+        self._kb = gains.bias_gain
+        self._d = gains.dead_ticks
+        self._n = gains.preview_ticks
+        self._out = LawOutput(limits, gains.sample_time_s)
+        self._program: Callable[[float], float] | None = None
+        self._temperature = math.nan
+        self._k = 0
+        self._c = 0.0
+        self._b = 0.0
+        self._pred: list[float] = []  # P(k) .. P(k + d + 1): index j is time k + j
+        self._tref: list[float] = []  # T_ref(k) .. T_ref(k + N)
+        self._limited = 0.0  # +1: the last command was held back from heating, -1: cooling
+
+    # -- extras the loop feeds -------------------------------------------------------------
+    def set_program(self, reference: Callable[[float], float] | None) -> None:
+        """The run's reference as a function of time since the start (preview)."""
+        self._program = reference
+
+    def set_temperature(self, temperature_C: float) -> None:
+        """The RTD temperature of this tick (called before `step`)."""
+        self._temperature = float(temperature_C)
+
+    # -- static map --------------------------------------------------------------------------
+    def stage_temperature(self, current_A: float) -> float:
+        f = (current_A - self._i0) / self._ih
+        last = len(self._tt) - 1
+        if f <= 0.0:
+            return self._tt[0]
+        i = int(f)
+        if i >= last:
+            return self._tt[last]
+        return self._tt[i] + (f - i) * (self._tt[i + 1] - self._tt[i])
+
+    def stage_current(self, temperature_C: float) -> float:
+        """S^-1: the steady current for a stage temperature (the map's range clamps)."""
+        import bisect
+
+        ts = self._ti
+        if temperature_C <= ts[0]:
+            return self._ii[0]
+        if temperature_C >= ts[-1]:
+            return self._ii[-1]
+        j = bisect.bisect_right(ts, temperature_C)
+        w = (temperature_C - ts[j - 1]) / (ts[j] - ts[j - 1])
+        return self._ii[j - 1] + w * (self._ii[j] - self._ii[j - 1])
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def reset(self, u0_A: float = 0.0) -> None:
+        self._out.reset(u0_A)
+
+    def _start(self, reference: float, u0: float) -> None:
+        t = self._temperature
+        if not math.isfinite(t):
+            t = self.peltier_cfg.ambient_C
+        self._k = 0
+        self._c = 0.0
+        self._b = 0.0
+        self._limited = 0.0
+        # in flight: u0 held for the last d ticks
+        s0 = self.stage_temperature(u0)
+        pred = [t]
+        for _ in range(self._d + 1):
+            pred.append(s0 + (pred[-1] - s0) * self._a)
+        self._pred = pred
+        self.model.reset(t)
+        # the temperature reference so far: the present one, then the previewed
+        t_now = self._clamp_t(self.model.inverse(reference))
+        self.model.update(t_now)
+        self._tref = [t_now]
+        for j in range(1, self._n + 1):
+            self._tref.append(self._lead(reference, self._k + j))
+
+    def _clamp_t(self, t: float) -> float:
+        g = self.gains
+        return g.temperature_min_C if t < g.temperature_min_C else (
+            g.temperature_max_C if t > g.temperature_max_C else t)
+
+    def _lead(self, present: float, tick: int) -> float:
+        prog = self._program
+        r = prog(tick * self.gains.sample_time_s) if prog is not None else present
+        if not math.isfinite(r):
+            r = present
+        t = self._clamp_t(self.model.inverse(r + self._c))
+        self.model.update(t)
+        return t
+
+    # -- tick --------------------------------------------------------------------------------
+    def step(self, error_um: float, measurement_um: float) -> float:
+        e = float(error_um)
+        r = e + float(measurement_um)
+        out = self._out
+        if out.pending is not None:
+            u0 = out.start()
+            self._start(r, u0)
+            return out.limit(u0)
+        self._k += 1
+        g = self.gains
+        # outer: integral action on the deflection error, only while the stage follows its
+        # temperature reference (not while warming up or crossing the gap: what is left
+        # then is lag, not model error) and not against a clamp
+        t_meas = self._temperature
+        if abs(t_meas - self._tref[0]) <= g.tracking_band_C and not (
+                self._limited != 0.0 and self._limited * e > 0.0):
+            self._c += g.outer_ki * e
+            lim = g.correction_max_um
+            self._c = -lim if self._c < -lim else (lim if self._c > lim else self._c)
+        self._tref.pop(0)
+        self._tref.append(self._lead(r, self._k + self._n))
+        # inner: bias, then the current that brings the prediction towards the reference
+        pred = self._pred
+        if len(pred) == self._d + 1:  # `applied` was not called: the command went out
+            self.applied(out.commanded)
+        pred.pop(0)  # now pred[j] is P(k + j), j = 0 .. d
+        if math.isfinite(t_meas):
+            self._b += self._kb * (t_meas - pred[0] - self._b)
+        p_d = pred[self._d]
+        target = self._tref[self._d + 1 + g.preview_extra]
+        t_d = p_d + self._b  # the stage's temperature d ticks ahead, as predicted
+        z = t_d + self._lam * (target - t_d)
+        a = self._a
+        u = self.stage_current((z - self._b - a * p_d) / (1.0 - a))
+        ul = out.limit(u)
+        self._limited = 0.0 if ul == u else (1.0 if ul > u else -1.0)
+        return ul
+
+    def applied(self, current_A: float) -> None:
+        ua = float(current_A)
+        corr = self._out.applied(ua)
+        if corr != 0.0:  # the loop limited it further (slew, safety)
+            self._limited = 1.0 if corr > 0 else -1.0
+        if self._pred and len(self._pred) == self._d + 1:
+            s = self.stage_temperature(ua)
+            p_d = self._pred[-1]
+            self._pred.append(s + (p_d - s) * self._a)
+
+    # -- introspection -----------------------------------------------------------------------
+    @property
+    def temperature_reference_C(self) -> float:
+        return self._tref[0] if self._tref else math.nan
+
+    @property
+    def correction_um(self) -> float:
+        return self._c
+
+    def describe(self) -> dict[str, Any]:
+        g = self.gains
+        return {
+            "law": "cascade",
+            "name": self.name,
+            "sample_time_s": g.sample_time_s,
+            "tau_s": g.tau_s,
+            "dead_ticks": g.dead_ticks,
+            "closed_loop_s": g.closed_loop_s,
+            "preview_ticks": g.preview_ticks,
+            "bias_time_s": g.bias_time_s,
+            "outer_ki": g.outer_ki,
+            "temperature_range_C": [g.temperature_min_C, g.temperature_max_C],
+            "tracking_band_C": g.tracking_band_C,
+            "correction_max_um": g.correction_max_um,
+            "hysteresis_cells": self.hysteresis.cells,
+            "hysteresis_grid_C": [self.hysteresis.grid_start_C, self.hysteresis.grid_end_C],
+            "limits": self.limits.describe(),
+        }

@@ -1,0 +1,401 @@
+"""Deflection against temperature with memory: a fitted Preisach model and its online inverse.
+
+The model is y = f(T) + P[T](t): a single-valued part f (a piecewise-linear
+table on a coarse temperature grid) plus a Preisach operator P on the heater
+temperature, whose density is piecewise constant on square cells of a grid of
+thresholds (alpha >= beta). Both are linear in their parameters, so they are
+fitted together by regularised least squares on calibration recordings: the
+major loop and first-order reversal curves (FORCs), where each descent from a
+reversal temperature alpha traces E(alpha, beta) for every beta below it. The
+cell masses are signed: the film's precursor dip before the main rise is a
+hysteretic *negative* contribution, which a positive density cannot give.
+
+Evaluation is the classical one (as in `vo2rig.plant.preisach`, which this
+layer cannot import): a memory of alternating dominant extrema, wiped out by
+larger excursions, and the Everett function E(a, b) tabulated on the threshold
+grid and interpolated bilinearly (the diagonal cells linearly). The inverse is
+a search along the input from the present one: given the memory and a wanted
+deflection, step the temperature out in the direction that moves the output
+towards it, with growing steps, until the output passes it, then bisect. So a
+reversal of the wanted deflection moves the temperature across the hysteresis
+gap at once, instead of waiting for a feedback loop to wind through it.
+
+Everything a tick touches is Python floats and lists; a copy of the memory is
+a short list.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _update(stack: list[float], u: float) -> None:
+    """Move the input to u: the wiping-out rule on a memory of alternating extrema.
+
+    stack = [M1, m1, M2, m2, ...] from negative saturation; an odd length means
+    the last segment rises (stack[-1] is its running maximum).
+    """
+    st = stack
+    if len(st) % 2 == 1:
+        if u >= st[-1]:
+            st[-1] = u
+            while len(st) >= 3 and u >= st[-3]:
+                del st[-3:-1]
+        else:
+            st.append(u)
+            while len(st) >= 4 and u <= st[-3]:
+                del st[-3:-1]
+    else:
+        if u <= st[-1]:
+            st[-1] = u
+            while len(st) >= 4 and u <= st[-3]:
+                del st[-3:-1]
+        else:
+            st.append(u)
+            while len(st) >= 3 and u >= st[-3]:
+                del st[-3:-1]
+
+
+@dataclass(frozen=True)
+class HysteresisParams:
+    """The fitted numbers: threshold grid, cell masses (lower triangle, row-major), table f."""
+
+    grid_start_C: float
+    grid_step_C: float
+    cells: int
+    masses_um: tuple[float, ...]  # cells (cells + 1) / 2 values: (i, j) with j <= i, by rows
+    table_start_C: float
+    table_step_C: float
+    table_um: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if self.cells < 1 or len(self.masses_um) != self.cells * (self.cells + 1) // 2:
+            raise ValueError(f"hysteresis model: expected {self.cells * (self.cells + 1) // 2} "
+                             f"cell masses for {self.cells} cells, got {len(self.masses_um)}")
+        if len(self.table_um) < 2 or not self.table_step_C > 0 or not self.grid_step_C > 0:
+            raise ValueError("hysteresis model: the table needs two nodes and positive steps")
+
+    @property
+    def grid_end_C(self) -> float:
+        return self.grid_start_C + self.cells * self.grid_step_C
+
+    def mass_matrix(self) -> np.ndarray:
+        m = np.zeros((self.cells, self.cells))
+        m[np.tril_indices(self.cells)] = np.asarray(self.masses_um, dtype=float)
+        return m
+
+
+class HysteresisModel:
+    """y = f(T) + P[T] with memory; `output`, `update`, `inverse` (module doc)."""
+
+    def __init__(self, params: HysteresisParams) -> None:
+        self.params = params
+        n = params.cells
+        mass = params.mass_matrix()
+        # E[p][q]: mass of the cells with alpha index < p and beta index >= q
+        above = np.cumsum(mass[:, ::-1], axis=1)[:, ::-1]
+        table = np.zeros((n + 1, n + 1))
+        table[1:, :n] = np.cumsum(above, axis=0)
+        self._rows = table.tolist()
+        self.lo = params.grid_start_C
+        self.hi = params.grid_end_C
+        self._h = params.grid_step_C
+        self._n = n
+        self._f0 = params.table_start_C
+        self._fih = 1.0 / params.table_step_C
+        self._f = [float(v) for v in params.table_um]
+        self._flast = len(self._f) - 1
+        # the inverse searches the table's whole range; the Preisach part saturates outside
+        # its threshold grid
+        self.t_min = min(self._f0, self.lo)
+        self.t_max = max(self._f0 + self._flast * params.table_step_C, self.hi)
+        self.stack: list[float] = [self.lo]
+        self.input_C = self.lo
+
+    # -- evaluation ------------------------------------------------------------------------
+    def everett(self, a: float, b: float) -> float:
+        lo, h, last = self.lo, self._h, self._n
+        fa = (a - lo) / h
+        fb = (b - lo) / h
+        fa = 0.0 if fa < 0.0 else (float(last) if fa > last else fa)
+        fb = 0.0 if fb < 0.0 else (float(last) if fb > last else fb)
+        i = int(fa)
+        j = int(fb)
+        if i >= last:
+            i = last - 1
+        if j >= last:
+            j = last - 1
+        wa = fa - i
+        wb = fb - j
+        if j >= i:
+            return (wa - wb) * self._rows[i + 1][i] if j == i and wa > wb else 0.0
+        r0 = self._rows[i]
+        r1 = self._rows[i + 1]
+        return (1.0 - wa) * ((1.0 - wb) * r0[j] + wb * r0[j + 1]) + wa * (
+            (1.0 - wb) * r1[j] + wb * r1[j + 1])
+
+    def single_valued(self, t: float) -> float:
+        f = (t - self._f0) * self._fih
+        if f <= 0.0:
+            return self._f[0]
+        i = int(f)
+        if i >= self._flast:
+            return self._f[self._flast]
+        return self._f[i] + (f - i) * (self._f[i + 1] - self._f[i])
+
+    def _preisach(self, stack: Sequence[float]) -> float:
+        total = 0.0
+        prev_min = self.lo
+        n = len(stack)
+        for k in range(0, n, 2):
+            peak = stack[k]
+            total += self.everett(peak, prev_min)
+            if k + 1 < n:
+                prev_min = stack[k + 1]
+                total -= self.everett(peak, prev_min)
+        return total
+
+    def _clip(self, u: float) -> float:
+        return self.lo if u < self.lo else (self.hi if u > self.hi else u)
+
+    def clip_input(self, u: float) -> float:
+        """u as the Preisach memory holds it (clipped to the threshold grid)."""
+        return self._clip(u)
+
+    def output(self) -> float:
+        """The model's deflection for the present memory (um)."""
+        return self.single_valued(self.input_C) + self._preisach(self.stack)
+
+    def trial(self, u: float) -> float:
+        """The output if the input moved to u now (the memory is left as it is)."""
+        u = self.t_min if u < self.t_min else (self.t_max if u > self.t_max else u)
+        st = list(self.stack)
+        _update(st, self._clip(u))
+        return self.single_valued(u) + self._preisach(st)
+
+    # -- state -----------------------------------------------------------------------------
+    def reset(self, temperature_C: float) -> None:
+        """Forget the history: cold (negative saturation), then warmed to the temperature."""
+        t = float(temperature_C)
+        t = self.t_min if not t > self.t_min else (self.t_max if t > self.t_max else t)
+        self.stack = [self._clip(t)]
+        self.input_C = t
+
+    def update(self, temperature_C: float) -> float:
+        t = float(temperature_C)
+        if not math.isfinite(t):
+            return self.output()
+        t = self.t_min if t < self.t_min else (self.t_max if t > self.t_max else t)
+        self.input_C = t
+        _update(self.stack, self._clip(t))
+        return self.output()
+
+    # -- inverse ---------------------------------------------------------------------------
+    def inverse(self, target_um: float, *, first_step_C: float = 0.05, max_step_C: float = 2.0,
+                bisections: int = 14) -> float:
+        """The temperature, from the present input, at which the output reaches target_um.
+
+        The deflection rises with temperature overall, so the search heats for a larger
+        target and cools for a smaller one: steps out with doubling steps (at most
+        `max_step_C`, so a local dip is not jumped over) until the output passes the
+        target (or the range ends: then the end), then bisects the last step. The memory
+        is not changed; call `update` with the temperature that is applied.
+        """
+        u0 = self.input_C
+        y0 = self.trial(u0)
+        if not math.isfinite(target_um) or target_um == y0:
+            return u0
+        direction = 1.0 if target_um > y0 else -1.0
+        lo_u, lo_y = u0, y0
+        step = first_step_C
+        while True:
+            u = lo_u + direction * step
+            if direction > 0 and u >= self.t_max:
+                u = self.t_max
+            if direction < 0 and u <= self.t_min:
+                u = self.t_min
+            y = self.trial(u)
+            if (y - target_um) * (lo_y - target_um) <= 0.0:
+                break
+            if u in (self.t_max, self.t_min):
+                return u
+            lo_u, lo_y = u, y
+            step = min(2.0 * step, max_step_C)
+        a, ya, b = lo_u, lo_y, u
+        for _ in range(bisections):
+            m = 0.5 * (a + b)
+            ym = self.trial(m)
+            if (ym - target_um) * (ya - target_um) <= 0.0:
+                b = m
+            else:
+                a, ya = m, ym
+        return 0.5 * (a + b)
+
+
+# -- identification -------------------------------------------------------------------------
+
+
+def _features(temperature_C: np.ndarray, lo: float, h: float, n: int) -> np.ndarray:
+    """Per sample, the Preisach cell weights (lower triangle, row-major) for the memory.
+
+    The output of the cell masses m is features @ m; the memory starts from negative
+    saturation at the first sample (the recordings start cold).
+    """
+    edges = lo + h * np.arange(n + 1)
+    tri = np.tril_indices(n)
+    diag_pos = np.flatnonzero(tri[0] == tri[1])
+    off = tri[0] != tri[1]
+
+    def overlap(a: float, b: float) -> np.ndarray:
+        fa = np.clip((a - edges[:-1]) / h, 0.0, 1.0)
+        fb = np.clip((edges[1:] - b) / h, 0.0, 1.0)
+        v = np.outer(fa, fb)[tri]
+        v[~off] = 0.0
+        v[diag_pos] = np.maximum(0.0, fa + fb - 1.0)
+        return v
+
+    out = np.zeros((len(temperature_C), len(tri[0])))
+    stack: list[float] = []
+    cache: dict[tuple[float, ...], np.ndarray] = {}
+    for k, t in enumerate(np.clip(temperature_C, lo, lo + n * h).tolist()):
+        if not stack:
+            stack.append(t)
+        else:
+            _update(stack, t)
+        key = tuple(stack)
+        if key in cache:
+            out[k] = cache[key]
+            continue
+        acc = np.zeros(len(tri[0]))
+        prev_min = lo
+        for i in range(0, len(stack), 2):
+            acc += overlap(stack[i], prev_min)
+            if i + 1 < len(stack):
+                prev_min = stack[i + 1]
+                acc -= overlap(stack[i], prev_min)
+        out[k] = acc
+        if len(cache) < 4096:
+            cache[key] = acc
+    return out
+
+
+def _hats(t: np.ndarray, start: float, step: float, nodes: int) -> np.ndarray:
+    """Piecewise-linear interpolation weights of t on a uniform node grid (clamped)."""
+    f = np.clip((t - start) / step, 0.0, nodes - 1 - 1e-12)
+    i = f.astype(int)
+    w = f - i
+    out = np.zeros((len(t), nodes))
+    rows = np.arange(len(t))
+    out[rows, i] += 1.0 - w
+    out[rows, i + 1] += w
+    return out
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    grid_step_C: float = 1.0
+    table_step_C: float = 2.0
+    smoothness: float = 3e-4  # weight of the cell-to-cell differences, relative to the data
+    ridge: float = 1e-4
+    decimate: int = 8  # fit on every n-th sample
+    margin_C: float = 4.0  # the threshold grid: where the major loop is open, widened by this
+    open_um: float = 0.5  # "open": heating and cooling branches this far apart
+
+
+def hysteretic_range(temperature_C: np.ndarray, deflection_um: np.ndarray,
+                     margin_C: float = 4.0, open_um: float = 0.5) -> tuple[float, float]:
+    """The temperatures where a major-loop recording's branches differ, widened by margin_C.
+
+    Heating and cooling are split at the top; each is averaged on a 0.5 C grid. Outside
+    this range the Preisach part is saturated and the single-valued table does the rest.
+    """
+    t = np.asarray(temperature_C, float)
+    y = np.asarray(deflection_um, float)
+    top = int(np.argmax(t))
+    grid = np.arange(math.floor(t.min()), math.ceil(t.max()) + 0.5, 0.5)
+
+    def branch(sel: slice) -> np.ndarray:
+        idx = np.clip(np.searchsorted(grid, t[sel]), 0, len(grid) - 1)
+        cnt = np.bincount(idx, minlength=len(grid))
+        tot = np.bincount(idx, weights=y[sel], minlength=len(grid))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return tot / cnt
+
+    gap = np.abs(branch(slice(0, top + 1)) - branch(slice(top, len(t))))
+    open_ = np.flatnonzero(np.isfinite(gap) & (gap > open_um))
+    if len(open_) == 0:
+        return float(grid[0]), float(grid[-1])
+    lo = math.floor(float(grid[open_[0]]) - margin_C)
+    hi = math.ceil(float(grid[open_[-1]]) + margin_C)
+    return float(lo), float(hi)
+
+
+def fit_hysteresis(recordings: Sequence[tuple[np.ndarray, np.ndarray]],
+                   settings: FitSettings | None = None) -> HysteresisParams:
+    """Least-squares fit of f and the cell masses on (temperature, deflection) recordings.
+
+    Each recording is fitted from negative saturation at its first sample (it starts
+    cold, below every reversal). Regularisation: first differences of neighbouring
+    cells along alpha and along beta (the density is smooth), and a small ridge.
+    """
+    s = settings or FitSettings()
+    temps = np.concatenate([np.asarray(t, float) for t, _ in recordings])
+    t_lo = math.floor(float(np.min(temps)))
+    t_hi = math.ceil(float(np.max(temps)))
+    lo, hi = hysteretic_range(recordings[0][0], recordings[0][1], s.margin_C)
+    lo, hi = max(lo, t_lo), min(hi, t_hi)
+    h = s.grid_step_C
+    n = max(1, int(math.ceil((hi - lo) / h)))
+    nodes = max(2, int(math.ceil((t_hi - t_lo) / s.table_step_C)) + 1)
+    tstep = (t_hi - t_lo) / (nodes - 1)
+    blocks_x: list[np.ndarray] = []
+    blocks_y: list[np.ndarray] = []
+    for t, y in recordings:
+        t = np.asarray(t, float)
+        y = np.asarray(y, float)
+        feats = _features(t, lo, h, n)[:: s.decimate]
+        ts = t[:: s.decimate]
+        blocks_x.append(np.hstack([_hats(ts, t_lo, tstep, nodes), feats]))
+        blocks_y.append(y[:: s.decimate])
+    X = np.vstack(blocks_x)
+    Y = np.concatenate(blocks_y)
+    m = X.shape[1] - nodes
+    tri = np.tril_indices(n)
+    index = -np.ones((n, n), dtype=int)
+    index[tri] = np.arange(m)
+    pairs = []
+    for i, j in zip(*tri, strict=True):
+        if i + 1 < n and index[i + 1, j] >= 0:
+            pairs.append((index[i, j], index[i + 1, j]))
+        if j + 1 <= i:
+            pairs.append((index[i, j], index[i, j + 1]))
+    scale = math.sqrt(len(Y))
+    D = np.zeros((len(pairs), X.shape[1]))
+    for r, (a, b) in enumerate(pairs):
+        D[r, nodes + a] = 1.0
+        D[r, nodes + b] = -1.0
+    R = np.zeros((m, X.shape[1]))
+    R[np.arange(m), nodes + np.arange(m)] = 1.0
+    A = np.vstack([X, scale * math.sqrt(s.smoothness) * D, scale * math.sqrt(s.ridge) * R])
+    B = np.concatenate([Y, np.zeros(len(pairs) + m)])
+    sol, *_ = np.linalg.lstsq(A, B, rcond=None)
+    return HysteresisParams(
+        grid_start_C=float(lo), grid_step_C=float(h), cells=n,
+        masses_um=tuple(float(v) for v in sol[nodes:]),
+        table_start_C=float(t_lo), table_step_C=float(tstep),
+        table_um=tuple(float(v) for v in sol[:nodes]),
+    )
+
+
+def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray:
+    """The model's output along a temperature recording, from negative saturation."""
+    model = HysteresisModel(params)
+    t = np.asarray(temperature_C, float)
+    if len(t) == 0:
+        return np.zeros(0)
+    model.reset(float(t[0]))
+    return np.fromiter((model.update(v) for v in t.tolist()), dtype=float, count=len(t))
