@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
+from vo2rig.control.config import PAPER_CONTROLLERS, ControlConfig
 from vo2rig.control.factory import make_law
 
 Sim = Callable[..., dict[str, np.ndarray]]  # the `sim` fixture
@@ -22,7 +22,7 @@ def _step(k: int) -> float:
 
 
 @pytest.mark.parametrize("delta", [-1.0, 0.0, 1.0])
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("name", PAPER_CONTROLLERS)
 def test_step_response_stable_and_bounded(name: str, delta: float, cfg: ControlConfig,
                                           synth_dir: Path, sim: Sim) -> None:
     law = make_law(name, cfg, 0.125, controllers_dir=synth_dir)
@@ -38,7 +38,7 @@ def test_step_response_stable_and_bounded(name: str, delta: float, cfg: ControlC
 
 def test_steady_state_errors_match_the_analysis(designs: dict, cfg: ControlConfig,
                                                  synth_dir: Path, sim: Sim) -> None:
-    for name in CONTROLLER_NAMES:
+    for name in PAPER_CONTROLLERS:
         frac = designs[name].report["steady_state"]["error_fraction_of_reference_step"]
         law = make_law(name, cfg, 0.125, controllers_dir=synth_dir)
         e = sim(law, cfg, _step, N)["e"]
@@ -65,7 +65,7 @@ def test_error_bounded_under_multisine(cfg: ControlConfig, synth_dir: Path, sim:
     t = np.arange(8000) * 0.125
     r = 20 / 3 * (np.sin(2 * np.pi * 0.001 * t) + np.sin(2 * np.pi * 0.005 * t)
                   + np.sin(2 * np.pi * 0.01 * t))
-    for name in CONTROLLER_NAMES:
+    for name in PAPER_CONTROLLERS:
         law = make_law(name, cfg, 0.125, controllers_dir=synth_dir)
         e = sim(law, cfg, lambda k: float(r[k]), t.size)["e"]
         assert np.max(np.abs(e[800:])) < 2.5, name

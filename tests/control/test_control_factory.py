@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from vo2rig.config.schema import ConfigError
-from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
+from vo2rig.control.config import CONTROLLER_NAMES, PAPER_CONTROLLERS, ControlConfig
 from vo2rig.control.factory import make_law
 from vo2rig.control.laws import PidLaw, StateSpaceLaw
 
@@ -24,9 +24,10 @@ def files(synth_dir: Path, tmp_path: Path) -> Path:
 
 
 def test_names_and_types(cfg: ControlConfig, files: Path) -> None:
-    assert CONTROLLER_NAMES == ("pid", "hinf-paper", "hinf", "hinf-integral")
+    assert CONTROLLER_NAMES == ("pid", "hinf-paper", "hinf", "hinf-integral", "cascade")
+    assert PAPER_CONTROLLERS == CONTROLLER_NAMES[:4]
     assert isinstance(make_law("pid", cfg, 0.125), PidLaw)
-    for name in CONTROLLER_NAMES[1:]:
+    for name in PAPER_CONTROLLERS[1:]:
         assert isinstance(make_law(name, cfg, 0.125, controllers_dir=files), StateSpaceLaw)
 
 

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
+from vo2rig.control.config import PAPER_CONTROLLERS, ControlConfig
 from vo2rig.control.controllers import controller_models
 from vo2rig.control.conventions import PLANT_SIGN
 from vo2rig.control.factory import make_law
@@ -30,7 +30,7 @@ def _pid(**kw: object) -> PidLaw:
     return PidLaw("pid", 0.059, 0.004, 0.0136, DT, **args)
 
 
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("name", PAPER_CONTROLLERS)
 def test_positive_error_drives_heating(name: str, cfg: ControlConfig, synth_dir: Path) -> None:
     """Deflection below the reference (e > 0) must heat: negative current, every law."""
     assert PLANT_SIGN == -1.0
@@ -41,7 +41,7 @@ def test_positive_error_drives_heating(name: str, cfg: ControlConfig, synth_dir:
     assert all(v < 0 for v in u), u
 
 
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("name", PAPER_CONTROLLERS)
 def test_law_protocol_and_describe(name: str, cfg: ControlConfig, synth_dir: Path) -> None:
     law = make_law(name, cfg, DT, controllers_dir=synth_dir)
     assert isinstance(law, Law) and law.name == name

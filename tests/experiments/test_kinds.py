@@ -62,12 +62,14 @@ def test_an_unknown_experiment_carries_its_kind(tmp_path: Path) -> None:
 
 
 def test_controller_names_come_from_one_registry() -> None:
-    from vo2rig.control.config import CONTROLLER_NAMES
+    from vo2rig.control.config import CONTROLLER_NAMES, PAPER_CONTROLLERS
     from vo2rig.experiments import reproduce
     from vo2rig.experiments.controllers import CONTROLLERS, UnknownController, bind_controller
 
     deflection = tuple(n for n, c in CONTROLLERS.items() if c.mode == "deflection")
-    assert deflection == CONTROLLER_NAMES == defs.DEFLECTION_CONTROLLERS == reproduce.CONTROLLERS
+    assert deflection == CONTROLLER_NAMES == defs.DEFLECTION_CONTROLLERS
+    assert reproduce.CONTROLLERS == PAPER_CONTROLLERS
+    assert set(reproduce.EXTRA_CONTROLLERS) | set(PAPER_CONTROLLERS) == set(CONTROLLER_NAMES)
     assert {c.mode for c in CONTROLLERS.values()} == {"deflection", "temperature", "current"}
     from vo2rig.config.rig import RigConfig
 

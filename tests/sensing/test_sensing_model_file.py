@@ -101,13 +101,15 @@ def _mutate(models: SensingModels, edit: Any) -> dict[str, Any]:
 CASES = [
     (lambda d: d.update(format="rig-config"), "format",
      f"expected {FORMAT!r} (a vo2rig self-sensing model file), got 'rig-config'"),
-    (lambda d: d.update(format_version=2), "format_version",
-     "expected 1 (the version this vo2rig reads), got 2"),
+    (lambda d: d.update(format_version=3), "format_version",
+     "expected one of 1, 2 (the versions this vo2rig reads), got 3"),
     (lambda d: d.pop("format_version"), "format_version",
-     "expected 1 (the version this vo2rig reads), got nothing"),
+     "expected one of 1, 2 (the versions this vo2rig reads), got nothing"),
     (lambda d: d.update(format_version=True), "format_version",
-     "expected 1 (the version this vo2rig reads), got True"),
-    (lambda d: d.update(extra=1), "extra", "unknown key (expected one of: created, "
+     "expected one of 1, 2 (the versions this vo2rig reads), got True"),
+    (lambda d: d.update(format_version=1, actuation={}), "actuation",
+     "not part of format_version 1 (expected format_version 2)"),
+    (lambda d: d.update(extra=1), "extra", "unknown key (expected one of: actuation, created, "
      "deflection_range_um, feedforward, format, format_version, hysteresis, polynomial, "
      "recording, rig_id, valid_resistance_ohm)"),
     (lambda d: d.pop("rig_id"), "rig_id", "missing required key"),

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-
-from vo2rig.config.schema import ConfigError
 from typing import Any
 
+from vo2rig.config.schema import ConfigError
 from vo2rig.control.base import NO_LIMITS, Law, Limits
 from vo2rig.control.config import CASCADE, CONTROLLER_NAMES, ControlConfig
 from vo2rig.control.controllers import controller_models, pid_law

@@ -377,11 +377,13 @@ def load_cascade(path: Path, cfg: ControlConfig, dt_s: float,
                           f"damaged file); {redo}")
     g, h, prov = body["gains"], body["hysteresis"], body["provenance"]
     try:
-        gains = CascadeGains(**{k: (int(v) if k in ("dead_ticks", "preview_extra") else float(v))
-                                for k, v in g.items()})
-        hyst = HysteresisParams(**{k: (tuple(float(x) for x in v) if isinstance(v, list) else
-                                       (int(v) if k == "cells" else float(v)))
-                                   for k, v in h.items()})
+        gkw: dict[str, Any] = {k: (int(v) if k in ("dead_ticks", "preview_extra") else float(v))
+                               for k, v in g.items()}
+        hkw: dict[str, Any] = {k: (tuple(float(x) for x in v) if isinstance(v, list) else
+                                   (int(v) if k == "cells" else float(v)))
+                               for k, v in h.items()}
+        gains = CascadeGains(**gkw)
+        hyst = HysteresisParams(**hkw)
     except (TypeError, ValueError) as exc:
         raise ConfigError(src, "", f"malformed controller file ({exc}); {redo}") from None
     values = [*hyst.masses_um, *hyst.table_um, *(float(v) for v in g.values())]

@@ -1,0 +1,181 @@
+"""`cascade`: the hysteresis model and its inverse, the law, its file, its robust stability."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vo2rig.config.rig import load_config
+from vo2rig.config.schema import ConfigError
+from vo2rig.control.base import Limits
+from vo2rig.control.cascade import CascadeLaw
+from vo2rig.control.cascade_design import analyse_cascade, gains_for
+from vo2rig.control.config import ControlConfig, PeltierMapConfig
+from vo2rig.control.hysteresis import (
+    FitSettings,
+    HysteresisModel,
+    HysteresisParams,
+    fit_hysteresis,
+    run_model,
+)
+from vo2rig.control.store import hysteresis_fingerprint, load_cascade, save_cascade
+from vo2rig.experiments.controllers import actuation_params
+from vo2rig.plant.config import FilmConfig
+from vo2rig.plant.film import VO2Film
+from vo2rig.sensing.model_file import load_models
+
+# Every test here fits a model or analyses a loop (seconds): all are in the slow tier.
+ROOT = Path(__file__).resolve().parents[2]
+RIG = ROOT / "config" / "rig.yaml"
+
+
+def _film_recording(path: list[float], step_C: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    """The simulated film's deflection along piecewise-linear temperature ramps."""
+    film = VO2Film(FilmConfig(), path[0])
+    temps: list[float] = []
+    for a, b in zip(path, path[1:], strict=False):
+        n = max(1, int(abs(b - a) / step_C))
+        temps += list(np.linspace(a, b, n, endpoint=False))
+    temps.append(path[-1])
+    ys = []
+    for t in temps:
+        film.set_temperature(float(t))
+        ys.append(film.deflection_um)
+    return np.array(temps), np.array(ys)
+
+
+@pytest.fixture(scope="module")
+def fitted() -> HysteresisParams:
+    major = _film_recording([20.0, 85.0, 20.0])
+    forcs = _film_recording([20.0, 62.0, 30.0, 66.0, 30.0, 69.0, 30.0, 72.0, 30.0, 76.0, 20.0])
+    return fit_hysteresis([major, forcs], FitSettings(decimate=1))
+
+
+@pytest.mark.slow
+def test_fit_follows_minor_loops_it_was_not_fitted_on(fitted: HysteresisParams) -> None:
+    t, y = _film_recording([20.0, 70.0, 55.0, 75.0, 40.0, 85.0, 20.0])
+    err = run_model(fitted, t) - y
+    assert np.max(np.abs(err)) < 1.5
+    assert math.sqrt(float(np.mean(err**2))) < 0.3
+    # and a model without memory (the branch average) could not: the loops are ~5 um wide
+    assert np.max(np.abs(err)) < 0.5 * (np.max(y) - np.min(y)) / 10
+
+
+@pytest.mark.slow
+def test_inverse_reaches_the_target_and_crosses_the_gap_at_a_reversal(
+        fitted: HysteresisParams) -> None:
+    m = HysteresisModel(fitted)
+    m.reset(25.0)
+    t_up = m.inverse(40.0)
+    m.update(t_up)
+    assert m.output() == pytest.approx(40.0, abs=0.05)
+    # reversal: 2 um less needs the temperature to fall across part of the gap, far more
+    # than the heating branch's slope (~9 um/C) would say
+    t_down = m.inverse(38.0)
+    assert m.trial(t_down) == pytest.approx(38.0, abs=0.05)
+    assert t_up - t_down > 2.0 / 9.0 * 3
+    m.update(t_down)
+    assert m.inverse(m.output()) == pytest.approx(t_down, abs=1e-9)
+
+
+def _law(params: HysteresisParams, **kw: float) -> CascadeLaw:
+    g = gains_for(ControlConfig(), 0.125, 0.05)
+    return CascadeLaw("cascade", dataclasses.replace(g, **kw), params, PeltierMapConfig(),
+                      Limits(-1.2, 0.6))
+
+
+@pytest.mark.slow
+def test_law_is_bumpless_bounded_and_survives_a_nan_temperature(
+        fitted: HysteresisParams) -> None:
+    law = _law(fitted)
+    law.set_program(lambda t: 30.0 + 5.0 * math.sin(0.05 * t))
+    law.set_temperature(60.0)
+    law.reset(-0.37)
+    assert law.step(25.0, 5.0) == -0.37
+    law.applied(-0.37)
+    for k in range(400):
+        law.set_temperature(float("nan") if k == 50 else 60.0 + 0.01 * k)
+        u = law.step(1.0, 29.0)
+        assert -1.2 <= u <= 0.6 and math.isfinite(u)
+        law.applied(u)
+    assert math.isfinite(law.correction_um) and abs(law.correction_um) <= 10.0
+
+
+@pytest.mark.slow
+def test_the_saved_controller_file_round_trips_and_refuses_other_calibrations(
+        fitted: HysteresisParams, tmp_path: Path) -> None:
+    cfg = ControlConfig()
+    g = gains_for(cfg, 0.125, 0.05)
+    sha = hysteresis_fingerprint(fitted)
+    from vo2rig.control.store import cascade_fingerprint
+
+    path = tmp_path / "cascade.yaml"
+    prov = {"hysteresis_sha256": sha, "design_fingerprint": cascade_fingerprint(cfg, 0.125, sha)}
+    assert save_cascade(path, g, fitted, prov) is True
+    assert save_cascade(path, g, fitted, prov) is False  # unchanged: left alone
+    gains, hyst, _ = load_cascade(path, cfg, 0.125, sha)
+    assert gains == g and hyst.cells == fitted.cells
+    with pytest.raises(ConfigError, match="another calibration"):
+        load_cascade(path, cfg, 0.125, "0" * 64)
+    with pytest.raises(ConfigError, match="no deflection-temperature"):
+        load_cascade(path, cfg, 0.125, None)
+    with pytest.raises(ConfigError, match="loop runs at"):
+        load_cascade(path, cfg, 0.25, sha)
+    other = dataclasses.replace(cfg, cascade=dataclasses.replace(cfg.cascade, bias_time_s=5.0))
+    with pytest.raises(ConfigError, match="different config"):
+        load_cascade(path, other, 0.125, sha)
+    path.write_text(path.read_text().replace("outer_ki: 0.05", "outer_ki: 0.5"))
+    with pytest.raises(ConfigError, match="checksum"):
+        load_cascade(path, cfg, 0.125, sha)
+
+
+def _shipped() -> tuple[ControlConfig, object]:
+    loaded = load_config(RIG)
+    models = load_models(loaded.resolve(loaded.rig.sensing.model_file))
+    act = actuation_params(models)
+    gains, _, _ = load_cascade(ROOT / "config" / "controllers" / "cascade.yaml",
+                               loaded.rig.control, loaded.rig.loop.period_s,
+                               hysteresis_fingerprint(act))
+    return loaded.rig.control, gains
+
+
+@pytest.mark.slow
+def test_shipped_cascade_is_robustly_stable_over_the_delta_grid() -> None:
+    cfg, gains = _shipped()
+    an = analyse_cascade(cfg, gains)  # type: ignore[arg-type]
+    # small gain: hysteresis-gain uncertainty +-50 % (complex, dynamic) for every delta and
+    # stage-gain error of the grid
+    assert an.robust_bound < cfg.cascade.robust_bound_max <= 1.0
+    deltas = [r["delta"] for r in an.per_delta]
+    assert deltas[0] == -1.0 and deltas[-1] == 1.0 and len(deltas) >= 9
+    for row in an.per_delta:
+        assert row["closed_loop_max_pole_abs"] < 1.0
+        assert row["robust_stability_bound"] < 1.0
+    assert an.max_pole_abs < 1.0 and an.stable
+
+
+@pytest.mark.slow
+def test_the_bound_fails_for_a_gain_it_should_fail_for() -> None:
+    cfg, gains = _shipped()
+    an = analyse_cascade(cfg, dataclasses.replace(gains, outer_ki=1.5))  # type: ignore[type-var]
+    assert not an.stable
+
+
+@pytest.mark.slow
+def test_cascade_tracks_the_multisine_on_the_simulated_rig(tmp_path: Path) -> None:
+    from vo2rig.experiments.simulate import simulate
+
+    rig = tmp_path / "config"
+    shutil.copytree(ROOT / "config", rig)
+    res = simulate(load_config(rig / "rig.yaml"), "multisine", "cascade", seed=1,
+                   overrides={"duration_s": 150.0, "initial_s": 60.0},
+                   runs_dir=str(tmp_path / "runs"))
+    s = res.summary()
+    assert s["outcome"] == "completed"
+    assert s["metrics"]["rmse_um"] < 0.5
+    assert s["metrics"]["max_error_um"] < 2.0
