@@ -3,7 +3,7 @@ format: vo2rig-controller/2
 controller: cascade
 law: cascade
 provenance:
-  created_utc: '2026-12-16T19:03:53Z'
+  created_utc: '2026-12-16T19:27:04Z'
   method: inverse Preisach feedforward with preview, IMC inner temperature loop, integral outer deflection
     loop; outer gain the largest meeting the robust-stability bound
   hysteresis_sha256: b9fb0f5eac4167f05d52f185acd093df6e913a1eaa08ea4c1dceec3cdee104c5
@@ -14,7 +14,7 @@ provenance:
     stage_gain: 0.3
     hysteresis_gain: 0.5
   robust_stability:
-    robust_stability_bound: 0.680833
+    robust_stability_bound: 0.680785
     robust_stability_bound_at: {delta: 1.0, stage_gain_error: -0.3}
     closed_loop_max_pole_abs: 0.995012
     closed_loop_max_pole_abs_worst: 0.995045
@@ -23,13 +23,11 @@ provenance:
   outer_ki_tried:
   - {outer_ki: 0.005, robust_stability_bound: 0.5, closed_loop_max_pole_abs_worst: 0.997501}
   - {outer_ki: 0.01, robust_stability_bound: 0.5, closed_loop_max_pole_abs_worst: 0.995638}
-  - {outer_ki: 0.02, robust_stability_bound: 0.50692, closed_loop_max_pole_abs_worst: 0.995172}
-  - {outer_ki: 0.03, robust_stability_bound: 0.54927, closed_loop_max_pole_abs_worst: 0.995102}
-  - {outer_ki: 0.05, robust_stability_bound: 0.623323, closed_loop_max_pole_abs_worst: 0.99506}
-  - {outer_ki: 0.07, robust_stability_bound: 0.680833, closed_loop_max_pole_abs_worst: 0.995045}
-  - {outer_ki: 0.1, robust_stability_bound: 1.03493, closed_loop_max_pole_abs_worst: 0.995034}
-  - {outer_ki: 0.15, robust_stability_bound: 2.55352, closed_loop_max_pole_abs_worst: 1.00427}
-  - {outer_ki: 0.2, robust_stability_bound: 23.4095, closed_loop_max_pole_abs_worst: 1.02097}
+  - {outer_ki: 0.02, robust_stability_bound: 0.506918, closed_loop_max_pole_abs_worst: 0.995172}
+  - {outer_ki: 0.03, robust_stability_bound: 0.549204, closed_loop_max_pole_abs_worst: 0.995102}
+  - {outer_ki: 0.05, robust_stability_bound: 0.623098, closed_loop_max_pole_abs_worst: 0.99506}
+  - {outer_ki: 0.07, robust_stability_bound: 0.680785, closed_loop_max_pole_abs_worst: 0.995045}
+  - {outer_ki: 0.1, robust_stability_bound: 1.03227, closed_loop_max_pole_abs_worst: 0.995034}
 gains: {sample_time_s: 0.125, tau_s: 25.0, dead_ticks: 3, closed_loop_s: 1.0, preview_extra: 8, bias_time_s: 2.0,
   outer_ki: 0.07, temperature_min_C: 20.0, temperature_max_C: 88.0, tracking_band_C: 0.3, correction_max_um: 10.0}
 hysteresis:

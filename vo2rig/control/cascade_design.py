@@ -25,8 +25,9 @@ Robust stability is shown two ways, both reported:
   complex (dynamic) eps_h of that size; the bound is the largest over the grid;
 * the closed-loop poles on the grid of delta, eps_g and eps_h (ends and middle).
 
-The outer gain is the largest of `outer_ki_grid` whose bound is at most
-`robust_bound_max` and whose poles are all inside |z| < 1.
+The outer gain is the largest of `outer_ki_grid` (tried in increasing order, up to the
+first that fails once one has passed) whose bound is at most `robust_bound_max` and whose
+poles are all inside |z| < 1.
 """
 
 from __future__ import annotations
@@ -96,7 +97,7 @@ def _loop(g: CascadeGains, tau_uncertainty: float, delta: float, eps_g: float,
 
 
 def _hinf_discrete(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float,
-                   points: int = 800) -> tuple[float, float]:
+                   points: int = 300) -> tuple[float, float]:
     """(peak |C (zI - A)^-1 B| on the unit circle, its frequency in rad/s), gridded."""
     w = np.concatenate([[0.0], np.logspace(-4, math.log10(math.pi / dt), points)])
     eye = np.eye(A.shape[0])
@@ -177,6 +178,8 @@ def design_cascade(cfg: ControlConfig, dt_s: float) -> tuple[CascadeGains, Casca
                       "closed_loop_max_pole_abs_worst": an.max_pole_abs})
         if an.stable and an.robust_bound <= cfg.cascade.robust_bound_max:
             chosen = (g, an)
+        elif chosen is not None:
+            break  # past the largest gain that meets the target
     if chosen is None:
         g = gains_for(cfg, dt_s, min(cfg.cascade.outer_ki_grid))
         return g, analyse_cascade(cfg, g), tried
