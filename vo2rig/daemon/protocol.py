@@ -14,7 +14,9 @@ Commands and their arguments:
     subscribe                    -> {"ok": true, "subscribed": true}, then one line per tick:
                                     {"t_s", "reference", "deflection_self_um",
                                      "deflection_actual_um", "temperature_C", "current_A",
-                                     "state"} until the client disconnects
+                                     "state", "controller_A", "resistance_ohm", "mode"}
+                                    until the client disconnects (mode: the running
+                                    program's, deflection | temperature | current, or null)
 
 Every bound is checked on the raw bytes BEFORE the JSON parser sees them, so no
 request can make the parser recurse, build a huge integer or run long: a line

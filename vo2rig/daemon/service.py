@@ -195,7 +195,9 @@ class Daemon:
             "deflection_self_um": _num(rec.deflection_self_um),
             "deflection_actual_um": _num(rec.deflection_actual_um),
             "temperature_C": _num(rec.temperature_C), "current_A": rec.current_A,
-            "state": rec.state,
+            "state": rec.state, "controller_A": _num(rec.controller_A),
+            "resistance_ohm": _num(rec.resistance_ohm),
+            "mode": run.program.mode if (run := self.cycle.run) is not None else None,
         }))
 
     # -- requests (control thread) -----------------------------------------------------------

@@ -1,0 +1,472 @@
+"""The HTTP side of `vo2rig web`: one page, its static files, a JSON API and a live stream.
+
+Routes (all answers JSON except the page, its files, figures and the stream):
+    GET  /                          the page (`static/index.html`)
+    GET  /static/NAME               the page's script, style and the vendored uPlot
+    GET  /api/status                the daemon's last status (polled by `DaemonLink`), plus
+                                    remaining_s, whether the daemon answers and whether this
+                                    browser may act (holds the token)
+    GET  /api/stream                server-sent events: `tick` (one per loop tick, as the
+                                    daemon's `subscribe` sends it) and `status` (on change)
+    GET  /api/experiments           the experiment definitions with their parameters
+    GET  /api/runs?limit=&offset=   the run records, newest first, read from the runs
+                                    directory (works with the daemon down)
+    GET  /api/runs/ID               one record: summary, meta.json, metrics.json, figure files
+    GET  /api/runs/ID/samples       its samples, decimated to at most `max_points` rows
+    GET  /api/runs/ID/files/NAME    an image file of the record (.png or .svg)
+    POST /api/start                 {"experiment", "controller"?, "set"?, "seed"?}
+    POST /api/stop | abort | reset
+
+Every refusal and error is a 4xx (or 5xx for the daemon's own trouble) with
+`{"error": {"code", "message"}}`: no traceback ever reaches a client.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import re
+import sys
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException
+from starlette.requests import Request
+from starlette.responses import FileResponse, RedirectResponse, Response, StreamingResponse
+from starlette.responses import JSONResponse as _JSONResponse
+from starlette.routing import Route
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from vo2rig.daemon.client import ClientError
+from vo2rig.web.link import DaemonLink
+from vo2rig.web.security import COOKIE, Guard, Refused, lower_headers
+
+STATIC_DIR = Path(__file__).parent / "static"
+STATIC = {  # name -> media type: nothing else under static/ is served
+    "app.js": "text/javascript; charset=utf-8",
+    "app.css": "text/css; charset=utf-8",
+    "vendor/uplot/uPlot.iife.min.js": "text/javascript; charset=utf-8",
+    "vendor/uplot/uPlot.min.css": "text/css; charset=utf-8",
+    "vendor/uplot/LICENSE": "text/plain; charset=utf-8",
+}
+MAX_BODY_BYTES = 16 * 1024
+MAX_STREAMS = 16  # browsers watching at once
+_STREAM_QUEUE = 512  # ticks buffered per browser (a minute at 8 Hz) before it is dropped
+_KEEPALIVE_S = 15.0
+_STATUS_CHECK_S = 0.25
+RUN_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,199}")
+FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,199}\.(png|svg)")
+_MEDIA = {"png": "image/png", "svg": "image/svg+xml"}
+# the daemon's error codes as HTTP statuses
+HTTP_FOR_CODE = {
+    "bad_request": 400, "too_large": 413, "invalid_parameter": 400,
+    "unknown_experiment": 404, "unknown_controller": 404, "unknown_command": 400,
+    "busy": 409, "faulted": 409, "not_running": 409,
+    "daemon_down": 503, "too_many_clients": 503, "record_io": 507, "internal": 502,
+}
+_START_KEYS = {"experiment": (str,), "controller": (str, type(None)),
+               "set": (dict, type(None)), "seed": (int, type(None))}
+
+
+@dataclass
+class Settings:
+    socket_path: Path
+    guard: Guard
+    runs_dir: Path | None = None  # None: the daemon's (from its status), else ./runs
+    experiments_dir: Path | None = None
+    config_error: str | None = None  # why no experiment list (the config did not load)
+
+
+def finite(x: Any) -> Any:
+    """`x` with every NaN or infinity made null (metrics.json may hold NaN; JSON has none)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [finite(v) for v in x]
+    return x
+
+
+class JSONResponse(_JSONResponse):
+    def render(self, content: Any) -> bytes:
+        return json.dumps(finite(content), ensure_ascii=False, allow_nan=False,
+                          separators=(",", ":")).encode("utf-8")
+
+
+def problem(status: int, code: str, message: str) -> JSONResponse:
+    return JSONResponse({"error": {"code": code, "message": message}}, status_code=status)
+
+
+class GuardMiddleware:
+    """Host, Origin and token checks before any route (see `security`)."""
+
+    def __init__(self, app: ASGIApp, guard: Guard) -> None:
+        self.app = app
+        self.guard = guard
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        request = Request(scope)
+        headers = lower_headers(scope["headers"])
+        g = self.guard
+        try:
+            g.check_host(headers)
+            g.check_origin(headers)
+            token, how = g.presented(headers, request.cookies, request.query_params)
+            act = scope["method"] not in ("GET", "HEAD")
+            authorized = g.authorize(token, how, headers, act)
+        except Refused as exc:
+            await problem(exc.status, exc.code, exc.message)(scope, receive, send)
+            return
+        scope.setdefault("state", {})["authorized"] = authorized
+        if how == "query" and scope["path"] == "/":
+            # the printed URL: keep the token in a cookie and out of the address bar
+            response = RedirectResponse("/", status_code=303)
+            response.set_cookie(COOKIE, str(token), httponly=True, samesite="strict")
+            await response(scope, receive, send)
+            return
+        await self.app(scope, receive, send)
+
+
+class Hub:
+    """Ticks from the link's thread to every browser's queue on the event loop."""
+
+    def __init__(self) -> None:
+        self.loop: asyncio.AbstractEventLoop | None = None
+        self.queues: set[asyncio.Queue[dict[str, Any] | None]] = set()
+
+    def from_thread(self, line: dict[str, Any]) -> None:
+        loop = self.loop
+        if loop is not None and not loop.is_closed():
+            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+                loop.call_soon_threadsafe(self._deliver, line)
+
+    def _deliver(self, line: dict[str, Any]) -> None:
+        for q in list(self.queues):
+            try:
+                q.put_nowait(line)
+            except asyncio.QueueFull:  # a browser not reading: end its stream (it reconnects)
+                self.queues.discard(q)
+                with contextlib.suppress(asyncio.QueueFull):
+                    q.get_nowait()
+                    q.put_nowait(None)
+
+
+def status_body(link: DaemonLink, authorized: bool) -> dict[str, Any]:
+    s = link.status
+    remaining = None
+    if s is not None:
+        elapsed, progress = s.get("elapsed_s"), s.get("progress")
+        if isinstance(elapsed, int | float) and isinstance(progress, int | float) and \
+                progress > 0 and s.get("experiment"):
+            remaining = max(0.0, elapsed / progress - elapsed)
+    return {"daemon": "down" if s is None else "up", "down_reason": link.down, "status": s,
+            "remaining_s": remaining, "can_act": authorized}
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, tuple | list):
+        return [_plain(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    return x
+
+
+def list_experiments(directory: Path | None, config_error: str | None) -> dict[str, Any]:
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.experiments.definitions import available, load_experiment
+
+    if directory is None:
+        return {"experiments": [], "error": config_error or "no experiments directory"}
+    out: list[dict[str, Any]] = []
+    for name in available(directory):
+        try:
+            e = load_experiment(directory, name)
+        except ConfigError as exc:
+            out.append({"name": name, "error": str(exc)})
+            continue
+        out.append({"name": name, "kind": e.kind, "description": e.description.strip(),
+                    "controllers": list(e.controllers),
+                    "default_controller": e.default_controller,
+                    "params": _plain(e.plain_params())})
+    return {"experiments": out, "error": None}
+
+
+def _decimate(columns: dict[str, Any], max_points: int) -> dict[str, list[float | None]]:
+    import numpy as np
+
+    n = len(next(iter(columns.values()), []))
+    step = max(1, -(-n // max_points))
+    out: dict[str, list[float | None]] = {}
+    for name, col in columns.items():
+        arr = np.asarray(col, dtype=float)[::step]
+        out[name] = [None if not np.isfinite(v) else float(v) for v in arr]
+    return out
+
+
+def create_app(settings: Settings, link: DaemonLink) -> Starlette:
+    hub = Hub()
+    link.add_listener(hub.from_thread)
+
+    def runs_dir() -> Path:
+        from vo2rig.recording.catalog import resolve_runs_dir
+
+        if settings.runs_dir is not None:
+            return settings.runs_dir
+        last = (link.status or {}).get("run_dir")
+        if last:
+            return Path(last).parent
+        return resolve_runs_dir(None, None)
+
+    def record_dir(run_id: str) -> Path:
+        if not RUN_ID.fullmatch(run_id) or ".." in run_id:
+            raise Refused(400, "bad_request", "a run id is letters, digits and _ . + - "
+                          "(at most 200), as the run list gives it")
+        base = runs_dir()
+        d = base / run_id
+        if not d.is_dir() or d.resolve().parent != base.resolve():
+            raise Refused(404, "unknown_run", f"no run {run_id!r} in {base}")
+        return d
+
+    async def page(request: Request) -> Response:
+        return FileResponse(STATIC_DIR / "index.html", media_type="text/html; charset=utf-8",
+                            headers={"Cache-Control": "no-store"})
+
+    async def static(request: Request) -> Response:
+        name = request.path_params["name"]
+        if name not in STATIC:
+            raise Refused(404, "not_found", f"no static file {name[:80]!r}")
+        return FileResponse(STATIC_DIR / name, media_type=STATIC[name],
+                            headers={"Cache-Control": "no-cache"})
+
+    async def status(request: Request) -> Response:
+        return JSONResponse(status_body(link, request.state.authorized))
+
+    async def stream(request: Request) -> Response:
+        if len(hub.queues) >= MAX_STREAMS:
+            raise Refused(503, "too_many_streams", f"{MAX_STREAMS} browsers are watching; "
+                          "close one and reload")
+        q: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue(maxsize=_STREAM_QUEUE)
+        hub.queues.add(q)
+        authorized = request.state.authorized
+
+        async def events() -> AsyncIterator[bytes]:
+            seq = -1
+            idle = 0.0
+            try:
+                while True:
+                    if link.status_seq != seq:
+                        seq = link.status_seq
+                        body = json.dumps(finite(status_body(link, authorized)),
+                                          allow_nan=False)
+                        yield f"event: status\ndata: {body}\n\n".encode()
+                    try:
+                        line = await asyncio.wait_for(q.get(), _STATUS_CHECK_S)
+                    except TimeoutError:
+                        idle += _STATUS_CHECK_S
+                        if idle >= _KEEPALIVE_S:
+                            idle = 0.0
+                            yield b": keepalive\n\n"
+                        continue
+                    if line is None:
+                        return  # fell behind: the browser's EventSource reconnects
+                    idle = 0.0
+                    tick = json.dumps(finite(line), allow_nan=False)
+                    yield f"event: tick\ndata: {tick}\n\n".encode()
+            finally:
+                hub.queues.discard(q)
+
+        return StreamingResponse(events(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
+
+    async def experiments(request: Request) -> Response:
+        body = await run_in_threadpool(list_experiments, settings.experiments_dir,
+                                       settings.config_error)
+        return JSONResponse(body)
+
+    def _int_query(request: Request, key: str, default: int, lo: int, hi: int) -> int:
+        text = request.query_params.get(key)
+        if text is None:
+            return default
+        if not re.fullmatch(r"[0-9]{1,9}", text) or not lo <= int(text) <= hi:
+            raise Refused(400, "bad_request", f"{key} must be a whole number {lo}..{hi}")
+        return int(text)
+
+    async def runs(request: Request) -> Response:
+        from vo2rig.recording.catalog import list_runs
+
+        limit = _int_query(request, "limit", 50, 1, 500)
+        offset = _int_query(request, "offset", 0, 0, 10**9)
+        base = runs_dir()
+        try:
+            page_ = await run_in_threadpool(list_runs, base, limit + 1, offset)
+        except OSError as exc:
+            raise Refused(500, "record_io", f"{base}: cannot read the runs directory: "
+                          f"{exc.strerror}") from None
+        return JSONResponse({"runs_dir": str(base), "runs": page_[:limit], "offset": offset,
+                             "next_offset": offset + limit if len(page_) > limit else None})
+
+    def _read_json(path: Path) -> Any:
+        try:
+            return json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as exc:
+            return {"unreadable": f"{path.name}: {exc}"}
+
+    def _run_detail(d: Path) -> dict[str, Any]:
+        from vo2rig.recording.catalog import summary
+
+        meta = _read_json(d / "meta.json")
+        meta = meta if isinstance(meta, dict) else {}
+        figures = sorted(p.name for p in d.iterdir() if FILE_NAME.fullmatch(p.name))
+        return {"summary": summary(d, meta), "meta": meta,
+                "metrics": _read_json(d / "metrics.json"), "figures": figures,
+                "has_samples": (d / "samples.csv").is_file()}
+
+    async def run_detail(request: Request) -> Response:
+        d = record_dir(request.path_params["run_id"])
+        return JSONResponse(await run_in_threadpool(_run_detail, d))
+
+    def _samples(d: Path, max_points: int) -> dict[str, Any]:
+        from vo2rig.config.schema import ConfigError
+        from vo2rig.recording import load_run
+
+        try:
+            data = load_run(d)
+        except ConfigError as exc:
+            raise Refused(404 if "no samples.csv" in str(exc) else 422, "bad_record",
+                          str(exc)) from None
+        cols = dict(data.samples)
+        if "t_s" in cols and len(cols["t_s"]):
+            cols["t_s"] = cols["t_s"] - cols["t_s"][0]
+        mode = None
+        prog = (data.meta.get("experiment") or {}).get("mode") or data.meta.get("mode")
+        if isinstance(prog, str):
+            mode = prog
+        return {"rows": len(data), "mode": mode, "columns": _decimate(cols, max_points)}
+
+    async def run_samples(request: Request) -> Response:
+        d = record_dir(request.path_params["run_id"])
+        max_points = _int_query(request, "max_points", 4000, 10, 100_000)
+        return JSONResponse(await run_in_threadpool(_samples, d, max_points))
+
+    async def run_file(request: Request) -> Response:
+        d = record_dir(request.path_params["run_id"])
+        name = request.path_params["name"]
+        m = FILE_NAME.fullmatch(name)
+        if not m or not (d / name).is_file():
+            raise Refused(404, "not_found", f"no figure {name[:80]!r} in run {d.name}")
+        return FileResponse(d / name, media_type=_MEDIA[m.group(1)])
+
+    async def _body(request: Request) -> dict[str, Any]:
+        size = request.headers.get("content-length")
+        if size is not None and (not size.isdigit() or int(size) > MAX_BODY_BYTES):
+            raise Refused(413, "too_large", f"request body over {MAX_BODY_BYTES} bytes")
+        raw = b""
+        async for chunk in request.stream():
+            raw += chunk
+            if len(raw) > MAX_BODY_BYTES:
+                raise Refused(413, "too_large", f"request body over {MAX_BODY_BYTES} bytes")
+        if not raw.strip():
+            return {}
+        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        if ctype != "application/json":
+            raise Refused(415, "bad_request", "the body must be JSON (Content-Type: "
+                          "application/json)")
+        try:
+            body = json.loads(raw)
+        except (ValueError, RecursionError) as exc:
+            raise Refused(400, "bad_request", f"the body is not JSON: {exc}") from None
+        if not isinstance(body, dict):
+            raise Refused(400, "bad_request", "the body must be a JSON object")
+        return body
+
+    async def command(request: Request) -> Response:
+        cmd = request.path_params["cmd"]
+        body = await _body(request)
+        args: dict[str, Any] = {}
+        if cmd == "start":
+            for key, value in body.items():
+                if key not in _START_KEYS:
+                    raise Refused(400, "bad_request", f"start: unknown field {key[:40]!r} "
+                                  f"(expected {', '.join(_START_KEYS)})")
+                if isinstance(value, bool) or not isinstance(value, _START_KEYS[key]):
+                    raise Refused(400, "bad_request", f"start: {key} has the wrong type")
+            if not isinstance(body.get("experiment"), str):
+                raise Refused(400, "bad_request", "start: missing 'experiment' (a name)")
+            args = {k: body.get(k) for k in _START_KEYS}
+        elif body:
+            raise Refused(400, "bad_request", f"{cmd} takes no arguments")
+        try:
+            reply = await run_in_threadpool(link.request, cmd, **args)
+        except ClientError as exc:
+            raise Refused(HTTP_FOR_CODE.get(exc.code, 502), exc.code or "daemon_error",
+                          str(exc)) from None
+        return JSONResponse(reply)
+
+    async def refused(request: Request, exc: Exception) -> Response:
+        assert isinstance(exc, Refused)
+        return problem(exc.status, exc.code, exc.message)
+
+    async def http_error(request: Request, exc: Exception) -> Response:
+        assert isinstance(exc, HTTPException)
+        code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "bad_request")
+        message = {404: f"no such page or API: {request.url.path[:100]}",
+                   405: f"{request.method} is not allowed on {request.url.path[:100]}"}.get(
+            exc.status_code, str(exc.detail))
+        return problem(exc.status_code, code, message)
+
+    async def crashed(request: Request, exc: Exception) -> Response:
+        print(f"vo2rig web: {request.method} {request.url.path}: {type(exc).__name__}: {exc}",
+              file=sys.stderr)
+        return problem(500, "internal", f"internal error ({type(exc).__name__}); see the "
+                       "server's log")
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: Starlette) -> AsyncIterator[None]:
+        hub.loop = asyncio.get_running_loop()
+        yield
+        hub.loop = None
+        for q in list(hub.queues):
+            with contextlib.suppress(asyncio.QueueFull):
+                q.put_nowait(None)
+
+    routes = [
+        Route("/", page, methods=["GET"]),
+        Route("/static/{name:path}", static, methods=["GET"]),
+        Route("/api/status", status, methods=["GET"]),
+        Route("/api/stream", stream, methods=["GET"]),
+        Route("/api/experiments", experiments, methods=["GET"]),
+        Route("/api/runs", runs, methods=["GET"]),
+        Route("/api/runs/{run_id}", run_detail, methods=["GET"]),
+        Route("/api/runs/{run_id}/samples", run_samples, methods=["GET"]),
+        Route("/api/runs/{run_id}/files/{name}", run_file, methods=["GET"]),
+        Route("/api/{cmd:str}", _only(("start", "stop", "abort", "reset"), command),
+              methods=["POST"]),
+    ]
+    handlers: dict[Any, Callable[[Request, Exception], Awaitable[Response]]] = {
+        Refused: refused, HTTPException: http_error, Exception: crashed}
+    app = Starlette(routes=routes, exception_handlers=handlers, lifespan=lifespan)
+    app.add_middleware(GuardMiddleware, guard=settings.guard)
+    return app
+
+
+def _only(names: tuple[str, ...], endpoint: Callable[[Request], Awaitable[Response]]
+          ) -> Callable[[Request], Awaitable[Response]]:
+    async def wrapped(request: Request) -> Response:
+        if request.path_params["cmd"] not in names:
+            raise Refused(404, "not_found", f"no command {request.path_params['cmd'][:40]!r} "
+                          f"(expected one of {', '.join(names)})")
+        return await endpoint(request)
+
+    return wrapped

@@ -1,0 +1,66 @@
+"""Starting the web process: the settings from the command line, the URL with its token, uvicorn."""
+
+from __future__ import annotations
+
+import ipaddress
+import sys
+from pathlib import Path
+
+from vo2rig.web.security import Guard, allowed_hosts, new_token
+
+DEFAULT_LISTEN = "127.0.0.1:8765"
+
+
+class ListenError(ValueError):
+    pass
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    """`HOST:PORT` (IPv6 as `[::1]:PORT`) -> (host, port)."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise ListenError(f"--listen {text[:80]!r}: expected HOST:PORT, e.g. {DEFAULT_LISTEN}")
+    host = host.removeprefix("[").removesuffix("]")
+    return host, int(port_text)
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def url_host(host: str) -> str:
+    return f"[{host}]" if ":" in host else host
+
+
+def serve(socket_path: Path, listen: str, runs_dir: Path | None, experiments_dir: Path | None,
+          config_error: str | None, read_only_open: bool) -> int:
+    import uvicorn
+
+    from vo2rig.web.app import Settings, create_app
+    from vo2rig.web.link import DaemonLink
+
+    host, port = parse_listen(listen)
+    token = new_token()
+    guard = Guard(token, allowed_hosts(url_host(host), port), read_only_open)
+    link = DaemonLink(socket_path)
+    app = create_app(Settings(socket_path, guard, runs_dir, experiments_dir, config_error), link)
+    if not is_loopback(host):
+        print(f"vo2rig web: WARNING: listening on {host}, not loopback: anyone who can reach "
+              "it can watch (with --read-only-open) and, with the token, control the rig",
+              file=sys.stderr)
+    print(f"vo2rig web: daemon socket {socket_path}", flush=True)
+    print(f"vo2rig web: open http://{url_host(host)}:{port}/?token={token}", flush=True)
+    link.start()
+    try:
+        config = uvicorn.Config(app, host=host, port=port, log_level="warning",
+                                timeout_graceful_shutdown=2, access_log=False)
+        server = uvicorn.Server(config)
+        server.run()
+        return 0 if server.started else 1
+    finally:
+        link.close()
