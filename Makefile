@@ -4,7 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint venv clean service-deps firmware-deps board firmware-report
+.PHONY: demo test test-fast lint venv clean service-deps firmware-deps board firmware-report \
+	web-deps web-report
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,9 +27,10 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 # everything: lint and every test tier
-test: $(STAMP) lint service-deps board
+test: $(STAMP) lint service-deps board web-deps
 	$(BIN)/python -m pytest
 	@$(MAKE) --no-print-directory firmware-report
+	@$(MAKE) --no-print-directory web-report
 
 # ---- the board firmware: cross toolchain, emulator harness, build ---------------------------
 # Installed with apt-get when missing and running as root; otherwise the packages are named
@@ -62,6 +64,26 @@ firmware-report:
 	  echo "!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!"; \
 	  if [ "$$CI" = true ]; then exit 1; fi; \
 	else echo "firmware-in-the-loop tests ran against $(FIRMWARE_UF2)"; fi
+
+# ---- the browser tests (tests/web): Debian's Chromium, driven by Playwright -----------------
+# Playwright comes with the test extra and drives the system browser by its path (it downloads
+# none of its own). Chromium is installed with apt-get when missing and running as root;
+# otherwise it is named and the browser tests are NOT RUN (and fail under CI=true).
+web-deps:
+	@if ! command -v chromium >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "web: installing chromium"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+	  else \
+	    echo "web: no chromium; install it with: sudo apt-get install chromium"; \
+	  fi; \
+	fi
+
+web-report:
+	@if ! command -v chromium >/dev/null; then \
+	  echo "!!  browser tests (tests/web) NOT RUN: no chromium (sudo apt-get install chromium)"; \
+	  if [ "$$CI" = true ]; then exit 1; fi; \
+	else echo "browser tests ran in $$(command -v chromium)"; fi
 
 # the inner loop: in-process tests on the virtual clock that compute for less than a second
 # (no wall-clock, subprocess, hardware-in-the-loop or slow tests)

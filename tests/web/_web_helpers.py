@@ -23,7 +23,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "daemon"))
 
-from _daemon_helpers import REPO, Daemon, env, make_config, running_daemon  # noqa: E402
+from _daemon_helpers import REPO, Daemon, env, make_config, running_daemon
 
 __all__ = ["Daemon", "make_config", "running_daemon"]
 

@@ -15,7 +15,15 @@ from typing import Any
 
 import pytest
 
-from _web_helpers import OUT, Daemon, Web, chromium_or_skip, make_config, running_daemon, running_web
+from _web_helpers import (
+    OUT,
+    Daemon,
+    Web,
+    chromium_or_skip,
+    make_config,
+    running_daemon,
+    running_web,
+)
 
 pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
 

@@ -10,15 +10,11 @@ from typing import Any
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from starlette.testclient import TestClient
 
-pytest.importorskip("starlette")
-pytest.importorskip("httpx")
-
-from starlette.testclient import TestClient  # noqa: E402
-
-from vo2rig.daemon.client import ClientError  # noqa: E402
-from vo2rig.web.app import MAX_BODY_BYTES, Settings, create_app  # noqa: E402
-from vo2rig.web.security import COOKIE, Guard, allowed_hosts  # noqa: E402
+from vo2rig.daemon.client import ClientError
+from vo2rig.web.app import MAX_BODY_BYTES, Settings, create_app
+from vo2rig.web.security import COOKIE, Guard, allowed_hosts
 
 TOKEN = "t0ken-for-tests"
 BASE = "http://127.0.0.1:8765"
