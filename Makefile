@@ -64,10 +64,13 @@ firmware-report:
 	else echo "firmware-in-the-loop tests ran against $(FIRMWARE_UF2)"; fi
 
 # the inner loop: in-process tests on the virtual clock that compute for less than a second
-# (no wall-clock, subprocess, hardware-in-the-loop or slow tests)
+# (no wall-clock, subprocess, hardware-in-the-loop or slow tests), spread over the cores by
+# pytest-xdist: half the suite's time is importing numpy, scipy and python-control, which each
+# worker does in parallel with the others. FAST_WORKERS=0 runs it in this one process.
 FAST := not wallclock and not subprocess and not hil and not slow and not service
+FAST_WORKERS ?= auto
 test-fast: $(STAMP)
-	VO2RIG_HYPOTHESIS_PROFILE=fast $(BIN)/python -m pytest -m "$(FAST)" --timeout 60
+	VO2RIG_HYPOTHESIS_PROFILE=fast $(BIN)/python -m pytest -m "$(FAST)" --timeout 60 -n $(FAST_WORKERS)
 
 # The service tier (tests/service) boots the unit under systemd in a container: it needs root,
 # debootstrap and systemd-nspawn (package systemd-container). As root they are installed here;

@@ -6,6 +6,8 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+from _hypothesis_budget import FAST_MAX_EXAMPLES
+
 REPO = Path(__file__).resolve().parents[1]
 
 # CI runs the property tests on a fixed sequence of examples (reproducible verdicts); local
@@ -15,7 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 settings.register_profile("local", deadline=None)
 settings.register_profile("ci", derandomize=True, print_blob=True, deadline=None)
 # `make test-fast`: fewer examples where a test does not set its own number
-settings.register_profile("fast", max_examples=15, deadline=None)
+settings.register_profile("fast", max_examples=FAST_MAX_EXAMPLES, deadline=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
 elif os.environ.get("VO2RIG_HYPOTHESIS_PROFILE") == "fast":

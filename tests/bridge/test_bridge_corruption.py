@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from vo2rig.bridge import protocol as p
 
 from _bridge_helpers import accept_for, frames, receive
+from _hypothesis_budget import examples
 
 Msg = tuple[str, int, tuple[Any, ...]]
 
@@ -49,7 +50,7 @@ def single_error(draw: st.DrawFn, wire: bytes) -> bytes:
 
 
 @pytest.mark.slow
-@settings(max_examples=600)
+@settings(max_examples=examples(600))
 @given(frames(), st.data())
 def test_any_single_error_is_rejected(msg: Msg, data: st.DataObject) -> None:
     wire = p.encode(*msg)
@@ -59,7 +60,7 @@ def test_any_single_error_is_rejected(msg: Msg, data: st.DataObject) -> None:
 
 
 @pytest.mark.slow
-@settings(max_examples=400)
+@settings(max_examples=examples(400))
 @given(frames(), st.data())
 def test_up_to_three_bit_flips_in_the_covered_bytes_are_rejected(
     msg: Msg, data: st.DataObject
@@ -78,7 +79,7 @@ def test_up_to_three_bit_flips_in_the_covered_bytes_are_rejected(
 
 
 @pytest.mark.slow
-@settings(max_examples=300)
+@settings(max_examples=examples(300))
 @given(frames(), frames(), st.data())
 def test_a_corrupted_frame_never_takes_the_next_one_with_it_wrongly(
     first: Msg, second: Msg, data: st.DataObject

@@ -16,6 +16,8 @@ from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.config.rig import RigConfig, find_config, load_config
 from vo2rig.config.schema import ConfigError, build, to_plain
 
+from _hypothesis_budget import examples
+
 _REPO = Path(__file__).resolve().parents[2]
 
 
@@ -122,7 +124,7 @@ _leaf = st.one_of(
 
 
 @pytest.mark.slow
-@settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow], deadline=None)
+@settings(max_examples=examples(150), suppress_health_check=[HealthCheck.too_slow], deadline=None)
 @given(data=st.data())
 def test_fuzzed_configs_load_or_fail_with_config_error(data: st.DataObject) -> None:
     """Replacing any one value with junk either still validates or raises ConfigError."""

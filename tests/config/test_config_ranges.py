@@ -28,6 +28,8 @@ from vo2rig.config.rig import RigConfig, load_config
 from vo2rig.config.schema import ConfigError, build, to_plain
 from vo2rig.experiments import definitions as defs
 
+from _hypothesis_budget import examples
+
 REPO = Path(__file__).resolve().parents[2]
 RIG_YAML = REPO / "config" / "rig.yaml"
 SERIAL_YAML = REPO / "config" / "rig-serial.yaml"
@@ -223,7 +225,7 @@ def _one_value_in_range(draw: st.DrawFn) -> tuple[str, Any]:
 
 
 @pytest.mark.slow
-@settings(max_examples=25, deadline=None,
+@settings(max_examples=examples(25), deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(_one_value_in_range())
 def test_a_config_that_passes_builds_a_rig_that_runs(change: tuple[str, Any]) -> None:

@@ -32,6 +32,8 @@ from vo2rig.config.files import (
 )
 from vo2rig.config.schema import ConfigError
 
+from _hypothesis_budget import examples
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -106,6 +108,7 @@ def test_sexagesimal_is_not_a_number(tmp_path: Path) -> None:
 
 # -- duplicate keys and empty files ----------------------------------------------------------
 
+@pytest.mark.subprocess
 def test_duplicate_key_names_both_lines(tmp_path: Path) -> None:
     lines = ["rig_id: sim-rig"] + [f"# filler {i}" for i in range(9)]
     lines += ["safety:", "  current_limit_A: 1.2"]  # line 12
@@ -202,6 +205,7 @@ def test_too_many_values_are_refused(tmp_path: Path) -> None:
     assert _error(p).endswith(f"more than {MAX_NODES} values in one file")
 
 
+@pytest.mark.subprocess
 def test_large_file_is_refused_before_reading(tmp_path: Path) -> None:
     p = tmp_path / "big.yaml"
     with p.open("wb") as fh:
@@ -222,6 +226,7 @@ def test_directory_is_refused(tmp_path: Path) -> None:
     assert _error(tmp_path) == f"{tmp_path}: cannot read: a directory, not a file"
 
 
+@pytest.mark.subprocess
 def test_fifo_is_refused_without_waiting_for_a_writer(tmp_path: Path) -> None:
     fifo = tmp_path / "rig.yaml"
     os.mkfifo(fifo)
@@ -268,7 +273,7 @@ def test_the_repository_files_read_as_before() -> None:
 _YAML_CHARS = st.sampled_from(list("ab01:-[]{},&*!|>'\"#?%@` \n\t.eE+_~") + ["\u00e9", "\x00"])
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.text(_YAML_CHARS, max_size=80))
 def test_fuzzed_text_parses_or_gives_config_error(text: str) -> None:
     try:
@@ -278,7 +283,7 @@ def test_fuzzed_text_parses_or_gives_config_error(text: str) -> None:
         assert "\n" not in str(exc)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False)
     | st.text(st.characters(codec="utf-8", exclude_categories=("Cs", "Cc")), max_size=12),

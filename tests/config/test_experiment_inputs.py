@@ -21,6 +21,8 @@ from vo2rig.config.rig import load_config
 from vo2rig.config.schema import ConfigError
 from vo2rig.experiments import definitions as defs
 
+from _hypothesis_budget import examples
+
 REPO = Path(__file__).resolve().parents[2]
 EXPERIMENTS = REPO / "config" / "experiments"
 RIG = load_config(REPO / "config" / "rig.yaml").rig
@@ -66,7 +68,7 @@ def test_bad_names_are_refused_before_any_file(name: str, tmp_path: Path) -> Non
 
 
 @given(st.text(max_size=80))
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 def test_only_names_of_the_name_alphabet_pass(name: str) -> None:
     ok = defs.valid_name(name)
     assert ok == (0 < len(name) <= 64 and all(c.isascii() and (c.isalnum() or c in "_-")
@@ -259,7 +261,7 @@ _JSON = st.recursive(
     max_leaves=12)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(200), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(["step", "multisine", "sweep", "sysid"]),
        st.dictionaries(st.sampled_from(["setpoints_um", "hold_s", "settle_s", "initial_um",
                                         "frequencies_Hz", "peak_amplitude_um", "offset_um",

@@ -16,6 +16,8 @@ from vo2rig.control.controllers import controller_models, paper_controller
 from vo2rig.control.laws import Limits, StateSpaceLaw
 from vo2rig.control.lti import StateSpace, discretise, residualise, zpk_to_ss
 
+from _hypothesis_budget import examples
+
 DT = 0.125
 
 
@@ -86,7 +88,7 @@ def test_matched_maps_an_integrator_to_z_equals_one(cfg: ControlConfig) -> None:
 _root = st.floats(0.05, 5e4)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.lists(_root, min_size=1, max_size=5), st.lists(_root, max_size=5),
        st.floats(-100, 100).filter(lambda g: abs(g) > 1e-3))
 def test_residualisation_keeps_dc_gain_and_slow_poles(poles: list, zeros: list, k: float) -> None:
@@ -117,7 +119,7 @@ _re = st.floats(-300, -0.01)
 _im = st.floats(0.01, 50)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.lists(_re, max_size=3), st.lists(st.tuples(_re, _im), max_size=2),
        st.lists(_re, max_size=3), st.lists(st.tuples(_re, _im), max_size=2))
 def test_zpk_cascade_matches_the_rational_function(pr: list, pp: list, zr: list,

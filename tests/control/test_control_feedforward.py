@@ -16,6 +16,8 @@ from vo2rig.control.config import BranchCurveConfig, ControlConfig, PeltierMapCo
 from vo2rig.control.factory import make_law
 from vo2rig.control.feedforward import Feedforward, PeltierMap
 
+from _hypothesis_budget import examples
+
 Sim = Callable[..., dict[str, np.ndarray]]  # the `sim` fixture
 # An illustrative branch-average curve: 0 um at 55 C to 70 um at 70 C.
 CURVE_Y = np.array([0.0, 5.0, 20.0, 35.0, 50.0, 65.0, 70.0])
@@ -30,14 +32,14 @@ def test_peltier_map_reproduces_table_one() -> None:
     assert float(pm.temperature(0.5)) == pytest.approx(25.0 - 20.0 * 0.5)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(st.floats(-1.5, 1.2))
 def test_peltier_inverse_roundtrip(current: float) -> None:
     pm = PeltierMap(PeltierMapConfig())
     assert float(pm.current(pm.temperature(current))) == pytest.approx(current, abs=1e-4)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(st.floats(-10.0, 80.0))
 def test_feedforward_table_matches_composition(r: float) -> None:
     ff = Feedforward(CURVE_Y, CURVE_T, PeltierMapConfig(), grid_points=2049)

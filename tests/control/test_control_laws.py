@@ -20,6 +20,8 @@ from vo2rig.control.conventions import PLANT_SIGN
 from vo2rig.control.factory import make_law
 from vo2rig.control.laws import Law, Limits, PidLaw, StateSpaceLaw
 
+from _hypothesis_budget import examples
+
 Sim = Callable[..., dict[str, np.ndarray]]  # the `sim` fixture
 DT = 0.125
 
@@ -51,7 +53,7 @@ def test_law_protocol_and_describe(name: str, cfg: ControlConfig, synth_dir: Pat
 
 
 @pytest.mark.slow
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.floats(-1.0, 0.5), st.floats(-30, 30), st.sampled_from(["pid", "hinf-paper"]))
 def test_bumpless_start(u0: float, e0: float, name: str) -> None:
     """The first output after reset(u0) is u0, whatever the error; the next stays close.

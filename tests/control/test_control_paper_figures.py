@@ -10,6 +10,8 @@ from hypothesis.extra.numpy import arrays
 
 from vo2rig.control.analysis import mu_real_delta, mu_upper_bound
 
+from _hypothesis_budget import examples
+
 # Tolerances. The paper prints gamma, ||M11|| and mu to two digits (+-0.005) and Eq. (11)
 # with 2-3 significant digits; re-rounding Eq. (11)'s roots and gain within their printed
 # precision moves ||M11|| by about +-0.004 and the mu bound by about +-0.01 (checked
@@ -68,7 +70,7 @@ _cplx = st.one_of(
 
 
 @pytest.mark.slow
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(arrays(np.complex128, (3, 5), elements=_cplx), st.floats(-3, 3))
 def test_mu_bound_properties(M: np.ndarray, logd: float) -> None:
     mu, _ = mu_upper_bound(M)
@@ -84,7 +86,7 @@ def test_mu_bound_properties(M: np.ndarray, logd: float) -> None:
 
 
 @pytest.mark.slow
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(arrays(np.complex128, (3, 5), elements=_cplx))
 def test_real_delta_mu_is_attained_by_a_destabilising_perturbation(M: np.ndarray) -> None:
     """At k = 1/mu there is a real delta (|delta| <= k) and a Delta_f (sigma_max = k) that make

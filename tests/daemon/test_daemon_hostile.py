@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_USAGE
 
 from _daemon_helpers import Daemon, cli, env, make_config, running_daemon
+from _hypothesis_budget import examples
 
 # tier: see "Tests and checks" in the README
 pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
@@ -59,7 +60,7 @@ hostile = st.one_of(
 )
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=hostile, keep_open=st.booleans())
 def test_fuzz_stop_is_answered_within_1s_after_any_input(daemon: Daemon, data: bytes,
                                                         keep_open: bool) -> None:

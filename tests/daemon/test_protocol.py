@@ -10,13 +10,15 @@ from hypothesis import strategies as st
 
 from vo2rig.daemon import protocol
 
+from _hypothesis_budget import examples
+
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(),
     lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(), inner, max_size=5),
     max_leaves=30)
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=examples(400), deadline=None)
 @given(st.one_of(st.binary(max_size=5000), json_values.map(lambda v: json.dumps(v).encode()),
                  st.integers(1, 3000).map(lambda n: b"[" * n + b"]" * n)))
 def test_any_input_gives_a_request_or_a_protocol_error_quickly(line: bytes) -> None:

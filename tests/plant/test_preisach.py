@@ -10,6 +10,8 @@ from vo2rig.plant.config import FilmConfig
 from vo2rig.plant.film import VO2Film, _table
 from vo2rig.plant.preisach import PreisachOperator
 
+from _hypothesis_budget import examples
+
 CFG = FilmConfig()
 
 
@@ -83,7 +85,7 @@ def test_output_is_smooth_no_relay_steps() -> None:
 
 
 @pytest.mark.slow
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.lists(st.floats(min_value=10.0, max_value=110.0), min_size=1, max_size=30))
 def test_invariants_for_any_input_history(path: list[float]) -> None:
     op = _op()
@@ -101,7 +103,7 @@ def test_invariants_for_any_input_history(path: list[float]) -> None:
 
 
 @pytest.mark.slow
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.lists(st.floats(min_value=30.0, max_value=100.0), min_size=1, max_size=10),
        st.floats(min_value=0.05, max_value=1.0))
 def test_rate_independence_and_return_point(path: list[float], frac: float) -> None:
@@ -125,7 +127,7 @@ def test_rate_independence_and_return_point(path: list[float], frac: float) -> N
 
 
 @pytest.mark.slow
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.floats(min_value=20.0, max_value=85.0), st.floats(min_value=20.0, max_value=85.0))
 def test_monotone_along_monotone_input(a: float, b: float) -> None:
     op = _op()

@@ -27,6 +27,8 @@ from vo2rig.recording import (
 )
 from vo2rig.recording.catalog import last_sample_t_s
 
+from _hypothesis_budget import examples
+
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -59,7 +61,7 @@ def test_list_runs_is_newest_first_and_paged(tmp_path: Path) -> None:
                  "ended": None, "outcome": "completed", "fault": None}
 
 
-@settings(deadline=None, max_examples=50)  # file system work: no per-example deadline
+@settings(deadline=None, max_examples=examples(50))  # file system work: no per-example deadline
 @given(n=st.integers(0, 12), limit=st.none() | st.integers(0, 15), offset=st.integers(0, 15))
 def test_pages_are_slices_of_the_whole_list(tmp_path_factory: pytest.TempPathFactory, n: int,
                                             limit: int | None, offset: int) -> None:

@@ -17,6 +17,7 @@ from vo2rig.sensing.branches import (
     split_branches,
 )
 
+from _hypothesis_budget import examples
 from _sensing_synth import MINOR, program
 
 
@@ -93,7 +94,7 @@ def test_recording_from_mapping_checks_lengths() -> None:
         Recording.from_any({"t_s": [0, 1]})
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=60), st.integers(1, 15))
 def test_moving_average_stays_within_the_data(values: list[float], n: int) -> None:
     y = np.array(values)

@@ -16,6 +16,8 @@ from vo2rig.sensing.config import SensingConfig
 from vo2rig.sensing.estimator import Estimator
 from vo2rig.sensing.model_file import SensingModels
 
+from _hypothesis_budget import examples
+
 MODELS = ("polynomial", "preisach")
 
 
@@ -156,7 +158,7 @@ def test_update_keeps_no_memory(models: SensingModels, model: str) -> None:
     assert peak - base < 2048  # only transient floats (and the one fault message)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1, max_size=40),
        st.sampled_from(MODELS))
 def test_output_always_finite_and_within_calibrated_deflection(
@@ -171,7 +173,7 @@ def test_output_always_finite_and_within_calibrated_deflection(
                              est.x_lo - 0.05 <= math.log10(r) <= est.x_hi + 0.05)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.lists(st.floats(0.0, 1.0), min_size=2, max_size=30))
 def test_preisach_return_point_memory(models: SensingModels, path: list[float]) -> None:
     # Wiping-out / return-point memory: after any excursion inside [a, b] that returns to a

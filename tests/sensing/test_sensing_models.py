@@ -11,9 +11,11 @@ from numpy.polynomial import Polynomial
 from vo2rig.sensing.hysteresis import PreisachParams, level_set_relays, run_relays
 from vo2rig.sensing.models import PolynomialEvaluator, PreisachEvaluator
 
+from _hypothesis_budget import examples
+
 
 @pytest.mark.slow
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.lists(st.floats(-50, 50), min_size=1, max_size=12), st.floats(0.0, 1.0))
 def test_horner_matches_numpy(coef: list[float], where: float) -> None:
     p = Polynomial(coef, domain=[3.2, 5.4])
