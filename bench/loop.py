@@ -23,10 +23,7 @@ import argparse
 import dataclasses
 import gc
 import json
-import re
 import resource
-import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -42,48 +39,7 @@ from vo2rig.experiments.bench import Bench  # noqa: E402
 from vo2rig.loop.cycle import Request  # noqa: E402
 from vo2rig.loop.realtime import cpu_latency_request, realtime_setup  # noqa: E402
 
-
-def _percentile_from_histogram(hist: dict[int, int], q: float) -> float:
-    total = sum(hist.values())
-    if total == 0:
-        return float("nan")
-    need = q / 100.0 * total
-    acc = 0
-    for us in sorted(hist):
-        acc += hist[us]
-        if acc >= need:
-            return us / 1000.0
-    return max(hist) / 1000.0
-
-
-def run_cyclictest(interval_s: float, seconds: float, priority: int,
-                   latency_request: bool) -> dict[str, float] | None:
-    exe = shutil.which("cyclictest")
-    if exe is None:
-        return None
-    loops = max(10, int(seconds / interval_s))
-    cmd = [exe, "-q", "-m", "-i", str(int(interval_s * 1e6)), "-l", str(loops), "-h", "100000",
-           "-t", "1"]
-    if not latency_request:
-        cmd.append("--laptop")
-    if priority > 0:
-        cmd += ["-p", str(priority)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds * 2 + 60)
-    hist: dict[int, int] = {}
-    maximum = None
-    for line in proc.stdout.splitlines():
-        m = re.match(r"^(\d+)\s+(\d+)$", line.strip())
-        if m and int(m.group(2)):
-            hist[int(m.group(1))] = int(m.group(2))
-        m = re.match(r"# Max Latencies:\s+(\d+)", line)
-        if m:
-            maximum = int(m.group(1)) / 1000.0
-    return {
-        "cyclictest_p50_ms": _percentile_from_histogram(hist, 50),
-        "cyclictest_p99_ms": _percentile_from_histogram(hist, 99),
-        "cyclictest_max_ms": maximum if maximum is not None else float("nan"),
-        "cyclictest_samples": sum(hist.values()),
-    }
+from _cyclictest import run_cyclictest  # noqa: E402  (bench/_cyclictest.py)
 
 
 def run_python_floor(interval_s: float, seconds: float, cpu_latency_us: int | None) -> dict:

@@ -22,7 +22,10 @@ Per scenario it prints: the stop reply time, the slowest status probe, the time 
 `vo2rig status` command (interpreter start included) during the attack, the loop's wake-up
 lateness p99 and max over the attack (from the run record's per-tick `lateness_ms`, i.e. the
 daemon's own figure), the overruns, the daemon's RSS growth (peak VmRSS during the scenario
-minus VmRSS before it) and how much the hostile client got sent.
+minus VmRSS before it) and how much the hostile client got sent. Over each attack window
+cyclictest (rt-tests, when installed) runs at the loop's interval and priority beside the
+daemon: its p99 and max (`ct p99`, `ct max`) are the machine's own wake-up tail in that window,
+the figure the loop's lateness is judged against.
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from vo2rig.recording import load_run  # noqa: E402
+
+from _cyclictest import run_cyclictest  # noqa: E402  (bench/_cyclictest.py)
 
 STOP = b'{"cmd":"stop"}\n'
 STATUS = b'{"cmd":"status"}\n'
@@ -236,6 +241,13 @@ def run_scenario(name: str, path: Path, pid: int, args: argparse.Namespace) -> d
     sampler.start()
     hostile = Hostile(path)
     SCENARIOS[name](hostile)
+    # the machine's own wake-up tail over the same attack window, at the loop's interval and
+    # priority: a VM stall delays cyclictest's wake-ups as much as the loop's
+    reference: dict[str, float] = {}
+    ct_thread = threading.Thread(target=lambda: reference.update(run_cyclictest(
+        0.125, args.seconds - 1.0, args.realtime_priority,
+        latency_request=args.cpu_latency_us is not None) or {}), daemon=True)
+    ct_thread.start()
     probes: list[float] = []
     cli_s = float("nan")
     t_end = time.monotonic() + args.seconds
@@ -258,6 +270,7 @@ def run_scenario(name: str, path: Path, pid: int, args: argparse.Namespace) -> d
     sampling.set()
     hostile.finish()
     sampler.join()
+    ct_thread.join(timeout=30.0)
     rss_peak = peak[0]
     _, st1 = ask(path, STATUS)
     deadline = time.monotonic() + 60.0
@@ -281,6 +294,8 @@ def run_scenario(name: str, path: Path, pid: int, args: argparse.Namespace) -> d
         "cli_status_s": cli_s,
         "lateness_p99_ms": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
         "lateness_max_ms": float(lat.max()) if len(lat) else float("nan"),
+        "cyclictest_p99_ms": reference.get("cyclictest_p99_ms", float("nan")),
+        "cyclictest_max_ms": reference.get("cyclictest_max_ms", float("nan")),
         "ticks": int(len(lat)),
         "overruns": st1["loop"]["overruns"] - st0["loop"]["overruns"],
         "rss_growth_MB": (rss_peak - rss0) / 1024.0,
@@ -357,13 +372,15 @@ def main() -> int:
           f"{args.seconds:.0f} s per attack; limits: stop < 1000 ms, lateness p99 < 5 ms, "
           "RSS growth < 20 MB")
     head = (f"{'scenario':12s} {'stop ms':>8s} {'probe ms':>8s} {'cli s':>6s} "
-            f"{'p99 ms':>7s} {'max ms':>7s} {'ticks':>5s} {'ovr':>4s} {'RSS +MB':>7s} "
+            f"{'p99 ms':>7s} {'max ms':>7s} {'ct p99':>7s} {'ct max':>7s} {'ticks':>5s} "
+            f"{'ovr':>4s} {'RSS +MB':>7s} "
             f"{'sent MB':>8s} {'conns':>6s} {'drops':>5s}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['scenario']:12s} {r['stop_ms']:8.1f} {r['probe_max_ms']:8.1f} "
               f"{r['cli_status_s']:6.2f} {r['lateness_p99_ms']:7.2f} {r['lateness_max_ms']:7.2f} "
+              f"{r['cyclictest_p99_ms']:7.2f} {r['cyclictest_max_ms']:7.2f} "
               f"{r['ticks']:5d} {r['overruns']:4d} {r['rss_growth_MB']:7.2f} "
               f"{r['hostile_MB']:8.1f} {r['hostile_conns']:6d} {r['dropped']:5d}"
               + (f"  ({r['note']})" if r["note"] else ""))
