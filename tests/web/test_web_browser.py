@@ -180,3 +180,43 @@ def test_without_the_token_the_page_watches_and_commands_are_refused(
         assert json.loads(p2.text_content("body"))["error"]["code"] == "token_required"
         ctx.close()
     assert page.errors == []
+
+
+def test_temperature_mode_plots_the_reference_in_C_and_abort_ends_the_run(
+        rig: tuple[Daemon, Web, Path], browser: Any) -> None:
+    d, w, _ = rig
+    assert _wait_daemon(d, ("idle",))["state"] == "idle"
+    page = _page(browser, f"{w.url}/?token={w.token}")
+    _wait_ticks(page, 2)
+    page.wait_for_function("document.querySelectorAll('#experiment option').length > 0")
+    page.select_option("[data-testid=experiment]", "sweep")
+    page.click("[data-testid=start]")
+    page.wait_for_function("window.vo2rig.mode === 'temperature'", timeout=20000)
+    page.wait_for_timeout(1000)
+    ref_c = page.evaluate("window.vo2rig.charts.temperature.data[2].slice(-4)")
+    ref_um = page.evaluate("window.vo2rig.charts.deflection.data[1].slice(-4)")
+    assert all(isinstance(v, float | int) and 15 <= v <= 90 for v in ref_c), ref_c
+    assert ref_um == [None] * 4  # not drawn as a deflection
+    run_id = Path(d.status()["run_dir"]).name
+    page.click("[data-testid=abort]")
+    assert _wait_daemon(d, ("idle",))["state"] == "idle"
+    meta = json.loads((d.runs / run_id / "meta.json").read_text())
+    assert meta["outcome"] == "aborted"
+    assert page.errors == []
+
+
+def test_a_fault_is_shown_with_its_reason_and_reset_clears_it(
+        tmp_path: Path, browser: Any) -> None:
+    # the film reads as an open circuit 5 s after the daemon starts: the interlock latches
+    config = make_config(tmp_path, faults=[{"kind": "open", "at_read": 40, "reads": 3}])
+    with running_daemon(tmp_path, config) as d, \
+            running_web(tmp_path, d.socket, d.runs, config) as w:
+        page = _page(browser, f"{w.url}/?token={w.token}")
+        page.wait_for_selector("[data-testid=fault]:not([hidden])", timeout=30000)
+        text = page.text_content("[data-testid=fault]")
+        assert "film_open_circuit" in text and "open circuit" in text
+        assert page.text_content("[data-testid=state]") == "faulted"
+        page.click("[data-testid=reset]")
+        page.wait_for_selector("[data-testid=fault]", state="hidden", timeout=10000)
+        assert d.status()["state"] == "idle"
+        assert page.errors == []
