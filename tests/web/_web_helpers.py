@@ -24,8 +24,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "daemon"))
 
 from _daemon_helpers import REPO, Daemon, env, make_config, running_daemon
+from _daemon_server import Scripted, serving
 
-__all__ = ["Daemon", "make_config", "running_daemon"]
+__all__ = ["Daemon", "Scripted", "make_config", "running_daemon", "serving"]
 
 OUT = REPO / "out" / "web"
 
