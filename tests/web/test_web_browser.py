@@ -123,7 +123,8 @@ def test_start_and_stop_from_the_page_with_the_token(rig: tuple[Daemon, Web, Pat
     page.click("[data-testid=start]")
     page.wait_for_function("document.querySelector('[data-testid=state]').textContent "
                            "=== 'running'", timeout=20000)
-    assert "start: running" in page.text_content("[data-testid=message]")
+    page.wait_for_function("document.querySelector('[data-testid=message]').textContent"
+                           ".startsWith('start: running')", timeout=20000)
     s = d.status()
     assert s["state"] == "running" and s["experiment"] == "step"
     run_id = Path(s["run_dir"]).name

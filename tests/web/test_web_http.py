@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from starlette.testclient import TestClient
 
 from vo2rig.daemon.client import ClientError
+from vo2rig.recording.writer import COLUMNS
 from vo2rig.web.app import MAX_BODY_BYTES, Settings, create_app
 from vo2rig.web.security import COOKIE, Guard, allowed_hosts
 
@@ -283,3 +284,17 @@ def test_fuzz_never_a_5xx_or_a_traceback(fuzz_client: TestClient, path: str, suf
     if r.status_code >= 400:
         error_of(r, r.status_code)
     assert len(body) < MAX_BODY_BYTES
+
+
+@pytest.mark.slow
+def test_report_figure_of_a_record(client: TestClient, tmp_path: Path) -> None:
+    d = _record(tmp_path / "runs", "20260104T000000-step-hinf", 400)
+    error_of(client.get(f"/api/runs/{d.name}/report.png", headers=AUTH), 422, "bad_record")
+    d = tmp_path / "runs" / "20260105T000000-step-hinf"
+    d.mkdir()
+    rows = [",".join(COLUMNS)] + [",".join([f"{i * 0.125}"] + ["1"] * (len(COLUMNS) - 1))
+                                  for i in range(400)]
+    (d / "samples.csv").write_text("\n".join(rows) + "\n")
+    r = client.get(f"/api/runs/{d.name}/report.png", headers=AUTH)
+    assert r.status_code == 200 and r.content.startswith(b"\x89PNG")
+    assert client.get(f"/api/runs/{d.name}/report.png", headers=AUTH).content == r.content

@@ -14,6 +14,7 @@ Routes (all answers JSON except the page, its files, figures and the stream):
     GET  /api/runs/ID               one record: summary, meta.json, metrics.json, figure files
     GET  /api/runs/ID/samples       its samples, decimated to at most `max_points` rows
     GET  /api/runs/ID/files/NAME    an image file of the record (.png or .svg)
+    GET  /api/runs/ID/report.png    `vo2rig report`'s figure of the record (needs matplotlib)
     POST /api/start                 {"experiment", "controller"?, "set"?, "seed"?}
     POST /api/stop | abort | reset
 
@@ -25,10 +26,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import importlib.util
 import json
 import math
 import re
 import sys
+import tempfile
+import threading
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -331,7 +335,8 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
         figures = sorted(p.name for p in d.iterdir() if FILE_NAME.fullmatch(p.name))
         return {"summary": summary(d, meta), "meta": meta,
                 "metrics": _read_json(d / "metrics.json"), "figures": figures,
-                "has_samples": (d / "samples.csv").is_file()}
+                "has_samples": (d / "samples.csv").is_file(),
+                "report": importlib.util.find_spec("matplotlib") is not None}
 
     async def run_detail(request: Request) -> Response:
         d = record_dir(request.path_params["run_id"])
@@ -359,6 +364,41 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
         d = record_dir(request.path_params["run_id"])
         max_points = _int_query(request, "max_points", 4000, 10, 100_000)
         return JSONResponse(await run_in_threadpool(_samples, d, max_points))
+
+    report_lock = threading.Lock()  # matplotlib draws one figure at a time
+    reports: dict[tuple[str, float], bytes] = {}  # (run id, samples.csv mtime) -> PNG
+
+    def _report(d: Path) -> bytes:
+        if importlib.util.find_spec("matplotlib") is None:
+            raise Refused(404, "no_matplotlib", "the report figure needs matplotlib: pip "
+                          "install 'vo2rig[plot]'")
+        from vo2rig.config.schema import ConfigError
+        from vo2rig.experiments.report import report_figure
+
+        try:
+            key = (d.name, (d / "samples.csv").stat().st_mtime)
+        except OSError:
+            raise Refused(404, "bad_record", f"run {d.name} has no samples.csv") from None
+        with report_lock:
+            if key not in reports:
+                with tempfile.TemporaryDirectory() as tmp:
+                    out = Path(tmp) / "report.png"
+                    try:
+                        report_figure([d], out, title=d.name)
+                    except ConfigError as exc:
+                        raise Refused(422, "bad_record", str(exc)) from None
+                    except KeyError as exc:  # a record of another version or a stray file
+                        raise Refused(422, "bad_record", f"run {d.name}: samples.csv has no "
+                                      f"column {exc}") from None
+                    if len(reports) >= 32:
+                        reports.pop(next(iter(reports)))
+                    reports[key] = out.read_bytes()
+            return reports[key]
+
+    async def run_report(request: Request) -> Response:
+        d = record_dir(request.path_params["run_id"])
+        png = await run_in_threadpool(_report, d)
+        return Response(png, media_type="image/png", headers={"Cache-Control": "no-cache"})
 
     async def run_file(request: Request) -> Response:
         d = record_dir(request.path_params["run_id"])
@@ -451,6 +491,7 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
         Route("/api/runs/{run_id}", run_detail, methods=["GET"]),
         Route("/api/runs/{run_id}/samples", run_samples, methods=["GET"]),
         Route("/api/runs/{run_id}/files/{name}", run_file, methods=["GET"]),
+        Route("/api/runs/{run_id}/report.png", run_report, methods=["GET"]),
         Route("/api/{cmd:str}", _only(("start", "stop", "abort", "reset"), command),
               methods=["POST"]),
     ]

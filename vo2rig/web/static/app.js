@@ -311,6 +311,13 @@ async function showRun(id) {
   }
   if (!d.metrics) table.innerHTML = "<tr><td>no metrics (not scored, or not finished)</td></tr>";
   detail.appendChild(table);
+  if (d.report && d.has_samples && d.summary.outcome) {  // `vo2rig report`'s figure
+    const img = document.createElement("img");
+    img.src = `/api/runs/${encodeURIComponent(id)}/report.png`;
+    img.alt = "report figure of " + id;
+    img.className = "report";
+    detail.appendChild(img);
+  }
   for (const name of d.figures) {
     const img = document.createElement("img");
     img.src = `/api/runs/${encodeURIComponent(id)}/files/${encodeURIComponent(name)}`;
