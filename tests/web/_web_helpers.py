@@ -23,10 +23,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "daemon"))
 
-from _daemon_helpers import REPO, Daemon, env, make_config, running_daemon
+from _daemon_helpers import REPO, Daemon, cli, env, make_config, running_daemon
 from _daemon_server import Scripted, serving
 
-__all__ = ["Daemon", "Scripted", "make_config", "running_daemon", "serving"]
+__all__ = ["Daemon", "Scripted", "cli", "make_config", "running_daemon", "serving"]
 
 OUT = REPO / "out" / "web"
 
@@ -51,12 +51,6 @@ def chromium_or_skip() -> str:
     return path
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @dataclass
 class Web:
     proc: subprocess.Popen[str]
@@ -68,27 +62,27 @@ class Web:
 @contextlib.contextmanager
 def running_web(tmp: Path, sock: Path, runs: Path, config: Path,
                 *extra: str) -> Iterator[Web]:
-    port = free_port()
     err = tmp / "web.stderr"
     out = tmp / "web.stdout"
     proc = subprocess.Popen(
         [sys.executable, "-m", "vo2rig", "web", "--config", str(config), "--socket", str(sock),
-         "--runs-dir", str(runs), "--listen", f"127.0.0.1:{port}", *extra],
+         "--runs-dir", str(runs), "--listen", "127.0.0.1:0", *extra],
         stdout=open(out, "w"), stderr=open(err, "w"), text=True, env=env())  # noqa: SIM115
     try:
         deadline = time.monotonic() + 30.0
         token = None
+        port = 0
         while token is None:
             if proc.poll() is not None:
                 raise AssertionError(f"vo2rig web exited {proc.returncode}: {err.read_text()}")
-            m = re.search(r"\?token=([0-9a-f]+)", out.read_text())
+            m = re.search(r"http://127\.0\.0\.1:([0-9]+)/\?token=([0-9a-f]+)", out.read_text())
             if m:
-                token = m.group(1)
+                port, token = int(m.group(1)), m.group(2)
             elif time.monotonic() > deadline:
                 raise AssertionError("vo2rig web printed no URL")
             else:
                 time.sleep(0.05)
-        while True:  # the URL is printed before uvicorn listens
+        while True:  # the URL is printed once the socket is bound, before uvicorn serves
             with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 1):
                 break
             if proc.poll() is not None or time.monotonic() > deadline:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vo2rig.cli.errors import EXIT_USAGE, CliError
+from vo2rig.cli.errors import EXIT_FAILURE, EXIT_USAGE, CliError
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon.paths import resolve_socket
 
@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", help="rig config file (the socket, runs directory, experiments)")
     p.add_argument("--socket", help="the daemon's control socket path")
     p.add_argument("--listen", default="127.0.0.1:8765", metavar="HOST:PORT",
-                   help="address to serve on (default 127.0.0.1:8765, loopback only)")
+                   help="address to serve on (default 127.0.0.1:8765, loopback only; port 0: "
+                   "any free port, printed)")
     p.add_argument("--runs-dir", help="the runs directory to list (default: the config's, "
                    "else the daemon's)")
     p.add_argument("--read-only-open", action="store_true",
@@ -51,5 +52,8 @@ def cmd_web(args: argparse.Namespace) -> int:
         experiments = experiments_dir(loaded.path)
         if runs_dir is None and loaded.rig.recording.runs_dir:
             runs_dir = loaded.resolve(loaded.rig.recording.runs_dir)
-    return serve(resolve_socket(loaded, args.socket), args.listen, runs_dir, experiments,
-                 config_error, args.read_only_open)
+    try:
+        return serve(resolve_socket(loaded, args.socket), args.listen, runs_dir, experiments,
+                     config_error, args.read_only_open)
+    except ListenError as exc:  # the address is taken or not ours
+        raise CliError(str(exc), EXIT_FAILURE) from None

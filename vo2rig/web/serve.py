@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ipaddress
+import socket
 import sys
 from pathlib import Path
 
@@ -12,13 +13,17 @@ DEFAULT_LISTEN = "127.0.0.1:8765"
 
 
 class ListenError(ValueError):
-    pass
+    """--listen is malformed (usage) or its address cannot be bound (`bind=True`)."""
+
+    def __init__(self, message: str, bind: bool = False) -> None:
+        super().__init__(message)
+        self.bind = bind
 
 
 def parse_listen(text: str) -> tuple[str, int]:
-    """`HOST:PORT` (IPv6 as `[::1]:PORT`) -> (host, port)."""
+    """`HOST:PORT` (IPv6 as `[::1]:PORT`; port 0: any free one) -> (host, port)."""
     host, sep, port_text = text.rpartition(":")
-    if not sep or not host or not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+    if not sep or not host or not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
         raise ListenError(f"--listen {text[:80]!r}: expected HOST:PORT, e.g. {DEFAULT_LISTEN}")
     host = host.removeprefix("[").removesuffix("]")
     return host, int(port_text)
@@ -37,6 +42,27 @@ def url_host(host: str) -> str:
     return f"[{host}]" if ":" in host else host
 
 
+def bind(host: str, port: int) -> socket.socket:
+    """The listening socket, bound before anything is printed: a taken port is one message."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError as exc:
+        raise ListenError(f"--listen {host}:{port}: cannot resolve {host!r}: {exc}",
+                          bind=True) from None
+    family, _, _, _, addr = infos[0]
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind(addr)
+        sock.listen(128)
+    except OSError as exc:
+        sock.close()
+        raise ListenError(f"--listen {url_host(host)}:{port}: cannot listen: "
+                          f"{exc.strerror or exc}", bind=True) from None
+    sock.set_inheritable(True)
+    return sock
+
+
 def serve(socket_path: Path, listen: str, runs_dir: Path | None, experiments_dir: Path | None,
           config_error: str | None, read_only_open: bool) -> int:
     import uvicorn
@@ -45,6 +71,8 @@ def serve(socket_path: Path, listen: str, runs_dir: Path | None, experiments_dir
     from vo2rig.web.link import DaemonLink
 
     host, port = parse_listen(listen)
+    sock = bind(host, port)
+    port = int(sock.getsockname()[1])
     token = new_token()
     guard = Guard(token, allowed_hosts(url_host(host), port), read_only_open)
     link = DaemonLink(socket_path)
@@ -57,10 +85,11 @@ def serve(socket_path: Path, listen: str, runs_dir: Path | None, experiments_dir
     print(f"vo2rig web: open http://{url_host(host)}:{port}/?token={token}", flush=True)
     link.start()
     try:
-        config = uvicorn.Config(app, host=host, port=port, log_level="warning",
-                                timeout_graceful_shutdown=2, access_log=False)
+        config = uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2,
+                                access_log=False)
         server = uvicorn.Server(config)
-        server.run()
+        server.run(sockets=[sock])
         return 0 if server.started else 1
     finally:
         link.close()
+        sock.close()
