@@ -4,6 +4,7 @@ and one clear JSON 4xx for every bad request (a fake daemon link stands in for t
 from __future__ import annotations
 
 import json
+import socket
 from pathlib import Path
 from typing import Any
 
@@ -142,6 +143,9 @@ def test_loopback_names_are_this_server() -> None:
     hosts = allowed_hosts("127.0.0.1", 8765)
     assert {"127.0.0.1:8765", "localhost:8765", "[::1]:8765"} <= hosts
     assert allowed_hosts("192.0.2.7", 80) == frozenset({"192.0.2.7:80"})
+    anywhere = allowed_hosts("0.0.0.0", 80)  # every interface: the machine's own names
+    assert f"{socket.gethostname()}:80" in anywhere and "127.0.0.1:80" in anywhere
+    assert "evil.example:80" not in anywhere
 
 
 @pytest.mark.parametrize("method,path,kw,status,code", [

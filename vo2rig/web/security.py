@@ -12,8 +12,10 @@ changes the rig (start, stop, abort, reset) always does.
 
 from __future__ import annotations
 
+import contextlib
 import hmac
 import secrets
+import socket
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -35,11 +37,21 @@ def new_token() -> str:
     return secrets.token_hex(24)
 
 
+def _machine_names() -> set[str]:
+    names = {socket.gethostname(), socket.getfqdn()}
+    with contextlib.suppress(OSError):
+        names |= set(socket.gethostbyname_ex(socket.gethostname())[2])
+    return names
+
+
 def allowed_hosts(host: str, port: int) -> frozenset[str]:
-    """Host header values naming this server: its address, and loopback names for loopback."""
+    """Host header values naming this server: its address, loopback names for loopback, and
+    the machine's names and addresses when it listens on every interface."""
     names = {host}
-    if host in ("127.0.0.1", "localhost", "::1", "[::1]"):
+    if host in ("127.0.0.1", "localhost", "::1", "[::1]", "0.0.0.0", "::", "[::]"):
         names |= {"127.0.0.1", "localhost", "[::1]"}
+    if host in ("0.0.0.0", "::", "[::]"):
+        names |= _machine_names()
     if ":" in host and not host.startswith("["):
         names.add(f"[{host}]")
     return frozenset(f"{n}:{port}" for n in names)

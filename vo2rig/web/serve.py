@@ -82,7 +82,8 @@ def serve(socket_path: Path, listen: str, runs_dir: Path | None, experiments_dir
               "it can watch (with --read-only-open) and, with the token, control the rig",
               file=sys.stderr)
     print(f"vo2rig web: daemon socket {socket_path}", flush=True)
-    print(f"vo2rig web: open http://{url_host(host)}:{port}/?token={token}", flush=True)
+    shown = socket.gethostname() if host in ("0.0.0.0", "::") else url_host(host)
+    print(f"vo2rig web: open http://{shown}:{port}/?token={token}", flush=True)
     link.start()
     try:
         config = uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2,
