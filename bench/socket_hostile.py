@@ -68,10 +68,19 @@ def rss_kb(pid: int) -> int:
 
 
 def ask(path: Path, data: bytes, timeout: float = 5.0) -> tuple[float, dict[str, Any]]:
+    """One request on a new connection, timed from the first connect to the reply. A full
+    listen backlog (EAGAIN) is retried for up to 2 s, as `vo2rig.daemon.client` does."""
     t0 = time.monotonic()
     with socket.socket(socket.AF_UNIX) as s:
         s.settimeout(timeout)
-        s.connect(str(path))
+        while True:
+            try:
+                s.connect(str(path))
+                break
+            except BlockingIOError:
+                if time.monotonic() - t0 > 2.0:
+                    raise
+                time.sleep(0.005)
         s.sendall(data)
         buf = b""
         while not buf.endswith(b"\n"):
