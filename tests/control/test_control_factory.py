@@ -25,7 +25,7 @@ def files(synth_dir: Path, tmp_path: Path) -> Path:
 
 def test_names_and_types(cfg: ControlConfig, files: Path) -> None:
     assert CONTROLLER_NAMES == ("pid", "hinf-paper", "hinf", "hinf-integral", "cascade")
-    assert PAPER_CONTROLLERS == CONTROLLER_NAMES[:4]
+    assert CONTROLLER_NAMES[:4] == PAPER_CONTROLLERS
     assert isinstance(make_law("pid", cfg, 0.125), PidLaw)
     for name in PAPER_CONTROLLERS[1:]:
         assert isinstance(make_law(name, cfg, 0.125, controllers_dir=files), StateSpaceLaw)

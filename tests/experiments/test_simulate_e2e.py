@@ -10,7 +10,13 @@ from pathlib import Path
 import pytest
 
 from vo2rig.config.rig import load_config
-from vo2rig.experiments.reproduce import CONTROLLERS, EXPERIMENTS, reproduce
+from vo2rig.experiments.reproduce import (
+    CONTROLLERS,
+    EXPERIMENTS,
+    EXTRA_CONTROLLERS,
+    EXTRA_DELTAS,
+    reproduce,
+)
 from vo2rig.experiments.simulate import simulate
 from vo2rig.recording import load_run
 
@@ -94,8 +100,14 @@ def test_reproduce_quick(tmp_path: Path) -> None:
     result = reproduce(LOADED, tmp_path, quick=True, feedforward_off_too=False,
                        reference_yaml=REPO / "config" / "paper-results.yaml")
     rows = result["rows"]
-    assert {(r["experiment"], r["controller"]) for r in rows} == {
+    assert {(r["experiment"], r["controller"]) for r in rows if "delta" not in r} == {
         (e, c) for e in EXPERIMENTS for c in CONTROLLERS}
+    # the controllers beyond the paper, at each delta, beside them
+    assert {(r["experiment"], r["controller"], r["delta"]) for r in rows if "delta" in r} == {
+        (e, c, d) for e in EXPERIMENTS for c in EXTRA_CONTROLLERS for d in EXTRA_DELTAS}
+    assert all(r["overshoot_um"] is not None for r in rows
+               if "delta" in r and r["experiment"] == "step")
+    assert "overshoot_um" not in rows[0]  # the paper's rows keep their keys
     for r in rows:
         assert r["outcome"] == "completed"
         assert r["rmse_um"] is not None and r["max_error_um"] is not None
