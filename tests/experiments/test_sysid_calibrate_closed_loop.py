@@ -68,6 +68,13 @@ def test_calibration_end_to_end_meets_the_error_figures(tmp_path: Path) -> None:
     assert s["input_comparison_max_error_um"]["log10_R"] < s["input_comparison_max_error_um"]["R"]
     models = load_models(cal.model_path)
     assert models.recording == cal.major_run.name and models.rig_id == "sim-rig"
+    # the deflection-temperature model: fitted on the major loop and the reversal curves,
+    # validated on the minor loops it never saw
+    assert cal.forc_run is not None and models.actuation is not None and cal.actuation
+    assert cal.actuation["validation_max_error_um"] < 1.5
+    assert cal.actuation["validation_rms_error_um"] < 0.3
+    assert models.actuation.statistics.validation_max_error_um == pytest.approx(
+        cal.actuation["validation_max_error_um"])
     major = load_run(cal.major_run)
     assert major.meta["outcome"] == "completed" and major.meta["mode"] == "temperature"
     err = major["reference"] - major["temperature_C"]
@@ -75,7 +82,7 @@ def test_calibration_end_to_end_meets_the_error_figures(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["pid", "hinf-paper", "hinf", "hinf-integral"])
+@pytest.mark.parametrize("controller", ["pid", "hinf-paper", "hinf", "hinf-integral", "cascade"])
 def test_each_controller_tracks_a_constant_reference_on_the_sim_rig(tmp_path: Path,
                                                                      controller: str) -> None:
     s = simulate(LOADED, "step", controller, runs_dir=str(tmp_path),
