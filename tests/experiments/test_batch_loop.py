@@ -1,0 +1,133 @@
+"""Closed loops on the batch rig against the scalar pipeline (`simulate`), point by point."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from vo2rig.clock import VirtualClock
+from vo2rig.config.rig import LoadedConfig, load_config
+from vo2rig.experiments.batch import KEEPABLE, prepare_batch, run_batch
+from vo2rig.experiments.bench import Bench
+from vo2rig.loop.cycle import Request, TickRecord
+from vo2rig.plant.config import PlantConfig, PreisachComponent
+
+REPO = Path(__file__).resolve().parents[2]
+LOADED = load_config(REPO / "config" / "rig.yaml")
+SHORT_STEP = {"setpoints_um": [20.0, 40.0], "hold_s": 10.0, "initial_s": 30.0,
+              "settle_s": 4.0}
+SHORT_NOISY = {"duration_s": 40.0, "initial_s": 15.0, "noise_max_A": 0.01}
+FIELDS = {"reference": "reference", "deflection_self_um": "deflection_self_um",
+          "deflection_actual_um": "deflection_actual_um", "temperature_C": "temperature_C",
+          "resistance_ohm": "resistance_ohm", "controller_A": "controller_A",
+          "noise_A": "noise_A", "current_A": "current_A"}
+TOL_UM = 1e-9
+
+
+def _plants() -> list[PlantConfig]:
+    p0 = LOADED.rig.plant
+    th = p0.thermal
+    return [
+        p0,
+        replace(p0, thermal=replace(th, delta_heating=0.6, delta_cooling=-0.5, tau_s=22.0,
+                                    heating_gain_C_per_A=46.0, dead_time_s=0.25 + 0.015625)),
+        replace(p0, seed=8, thermal=replace(th, tau_s=31.0, dead_time_s=0.5, ambient_C=23.0),
+                noise=replace(p0.noise, psd_um=0.25, film_V=1e-4)),
+    ]
+
+
+def _scalar(loaded: LoadedConfig, experiment: str, controller: str, plant: PlantConfig,
+            seed: int | None, overrides: dict[str, Any], tmp: Path) -> tuple[dict[str, Any],
+                                                                            dict[str, Any]]:
+    """One point through the scalar pipeline, as `simulate` runs it, with the full-precision
+    tick records (the run's CSV rounds them) and the run's own metrics."""
+    loaded = replace(loaded, rig=replace(loaded.rig, plant=plant))
+    bench = Bench(loaded, VirtualClock(), runs_dir=str(tmp), sim_seed=seed)
+    prepared = bench.prepare(experiment, controller, overrides, seed)
+    rows: dict[str, list[float]] = {k: [] for k in FIELDS}
+
+    def capture(rec: TickRecord) -> None:
+        if bench.cycle.run is prepared.run:
+            for k, attr in FIELDS.items():
+                rows[k].append(getattr(rec, attr))
+
+    bench.cycle.listeners.append(capture)
+    bench.open()
+    try:
+        bench.cycle.submit(Request("start", prepared.run))
+        bench.runner.run(until=lambda c: prepared.done)
+    finally:
+        bench.close()
+    trace = {k: np.asarray(v) for k, v in rows.items()}
+    return trace, {"outcome": prepared.run.outcome, "metrics": prepared.metrics,
+                   "fault": prepared.run.fault}
+
+
+def _check(experiment: str, controller: str, plants: list[PlantConfig], seeds: list[int],
+           overrides: dict[str, Any], tmp: Path) -> None:
+    points = prepare_batch(LOADED, experiment, controller, plants, seeds=seeds,
+                           program_seeds=seeds, overrides=overrides)
+    res = run_batch(LOADED.rig, points, keep=KEEPABLE)
+    for i, (plant, seed) in enumerate(zip(plants, seeds, strict=True)):
+        trace, run = _scalar(LOADED, experiment, controller, plant, seed, overrides, tmp)
+        n = len(trace["reference"])
+        assert res.outcome[i] == run["outcome"] == "completed"
+        assert res.ticks[i] == n
+        for key in ("deflection_actual_um", "deflection_self_um", "reference"):
+            got = res.samples[key][i, :n]
+            assert np.max(np.abs(got - trace[key])) <= TOL_UM, (i, key)
+        for key in ("controller_A", "current_A", "noise_A"):
+            assert np.max(np.abs(res.samples[key][i, :n] - trace[key])) <= 1e-10, (i, key)
+        assert np.max(np.abs(res.samples["temperature_C"][i, :n] - trace["temperature_C"])) \
+            <= 1e-9
+        # metrics: the scalar run scores its CSV (4 decimals), the batch the exact values
+        for key, value in run["metrics"].items():
+            if key in res.metrics[i] and value is not None:
+                assert res.metrics[i][key] == pytest.approx(value, abs=2e-3, rel=1e-3), key
+        assert (res.metrics[i]["steady_state_error_um"] is None) == (
+            run["metrics"]["steady_state_error_um"] is None)
+
+
+@pytest.mark.slow
+def test_batch_pid_step_matches_the_scalar_loop(tmp_path: Path) -> None:
+    _check("step", "pid", _plants()[:2], [3, 4], SHORT_STEP, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["pid", "hinf-paper", "hinf", "hinf-integral"])
+def test_batch_laws_match_the_scalar_loop_on_noisy_multisine(controller: str,
+                                                             tmp_path: Path) -> None:
+    _check("multisine-noise", controller, _plants(), [1, 2, 5], SHORT_NOISY, tmp_path)
+
+
+@pytest.mark.slow
+def test_batch_step_with_a_different_film_matches(tmp_path: Path) -> None:
+    p0 = LOADED.rig.plant
+    film = replace(p0.film, structural=(PreisachComponent(center_C=64.0, half_width_C=3.5),),
+                   precursor_dip_um=4.0)
+    _check("step", "hinf", [p0, replace(p0, film=film)], [1, 9], SHORT_STEP, tmp_path)
+
+
+def test_a_fault_ends_only_its_point() -> None:
+    """A point that starts above the temperature limit trips at once; the other runs on."""
+    tiny = {"setpoints_um": [12.0], "hold_s": 2.0, "initial_s": 2.0, "settle_s": 1.0}
+    p0 = LOADED.rig.plant
+    points = prepare_batch(LOADED, "step", "pid", [p0, p0], overrides=tiny)
+    points.start_C = [None, 95.0]
+    res = run_batch(LOADED.rig, points, keep=["current_A"])
+    assert res.outcome == ["completed", "faulted"]
+    assert res.fault_code == [None, "over_temperature"] and res.fault_t_s[1] == 0.0
+    assert list(res.ticks) == [32, 0]
+    assert np.all(np.isnan(res.samples["current_A"][1]))
+    assert res.metrics[0]["rmse_um"] is not None and np.isnan(res.metrics[1]["rmse_um"])
+
+
+def test_laws_without_a_batch_form_are_refused() -> None:
+    points = prepare_batch(LOADED, "step", "pid", [LOADED.rig.plant], overrides=SHORT_STEP)
+    points.laws = [object()]  # type: ignore[list-item]
+    with pytest.raises(NotImplementedError, match="no batch form"):
+        run_batch(LOADED.rig, points)
