@@ -58,6 +58,7 @@ from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments import definitions as defs
 from vo2rig.experiments.bench import load_sensing_models
 from vo2rig.experiments.controllers import bind_controller
+from vo2rig.experiments.programs import MultisineProgram, StepProgram
 from vo2rig.loop import safety as sf
 from vo2rig.loop.cycle import Program
 from vo2rig.plant.batch import BatchRig
@@ -67,6 +68,9 @@ from vo2rig.sensing.estimator import Estimator
 from vo2rig.sensing.model_file import SensingModels
 from vo2rig.sensing.models import PolynomialEvaluator, PreisachEvaluator
 
+# the fault codes of the checks, in the order the cycle applies them
+CHECKS = (sf.SENSOR_NAN, sf.OVER_TEMPERATURE, sf.UNDER_TEMPERATURE, sf.FILM_OPEN, sf.FILM_SHORT,
+          sf.PSD_SATURATED, sf.DEFLECTION_RANGE, sf.SENSOR_STUCK, sf.SENSING)
 KEEPABLE = ("reference", "deflection_self_um", "deflection_actual_um", "resistance_ohm",
             "temperature_C", "controller_A", "noise_A", "current_A")
 
@@ -134,12 +138,17 @@ def prepare_batch(loaded: LoadedConfig, experiment: str, controller: str,
     pseeds = [None] * n if program_seeds is None else list(program_seeds)
     programs = [kind.program(exp.params, rig.loop.period_s, s) for s in pseeds]
     cdir = loaded.resolve(rig.control.controllers_dir)
+    # The batch reads a law's coefficients only (it never steps the object), so points
+    # with the same calibration share one law.
+    by_model: dict[int, Law] = {}
     laws: list[Law] = []
     for prog, mod in zip(programs, models, strict=True):
-        law = bind_controller(controller, prog.mode, rig, cdir, mod.feedforward_arrays()).law
-        if law is None:
-            raise NotImplementedError(f"{controller}: open-loop points are not batched")
-        laws.append(law)
+        if id(mod) not in by_model:
+            law = bind_controller(controller, prog.mode, rig, cdir, mod.feedforward_arrays()).law
+            if law is None:
+                raise NotImplementedError(f"{controller}: open-loop points are not batched")
+            by_model[id(mod)] = law
+        laws.append(by_model[id(mod)])
     step = None
     if exp.kind == "step":
         p = exp.params
@@ -165,41 +174,61 @@ class _BatchEstimator:
     """`vo2rig.sensing.estimator.Estimator` for N points (one calibration each)."""
 
     def __init__(self, models: Sequence[SensingModels], cfg: SensingConfig) -> None:
-        scalar = [Estimator(m, cfg) for m in models]
-        n = len(scalar)
+        # one scalar estimator per distinct calibration; its numbers spread to the points
+        first: dict[int, int] = {}
+        scalar: list[Estimator] = []
+        group = []
+        for m in models:
+            if id(m) not in first:
+                first[id(m)] = len(scalar)
+                scalar.append(Estimator(m, cfg))
+            group.append(first[id(m)])
+        g = np.asarray(group, dtype=np.int64)
+        n = len(g)
         self.n = n
-        self.in_lo = np.array([e._in_lo for e in scalar])
-        self.in_hi = np.array([e._in_hi for e in scalar])
-        self.x_top = np.array([e.x_hi for e in scalar])
+
+        def per(values: Sequence[float]) -> np.ndarray:
+            return np.asarray(values, dtype=float)[g]
+
+        self.in_lo = per([e._in_lo for e in scalar])
+        self.in_hi = per([e._in_hi for e in scalar])
+        self.x_top = per([e.x_hi for e in scalar])
         self.max_invalid = cfg.max_invalid_samples
-        self.estimate = np.array([e.estimate_um for e in scalar])
+        self.estimate = per([e.estimate_um for e in scalar])
         self.valid = np.zeros(n, dtype=bool)
         self.invalid_count = np.zeros(n, dtype=np.int64)
         self.fault = np.zeros(n, dtype=bool)
         evs = [e._ev for e in scalar]
         self.kind = cfg.model
-        self.x_lo = np.array([ev.x_lo for ev in evs])
-        self.x_hi = np.array([ev.x_hi for ev in evs])
-        self.d_lo = np.array([ev.d_lo for ev in evs])
-        self.d_hi = np.array([ev.d_hi for ev in evs])
+        self.x_lo = per([ev.x_lo for ev in evs])
+        self.x_hi = per([ev.x_hi for ev in evs])
+        self.d_lo = per([ev.d_lo for ev in evs])
+        self.d_hi = per([ev.d_hi for ev in evs])
         if self.kind == "polynomial":
             polys = [ev for ev in evs if isinstance(ev, PolynomialEvaluator)]
-            self.off = np.array([ev._off for ev in polys])
-            self.scl = np.array([ev._scl for ev in polys])
-            self.coef = _pad([ev._coef_rev for ev in polys], 0.0, front=True)
+            self.off = per([ev._off for ev in polys])
+            self.scl = per([ev._scl for ev in polys])
+            self.coef = _pad([ev._coef_rev for ev in polys], 0.0, front=True)[g]
         else:
             pre = [ev for ev in evs if isinstance(ev, PreisachEvaluator)]
-            self.x0 = np.array([ev._x0 for ev in pre])
-            self.inv_step = np.array([ev._inv_step for ev in pre])
-            self.last = np.array([ev._last for ev in pre], dtype=np.int64)
-            self.table = _pad([ev._table for ev in pre], 0.0)
-            self.low = _pad([ev._low for ev in pre], -math.inf)
-            self.high = _pad([ev._high for ev in pre], math.inf)
-            self.weight = _pad([ev._weight for ev in pre], 0.0)
+            self.x0 = per([ev._x0 for ev in pre])
+            self.inv_step = per([ev._inv_step for ev in pre])
+            self.last = np.array([ev._last for ev in pre], dtype=np.int64)[g]
+            self.table = _pad([ev._table for ev in pre], 0.0)[g]
+            self.low = _pad([ev._low for ev in pre], -math.inf)[g]
+            self.high = _pad([ev._high for ev in pre], math.inf)[g]
+            self.weight = _pad([ev._weight for ev in pre], 0.0)[g]
             self.state = np.zeros(self.low.shape, dtype=bool)
             self.hyst = np.zeros(n)
             self.fresh = np.ones(n, dtype=bool)
+            self.x_down = np.full(n, -math.inf)
+            self.x_up = np.full(n, math.inf)
         self.rows = np.arange(n)
+
+    def _bounds(self, w: np.ndarray) -> None:
+        st = self.state[w]
+        self.x_down[w] = np.where(st, self.low[w], -math.inf).max(axis=1)
+        self.x_up[w] = np.where(st, math.inf, self.high[w]).min(axis=1)
 
     def _evaluate(self, x: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """The evaluator's update on the points `rows` (a boolean mask) at inputs x."""
@@ -211,23 +240,31 @@ class _BatchEstimator:
                 acc = acc * t + c
             out = acc
         else:
-            xc = x[:, None]
             fresh = rows & self.fresh
             if fresh.any():
-                on = (xc >= self.high) | ((xc > self.low) & (self.high - xc < xc - self.low))
-                self.state[fresh] = on[fresh]
-                self.hyst[fresh] = (self.weight * on).sum(axis=1)[fresh]
-                self.fresh[fresh] = False
-            rest = rows & ~fresh
-            if rest.any():
-                st = self.state
-                off = st & (xc <= self.low)
-                on = ~st & (xc >= self.high)
-                changed = rest & (off.any(axis=1) | on.any(axis=1))
-                if changed.any():
-                    dh = (self.weight * on).sum(axis=1) - (self.weight * off).sum(axis=1)
-                    self.hyst[changed] = self.hyst[changed] + dh[changed]
-                    st[changed] = (st & ~off | on)[changed]
+                w = np.flatnonzero(fresh)
+                xc = x[w, None]
+                low, high = self.low[w], self.high[w]
+                on = (xc >= high) | ((xc > low) & (high - xc < xc - low))
+                self.state[w] = on
+                self.hyst[w] = (self.weight[w] * on).sum(axis=1)
+                self.fresh[w] = False
+                self._bounds(w)
+            # A relay switches only when x passes the highest lower threshold of the relays
+            # that are on, or the lowest upper threshold of those that are off: only those
+            # points look at their relays.
+            switch = rows & ~fresh & ((x <= self.x_down) | (x >= self.x_up))
+            if switch.any():
+                w = np.flatnonzero(switch)
+                xc = x[w, None]
+                st = self.state[w]
+                off = st & (xc <= self.low[w])
+                on = ~st & (xc >= self.high[w])
+                weight = self.weight[w]
+                dh = (weight * on).sum(axis=1) - (weight * off).sum(axis=1)
+                self.hyst[w] = self.hyst[w] + dh
+                self.state[w] = st & ~off | on
+                self._bounds(w)
             f = (x - self.x0) * self.inv_step
             i = np.minimum(f.astype(np.int64), self.last - 1)
             t0 = self.table[self.rows, i]
@@ -478,31 +515,47 @@ def _batch_law(laws: Sequence[Law], inner: bool = False) -> _BatchLaw:
 # -- programs --------------------------------------------------------------------------------
 
 
-def _program_key(p: Program, with_noise: bool) -> str:
-    text = repr(p)
-    return text if with_noise else f"{type(p).__name__}:{text}:nonoise:" + repr(
-        {k: v for k, v in vars(p).items() if k not in ("noise_seed", "_noise")})
+def _reference_key(p: Program) -> object:
+    if isinstance(p, MultisineProgram):  # the noise does not change the reference
+        return ("multisine", tuple(p.frequencies_Hz), p.peak_amplitude_um, p.offset_um,
+                p.sines_s, p.period_s, p.initial_s)
+    if isinstance(p, StepProgram):
+        return ("step", tuple(p.setpoints_um), p.hold_s, p.initial_um, p.initial_s)
+    return id(p)
+
+
+def _disturbance(p: Program, t_run: np.ndarray) -> np.ndarray:
+    """p.disturbance at every t_run; for the multisine, its noise table indexed at once."""
+    if isinstance(p, MultisineProgram):
+        noise = np.asarray(p._noise, dtype=float)
+        if noise.size == 0:
+            return np.zeros(t_run.size)
+        t = t_run - p.initial_s
+        k = np.round(t / p.period_s).astype(np.int64)  # round half to even, as round()
+        return np.where(t < 0.0, 0.0, noise[np.clip(k, 0, noise.size - 1)])
+    if isinstance(p, StepProgram):
+        return np.zeros(t_run.size)
+    return np.array([p.disturbance(float(t)) for t in t_run])
 
 
 def _program_arrays(programs: Sequence[Program], t_run: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(reference (G, T), reference group per point, disturbance (H, T), its group)."""
-    ref_keys: dict[str, int] = {}
-    dist_keys: dict[str, int] = {}
+    ref_keys: dict[object, int] = {}
+    dist_keys: dict[int, int] = {}
     refs: list[np.ndarray] = []
     dists: list[np.ndarray] = []
     rg, dg = [], []
     for p in programs:
-        kr = _program_key(p, with_noise=False)
+        kr = _reference_key(p)
         if kr not in ref_keys:
             ref_keys[kr] = len(refs)
             refs.append(np.array([p.reference(float(t)) for t in t_run]))
         rg.append(ref_keys[kr])
-        kd = _program_key(p, with_noise=True)
-        if kd not in dist_keys:
-            dist_keys[kd] = len(dists)
-            dists.append(np.array([p.disturbance(float(t)) for t in t_run]))
-        dg.append(dist_keys[kd])
+        if id(p) not in dist_keys:
+            dist_keys[id(p)] = len(dists)
+            dists.append(_disturbance(p, t_run))
+        dg.append(dist_keys[id(p)])
     return np.array(refs), np.array(rg), np.array(dists), np.array(dg)
 
 
@@ -651,11 +704,10 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
         actual = (psd_V - ch.psd.offset_V) / ch.psd.sensitivity_V_per_um
         y_self = est.update(resistance)
         # the safety checks, in the order of Safety.checks: the first that trips names it
-        code = np.full(n, "", dtype=object)
+        code = np.zeros(n, dtype=np.int64)  # 1 + index in CHECKS of the first that trips
 
         def trip(mask: np.ndarray, name: str, code: np.ndarray = code) -> None:
-            hit = mask & (code == "")
-            code[hit] = name
+            code[(code == 0) & mask] = CHECKS.index(name) + 1
 
         trip(np.isnan(film_V) | np.isnan(psd_V) | np.isnan(rtd_ohm) | np.isnan(temperature),
              sf.SENSOR_NAN)
@@ -667,7 +719,7 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
         trip(~((saf.deflection_min_um <= actual) & (actual <= saf.deflection_max_um))
              | ~((saf.deflection_min_um <= y_self) & (y_self <= saf.deflection_max_um)),
              sf.DEFLECTION_RANGE)
-        reached = code == ""
+        reached = code == 0
         for c, v in enumerate((film_V, psd_V, rtd_ohm)):
             changed = v != stuck_last[c]
             upd = reached & changed
@@ -677,10 +729,10 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
             trip(stuck, sf.SENSOR_STUCK)
             reached &= ~stuck
         trip(est.fault, sf.SENSING)
-        tripped = active & (code != "")
+        tripped = active & (code != 0)
         ended = active & (t_run_all[k] >= durations) & ~tripped
         for p in np.flatnonzero(tripped):
-            outcome[p], fault_code[p], fault_t[p] = "faulted", str(code[p]), t
+            outcome[p], fault_code[p], fault_t[p] = "faulted", CHECKS[code[p] - 1], t
         for p in np.flatnonzero(ended):
             outcome[p] = "completed"
         active &= ~(tripped | ended)

@@ -200,7 +200,7 @@ class _BatchPreisach:
             prev_s = np.where(first, self.E.lo + sh, prev + sh)
             us = u + sh
             # top a maximum: + E(top, previous minimum); a minimum: - E(previous max, top)
-            term = np.where(rising, self.E(us, prev_s), self.E(prev_s, us))
+            term = self.E(np.where(rising, us, prev_s), np.where(rising, prev_s, us))
             base = cum[rows, top]
             out[:] = np.where(rising, base + term, base - term)
 
