@@ -4,9 +4,10 @@ Usage: python bench/batch_rig.py [--sizes 1,100,1000] [--experiments step,multis
                                  [--controller hinf] [--scalar-points 3] [--json]
 
 Scalar: `simulate` (the real pipeline: bench, loop, record, metrics), one point after
-another (measured again before each batch), on the nominal rig with a different noise seed per point. Batch: `prepare_batch`
-+ `run_batch` on N such points at once. Both in this process, one after the other, so the
-machine's load affects both alike; the figures are points per second of wall time.
+another (measured again before each batch), on the nominal rig with a different noise
+seed per point. Batch: `prepare_batch` + `run_batch` on N such points at once. Both in
+this process, one after the other, so the machine's load affects both alike; the figures
+are points per second of wall time.
 """
 
 from __future__ import annotations
