@@ -88,6 +88,7 @@ def _check(experiment: str, controller: str, plants: list[PlantConfig], seeds: l
         for key, value in run["metrics"].items():
             if key in res.metrics[i] and value is not None:
                 assert res.metrics[i][key] == pytest.approx(value, abs=2e-3, rel=1e-3), key
+        assert res.metrics[i]["ticks"] == run["metrics"]["ticks"] == n
         assert (res.metrics[i]["steady_state_error_um"] is None) == (
             run["metrics"]["steady_state_error_um"] is None)
 

@@ -649,6 +649,12 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     `keep` names per-tick traces to return in `BatchResult.samples` (any of KEEPABLE;
     each is N x ticks doubles). Raises NotImplementedError for what has no batch form
     (see the module docstring) and ValueError for inconsistent points.
+
+    Metrics per point: rmse_um, max_error_um, steady_state_error_um (steps; else None),
+    effort_sd_ma, self_sensing_rmse_um (NaN when no tick was scored), scored_from_s and
+    ticks (the rows the scalar record would hold). Cost: a period is a few hundred numpy
+    calls whatever N is, plus work linear in N; memory is 3.4 MB per distinct film (its
+    Everett tables): split a batch of many distinct films into chunks of about 100.
     """
     if not isinstance(rig.driver, SimDriverConfig):
         raise ValueError("run_batch runs the simulated rig: expected driver type 'sim'")
@@ -763,4 +769,8 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
                      "temperature_C": temperature, "controller_A": command,
                      "noise_A": noise, "current_A": u}[name]
             samples[name][:, k] = np.where(active, value, np.nan)
-    return BatchResult(outcome, fault_code, fault_t, ticks, metrics.result(), samples)
+    scores = metrics.result()
+    for p, m in enumerate(scores):  # as the scalar run's metrics.json has them
+        m["scored_from_s"] = float(scored_from[p])
+        m["ticks"] = int(ticks[p]) + int(outcome[p] == "faulted")  # + the faulting row
+    return BatchResult(outcome, fault_code, fault_t, ticks, scores, samples)
