@@ -770,7 +770,7 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
                      "noise_A": noise, "current_A": u}[name]
             samples[name][:, k] = np.where(active, value, np.nan)
     scores = metrics.result()
-    for p, m in enumerate(scores):  # as the scalar run's metrics.json has them
-        m["scored_from_s"] = float(scored_from[p])
-        m["ticks"] = int(ticks[p]) + int(outcome[p] == "faulted")  # + the faulting row
+    for i, m in enumerate(scores):  # as the scalar run's metrics.json has them
+        m["scored_from_s"] = float(scored_from[i])
+        m["ticks"] = int(ticks[i]) + int(outcome[i] == "faulted")  # + the faulting row
     return BatchResult(outcome, fault_code, fault_t, ticks, scores, samples)
