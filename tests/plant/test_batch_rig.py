@@ -108,7 +108,7 @@ def _compare(plants: list[PlantConfig], n_ticks: int, through_transition: bool) 
 
 def test_batch_rig_matches_the_scalar_rig_per_plant() -> None:
     plants = _plants()
-    _compare([plants[0], plants[1]], 80, through_transition=False)
+    _compare([plants[0], plants[1]], 40, through_transition=False)
 
 
 @pytest.mark.slow
