@@ -7,12 +7,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vo2rig.config.rig import load_config
-from vo2rig.plant.batch import BatchRig, check_modelled
+from vo2rig.plant.batch import BatchRig, _BatchPreisach, check_modelled
 from vo2rig.plant.config import PlantConfig, PreisachComponent
+from vo2rig.plant.film import _table
+from vo2rig.plant.preisach import PreisachOperator
 from vo2rig.plant.rig import SimRig
 from vo2rig.sensing.raw import RawSample
+
+from _hypothesis_budget import examples
 
 RIG = load_config(Path(__file__).resolve().parents[2] / "config" / "rig.yaml").rig
 PERIOD = RIG.loop.period_s
@@ -151,3 +157,28 @@ def test_periods_that_are_not_whole_internal_steps_are_refused() -> None:
     bad = replace(RIG.plant, thermal=replace(RIG.plant.thermal, internal_step_s=0.01))
     with pytest.raises(ValueError, match="whole numbers"):
         BatchRig([bad], RIG.channels, PERIOD)
+
+
+_TEMPS = st.floats(min_value=-10.0, max_value=140.0, allow_nan=False)
+
+
+@settings(max_examples=examples(60), deadline=None)
+@given(st.lists(st.lists(_TEMPS, min_size=3, max_size=3), min_size=1, max_size=60))
+def test_vectorised_preisach_equals_the_scalar_operator(inputs: list[list[float]]) -> None:
+    """Any input history (minor loops, wiping-out, the grid's ends): the same outputs."""
+    fi = RIG.plant.film
+    table = _table(fi.structural, fi.grid_min_C, fi.grid_max_C, fi.grid_step_C)
+    lead = np.full(3, fi.precursor_lead_C)
+    batch = _BatchPreisach([table] * 3, [np.zeros(3), lead])
+    start = np.array([20.0, 50.0, 70.0])
+    scalar = [PreisachOperator(table) for _ in range(3)]
+    batch.reset(start)
+    for op, u0 in zip(scalar, start, strict=True):
+        op.reset(float(u0))
+    for step in inputs:
+        batch.update(np.array(step))
+        for i, op in enumerate(scalar):
+            op.update(step[i])
+            assert batch.out[0][i] == pytest.approx(op.output(), abs=1e-12)
+            assert batch.out[1][i] == pytest.approx(op.output(fi.precursor_lead_C), abs=1e-12)
+            assert batch.len[i] == len(op.stack)
