@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 from pathlib import Path
 
@@ -159,6 +160,14 @@ def test_periods_that_are_not_whole_internal_steps_are_refused() -> None:
         BatchRig([bad], RIG.channels, PERIOD)
 
 
+@functools.cache
+def _operators() -> _BatchPreisach:
+    """Three structural operators of the nominal film (packing the table once: reset per use)."""
+    fi = RIG.plant.film
+    table = _table(fi.structural, fi.grid_min_C, fi.grid_max_C, fi.grid_step_C)
+    return _BatchPreisach([table] * 3, [np.zeros(3), np.full(3, fi.precursor_lead_C)])
+
+
 _TEMPS = st.floats(min_value=-10.0, max_value=140.0, allow_nan=False)
 
 
@@ -168,8 +177,7 @@ def test_vectorised_preisach_equals_the_scalar_operator(inputs: list[list[float]
     """Any input history (minor loops, wiping-out, the grid's ends): the same outputs."""
     fi = RIG.plant.film
     table = _table(fi.structural, fi.grid_min_C, fi.grid_max_C, fi.grid_step_C)
-    lead = np.full(3, fi.precursor_lead_C)
-    batch = _BatchPreisach([table] * 3, [np.zeros(3), lead])
+    batch = _operators()
     start = np.array([20.0, 50.0, 70.0])
     scalar = [PreisachOperator(table) for _ in range(3)]
     batch.reset(start)
