@@ -49,13 +49,20 @@ def require_firmware() -> None:
 FIRMWARE_REPLY_TIMEOUT_S = 0.06
 
 
-def serial_config(tmp: Path, link: Path, board: str = "emulator") -> Path:
-    """config/rig-serial.yaml with its port at `link` and repo paths made absolute."""
+def serial_config(tmp: Path, link: Path, board: str = "emulator",
+                  accept_sim_model: bool = True) -> Path:
+    """config/rig-serial.yaml with its port at `link` and repo paths made absolute.
+
+    The emulated board is backed by the simulated rig, so by default the config accepts the
+    shipped model made on it (`sensing.accept_model_rig_id: sim-rig`); rig-serial.yaml itself
+    does not."""
     data = yaml.safe_load((REPO / "config" / "rig-serial.yaml").read_text())
     data["driver"]["port"] = str(link)
     if board == "firmware":
         data["driver"]["reply_timeout_s"] = FIRMWARE_REPLY_TIMEOUT_S
     data["sensing"]["model_file"] = str(REPO / "config" / "models" / "self_sensing.yaml")
+    if accept_sim_model:
+        data["sensing"]["accept_model_rig_id"] = "sim-rig"
     data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
     cfg_dir = tmp / "etc"
     cfg_dir.mkdir(exist_ok=True)

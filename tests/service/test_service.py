@@ -24,10 +24,12 @@ from _service_install import install_block
 
 UNIT = "/etc/systemd/system/vo2rig.service"
 RUNS = "/var/lib/vo2rig/runs"
-# a step experiment shortened to a few seconds (the default holds 120 s before its steps)
-SHORT_STEP = ("start step --controller pid --set 'setpoints_um=[20.0]' --set hold_s=4 "
-              "--set settle_s=2 --set initial_s=2")
-LONG_STEP = "start step --controller pid --set initial_s=600"
+# The installed config is a bench's (rig `bench-rig`) and the shipped self-sensing model the
+# simulator's (`sim-rig`), so deflection experiments are refused until the rig is calibrated:
+# the tier runs current steps (sysid, open loop), which need no model.
+# a current step shortened to a few seconds (the default holds 200 s)
+SHORT_STEP = "start sysid --set 'currents_A=[-0.2]' --set hold_s=4 --set rest_s=2"
+LONG_STEP = "start sysid --set 'currents_A=[-0.4]' --set hold_s=600 --set rest_s=10"
 FIGURES: dict[str, float] = {}
 
 
@@ -174,10 +176,18 @@ def test_experiment_completes_and_is_recorded_in_the_state_directory(service: Se
     assert meta["outcome"] == "completed" and meta["fault"] is None
     assert service.sh(f"stat -c %U {newest['run_dir']}/samples.csv").stdout.strip() == "vo2rig"
     rows = int(service.sh(f"wc -l < {newest['run_dir']}/samples.csv").stdout) - 1
-    assert rows >= (2 + 4) * 8 - 1  # initial_s + hold_s of program at 8 Hz
+    assert rows >= (4 + 2) * 8 - 1  # hold_s + rest_s of the program at 8 Hz
     # idle again: zero current, and the board holds zero
     assert service.status()["last"]["current_A"] == 0.0
     assert service.board.status_after(time.monotonic())["current_A"] == 0.0
+
+
+def test_deflection_runs_are_refused_with_the_simulators_model(service: Service) -> None:
+    _ensure_active(service)
+    r = service.vo2rig("start step --controller pid", check=False)
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "made on rig 'sim-rig'" in r.stderr and "vo2rig calibrate" in r.stderr, r.stderr
+    assert service.status()["state"] == "idle"
 
 
 def test_structlog_json_reaches_the_journal(service: Service) -> None:

@@ -28,7 +28,8 @@ from vo2rig.loop.runner import LoopRunner
 from vo2rig.loop.safety import OutputLimiter, Safety
 from vo2rig.loop.scheduler import Scheduler
 from vo2rig.sensing.estimator import Estimator as SelfSensingEstimator
-from vo2rig.sensing.model_file import SensingModels, load_models
+from vo2rig.config.schema import ConfigError
+from vo2rig.sensing.model_file import SensingModels, load_models, rig_id_refusal
 
 
 class NoEstimator:
@@ -77,6 +78,19 @@ def load_sensing_models(loaded: LoadedConfig) -> SensingModels | None:
     return load_models(path)
 
 
+def usable_sensing_models(loaded: LoadedConfig) -> tuple[SensingModels | None,
+                                                         ConfigError | None]:
+    """The rig's models if they were made on this rig (or are accepted explicitly); else
+    (None, why): the loop then runs without self-sensing and refuses deflection programs."""
+    models = load_sensing_models(loaded)
+    if models is None:
+        return None, None
+    sensing = loaded.rig.sensing
+    refusal = rig_id_refusal(models, loaded.rig.rig_id, sensing.accept_model_rig_id,
+                             str(loaded.resolve(sensing.model_file)))
+    return (None, refusal) if refusal else (models, None)
+
+
 class Bench:
     def __init__(self, loaded: LoadedConfig, clock: Clock, *, driver: Driver | None = None,
                  runs_dir: str | None = None, log: Callable[..., None] | None = None,
@@ -87,7 +101,10 @@ class Bench:
         self.clock = clock
         self.log = log or (lambda event, **kw: None)
         # Without self-sensing (calibration) the loop runs on the PSD and RTD alone.
-        self.models = load_sensing_models(loaded) if self_sensing else None
+        self.models, self.model_refused = (usable_sensing_models(loaded) if self_sensing
+                                           else (None, None))
+        if self.model_refused is not None:
+            self.log("model_refused", reason=str(self.model_refused))
         self.estimator: Estimator = (
             SelfSensingEstimator(self.models, rig.sensing) if self.models else NoEstimator()
         )
@@ -99,7 +116,8 @@ class Bench:
         self.runner = LoopRunner(self.cycle, self.scheduler, log=self.log)
         self.session = Session(loaded, resolve_runs_dir(loaded, runs_dir), self.models,
                                log=self.log, sim_seed=sim_seed, delta=delta,
-                               background_finalise=background_finalise)
+                               background_finalise=background_finalise,
+                               model_refused=self.model_refused)
 
     @property
     def runs_dir(self) -> Path:

@@ -90,11 +90,13 @@ class Session:
 
     def __init__(self, loaded: LoadedConfig, runs_dir: Path, models: SensingModels | None, *,
                  log: Callable[..., None], sim_seed: int | None = None,
-                 delta: float | None = None, background_finalise: bool = False) -> None:
+                 delta: float | None = None, background_finalise: bool = False,
+                 model_refused: ConfigError | None = None) -> None:
         self.loaded = loaded
         self.rig = loaded.rig
         self.runs_dir = runs_dir
         self.models = models  # None: no self-sensing (deflection programs are refused)
+        self.model_refused = model_refused  # why a model file present was not used
         self.log = log
         self.sim_seed = sim_seed
         self.delta = delta
@@ -130,12 +132,15 @@ class Session:
             raise UnknownController(
                 f"experiment {name!r} runs with {', '.join(exp.controllers)}, not {ctrl!r}")
         program = defs.KINDS[exp.kind].program(exp.params, self.rig.loop.period_s, seed)
+        if program.mode == "deflection" and self.models is None:
+            if self.model_refused is not None:
+                r = self.model_refused
+                raise ConfigError(r.source, r.path, r.detail)
+            raise ConfigError(str(self.loaded.resolve(self.rig.sensing.model_file)), "",
+                              "no self-sensing model: run `vo2rig calibrate` first")
         binding = bind_controller(
             ctrl, program.mode, self.rig, self.loaded.resolve(self.rig.control.controllers_dir),
             self.models.feedforward_arrays() if self.models is not None else None)
-        if program.mode == "deflection" and self.models is None:
-            raise ConfigError(str(self.loaded.resolve(self.rig.sensing.model_file)), "",
-                              "no self-sensing model: run `vo2rig calibrate` first")
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S")
         meta = {
             "run_id": None,  # the unique directory name, set when the record is created

@@ -23,6 +23,10 @@ class SensingConfig:
     # Which model of the file the loop uses: the paper's 9th-degree polynomial, or the
     # Preisach (hysteresis-aware) model that also follows the residual hysteresis.
     model: ModelChoice = "preisach"
+    # A model file carries the rig id it was calibrated on; one made on another rig (above all
+    # the shipped simulator's, `sim-rig`, on hardware) is refused unless named here, e.g.
+    # `sim-rig` for an emulated board backed by the simulated rig.
+    accept_model_rig_id: str | None = None
     # Samples whose log10 R lies further than this outside the calibrated range are invalid
     # (the estimate is clamped at the range end either way: nothing is extrapolated).
     range_margin_decades: float = num(0.05, ge=0, le=1)

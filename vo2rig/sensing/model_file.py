@@ -207,6 +207,18 @@ def load_models(path: str | os.PathLike[str]) -> SensingModels:
     return models_from_data(data, source)
 
 
+def rig_id_refusal(models: SensingModels, rig_id: str, accepted: str | None,
+                   source: str) -> ConfigError | None:
+    """Why a model made on another rig is not used here, or None when it may be."""
+    if models.rig_id == rig_id or (accepted is not None and models.rig_id == accepted):
+        return None
+    return ConfigError(source, "rig_id", (
+        f"the self-sensing model was made on rig {models.rig_id!r}, this config is rig "
+        f"{rig_id!r}: calibrate this rig (`vo2rig calibrate`, or with the daemon running "
+        f"`vo2rig calibrate --daemon`), or accept that model explicitly with "
+        f"`sensing.accept_model_rig_id: {models.rig_id}`"))
+
+
 def models_to_data(models: SensingModels) -> dict[str, Any]:
     return to_plain(models)
 
