@@ -4,8 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import time
+from typing import TYPE_CHECKING, Any
 
 from vo2rig.cli.errors import EXIT_FAILURE, CliError
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from vo2rig.config.rig import LoadedConfig
+
+_POLL_S = 2.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,27 +26,59 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a sweep parameter, e.g. rate_C_per_s=0.1")
     p.add_argument("--no-minor-loops", action="store_true", help="skip the validation cycle")
+    p.add_argument("--from-run", metavar="DIR",
+                   help="refit from this major-loop record (a sweep run) instead of running it")
+    p.add_argument("--minor-run", metavar="DIR",
+                   help="with --from-run: the minor-loop record to validate on")
+    p.add_argument("--daemon", action="store_true",
+                   help="run the major loop through the running daemon (`start calibrate`), "
+                        "wait for it, then fit on its record")
+    p.add_argument("--socket", help="with --daemon: the control socket path")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE", help="write the Fig. 3 analogue as PNG")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from vo2rig.config.rig import load_config
-    from vo2rig.experiments.calibrate import calibrate
+    from vo2rig.experiments.calibrate import ProgramNotFollowed, calibrate, fit_runs
     from vo2rig.experiments.definitions import parse_overrides
     from vo2rig.sensing.branches import CalibrationError
     from vo2rig.sensing.calibration import plot
 
+    if args.minor_run and not args.from_run:
+        raise CliError("--minor-run needs --from-run")
+    if args.from_run and args.daemon:
+        raise CliError("--from-run and --daemon exclude each other")
     loaded = load_config(args.config)
+    overrides = parse_overrides(args.set)
     try:
-        cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir,
-                        overrides=parse_overrides(args.set), minor_loops=not args.no_minor_loops)
+        if args.from_run or args.daemon:
+            if args.from_run:
+                major = Path(args.from_run)
+            else:
+                major = _through_daemon(args, loaded, overrides)
+            cal = fit_runs(loaded, major, Path(args.minor_run) if args.minor_run else None,
+                           out=args.out)
+        else:
+            cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir, overrides=overrides,
+                            minor_loops=not args.no_minor_loops)
+    except ProgramNotFollowed as exc:
+        for check in exc.checks:
+            for problem in check.problems:
+                print(f"vo2rig: warning: {check.run}: {problem}", file=sys.stderr)
+        if args.json:
+            print(json.dumps({"ok": False, "program": [c.as_dict() for c in exc.checks]}))
+        raise CliError("calibration failed: the temperature program was not followed (the "
+                       "warnings above say how); no model was written", EXIT_FAILURE) from None
     except CalibrationError as exc:
         raise CliError(f"calibration failed: {exc}", EXIT_FAILURE) from None
     summary = {**cal.result.summary(), "model_path": str(cal.model_path),
                "major_loop_run": str(cal.major_run),
-               "minor_loop_run": str(cal.minor_run) if cal.minor_run else None}
+               "minor_loop_run": str(cal.minor_run) if cal.minor_run else None,
+               "program": [c.as_dict() for c in cal.checks]}
     if args.plot:
         plot(cal.result, args.plot)
         summary["plot"] = args.plot
@@ -50,3 +92,43 @@ def run(args: argparse.Namespace) -> int:
     for k in keys:
         print(f"  {k:42s} {summary[k]}")
     return 0
+
+
+def _through_daemon(args: argparse.Namespace, loaded: LoadedConfig,
+                    overrides: dict[str, Any]) -> Path:
+    """`start calibrate` on the daemon, wait for the run to end; its record's directory."""
+    from pathlib import Path
+
+    from vo2rig.daemon.paths import resolve_socket
+
+    socket = resolve_socket(loaded, args.socket)
+    reply = _ask(socket, "start", experiment="calibrate", set=overrides or None)
+    run_dir = Path(reply["run_dir"])
+    print(f"calibration cycle started on the daemon: {run_dir} (Ctrl-C leaves it running; "
+          f"`vo2rig stop` ends it)", file=sys.stderr)
+    while True:
+        time.sleep(_POLL_S)
+        status = _ask(socket, "status")
+        if status["state"] in ("idle", "faulted") or status.get("run_dir") != str(run_dir):
+            break
+    # the daemon finalises the record off its loop thread: wait for the outcome on disk
+    meta = run_dir / "meta.json"
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        try:
+            if json.loads(meta.read_text()).get("outcome"):
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.2)
+    return run_dir
+
+
+def _ask(socket: Path, cmd: str, **kw: Any) -> dict[str, Any]:
+    from vo2rig.daemon.client import Client
+
+    client = Client(socket)
+    try:
+        return client.request(cmd, **kw)
+    finally:
+        client.close()

@@ -213,6 +213,13 @@ def _score_multisine(data: RunData, run: ActiveRun, p: MultisineParams) -> dict[
     return _tracking_metrics(data, run, None)
 
 
+def _score_calibrate(data: RunData, run: ActiveRun, p: SweepParams) -> dict[str, Any]:
+    from vo2rig.experiments.calibrate import check_program
+
+    # whether the temperature program was followed; `vo2rig calibrate --from-run` fits on it
+    return {"program": check_program(data).as_dict()}
+
+
 def _score_sysid(data: RunData, run: ActiveRun, p: SysidParams) -> dict[str, Any]:
     from vo2rig.experiments.sysid import fit_steps
 
@@ -225,6 +232,8 @@ KINDS: dict[str, Kind] = {
     "step": Kind(StepParams, _step_program, _score_step),
     "multisine": Kind(MultisineParams, _multisine_program, _score_multisine),
     "sweep": Kind(SweepParams, _sweep_program),  # a calibration recording: no metrics
+    # the calibration's major loop as the daemon runs it (`vo2rig calibrate --daemon`)
+    "calibrate": Kind(SweepParams, _sweep_program, _score_calibrate),
     "sysid": Kind(SysidParams, _sysid_program, _score_sysid),
 }
 PARAMS = {name: kind.params for name, kind in KINDS.items()}
@@ -232,7 +241,7 @@ PARAMS = {name: kind.params for name, kind in KINDS.items()}
 
 @dataclass(frozen=True)
 class ExperimentFile:
-    kind: Literal["step", "multisine", "sweep", "sysid"]
+    kind: Literal["step", "multisine", "sweep", "calibrate", "sysid"]
     description: str = ""
     controllers: tuple[str, ...] = DEFLECTION_CONTROLLERS
     default_controller: str = "hinf"
@@ -351,7 +360,7 @@ def check_against_rig(kind: str, params: Any, limits: RigLimits, source: str) ->
         if params.noise_max_A > limits.current_A:
             fail("noise_max_A", f"expected at most safety.current_limit_A = "
                  f"{limits.current_A:g}, got {params.noise_max_A:g}")
-    if kind == "sweep":
+    if kind in ("sweep", "calibrate"):
         lo, hi = limits.temperature_C
         for key, v in params.temperatures():
             if not lo <= v <= hi:
