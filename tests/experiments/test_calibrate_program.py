@@ -1,0 +1,102 @@
+"""`vo2rig calibrate` checks that the temperature program was followed, and refits records."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vo2rig.cli.main import main
+from vo2rig.experiments.calibrate import check_program
+from vo2rig.recording import RunData
+
+REPO = Path(__file__).resolve().parents[2]
+FAST = ["--no-minor-loops", "--set", "rate_C_per_s=0.5"]  # a major loop in ~300 s of sim time
+
+
+def _config(tmp: Path, limit_A: float | None = None) -> Path:
+    data = yaml.safe_load((REPO / "config" / "rig.yaml").read_text())
+    if limit_A is not None:  # a source that cannot reach 85 C (0.6 A holds ~60 C)
+        data["safety"]["current_limit_A"] = limit_A
+        data["control"]["limits"] = {"min_A": -limit_A, "max_A": limit_A}
+    data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
+    etc = tmp / "etc"
+    etc.mkdir(exist_ok=True)
+    if not (etc / "experiments").exists():
+        (etc / "experiments").symlink_to(REPO / "config" / "experiments")
+    path = etc / ("rig-limited.yaml" if limit_A else "rig.yaml")
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _record(t: np.ndarray, ref: np.ndarray, temp: np.ndarray, asked: np.ndarray,
+            applied: np.ndarray) -> RunData:
+    cols = {"t_s": t, "reference": ref, "temperature_C": temp, "controller_A": asked,
+            "current_A": applied}
+    return RunData(Path("/runs/x"), cols, {}, None, 0)
+
+
+def test_check_program_flags_a_clamped_current_and_a_missed_peak() -> None:
+    t = np.arange(0, 600, 0.125)
+    ref = np.interp(t, [0, 100, 400, 600], [20, 20, 85, 85])
+    ok = check_program(_record(t, ref, ref + 0.3, -np.ones_like(t), -np.ones_like(t)))
+    assert ok.problems == () and ok.peak_reached_C == pytest.approx(85.3)
+    temp = np.minimum(ref, 60.0)
+    asked = np.where(ref > 60, -2.0, -0.5)
+    bad = check_program(_record(t, ref, temp, asked, np.maximum(asked, -0.6)))
+    assert len(bad.problems) == 3
+    assert "the 85 C peak was not reached (highest 60.0 C" in bad.problems[0]
+    assert "clamped for" in bad.problems[1] and bad.longest_clamp_s > 30
+    # a short clamp (the slew limit at a start) is no problem
+    short = np.where((t > 100) & (t < 110), -2.0, -0.5)
+    assert check_program(_record(t, ref, ref, short, np.maximum(short, -0.6))).problems == ()
+
+
+@pytest.mark.slow
+def test_calibrate_with_a_limit_that_cannot_reach_85C_exits_non_zero(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _config(tmp_path, limit_A=0.6)
+    out = tmp_path / "model.yaml"
+    rc = main(["calibrate", "--config", str(cfg), *FAST, "--out", str(out),
+               "--runs-dir", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    print(err)
+    assert rc == 1
+    assert "warning:" in err and "the 85 C peak was not reached (highest 59.6 C" in err
+    assert "clamped for" in err and "no model was written" in err
+    assert not out.exists()
+    # the same record refitted: the same verdict
+    run = next((tmp_path / "runs").iterdir())
+    rc = main(["calibrate", "--config", str(cfg), "--from-run", str(run), "--out", str(out)])
+    assert rc == 1 and "the 85 C peak was not reached" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_from_run_refits_a_recorded_sweep(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _config(tmp_path)
+    first = tmp_path / "first.yaml"
+    assert main(["calibrate", "--config", str(cfg), *FAST, "--out", str(first), "--json",
+                 "--runs-dir", str(tmp_path / "runs")]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["program"][0]["problems"] == []
+    run = Path(summary["major_loop_run"])
+    again = tmp_path / "again.yaml"
+    assert main(["calibrate", "--config", str(cfg), "--from-run", str(run), "--out",
+                 str(again), "--json"]) == 0
+    refit = json.loads(capsys.readouterr().out)
+    assert refit["max_error_um"] == summary["max_error_um"]
+    assert yaml.safe_load(again.read_text())["rig_id"] == "sim-rig"
+    # a record that is not a temperature sweep is refused by name
+    sysid = tmp_path / "runs" / "fake-sysid"
+    sysid.mkdir()
+    (sysid / "samples.csv").write_text((run / "samples.csv").read_text())
+    (sysid / "meta.json").write_text(json.dumps({"experiment": {"kind": "sysid"},
+                                                 "mode": "current", "outcome": "completed"}))
+    assert main(["calibrate", "--config", str(cfg), "--from-run", str(sysid)]) == 2
+    err = capsys.readouterr().err
+    assert "expected the record of a temperature sweep" in err and "got kind 'sysid'" in err
