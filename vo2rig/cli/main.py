@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.check_config",
     "vo2rig.cli.plant",
     "vo2rig.cli.calibrate",
+    "vo2rig.cli.rig_check",
     "vo2rig.cli.design",
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",

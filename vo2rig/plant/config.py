@@ -41,6 +41,9 @@ class ThermalConfig:
     # Positive current cools; the paper has no cooling data, so a weaker linear map is assumed.
     cooling_gain_C_per_A: float = num(20.0, gt=0, le=1000)
     current_limit_A: float = num(1.2, gt=0, le=SOURCE_MAX_A)  # the source's compliance
+    # The Peltier wired backwards: the source drives the current it reports, but the stage
+    # heats on positive current and cools on negative (what `vo2rig rig-check --pulse` catches).
+    reversed_wiring: bool = False
 
 
 @dataclass(frozen=True)

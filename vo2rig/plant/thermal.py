@@ -62,7 +62,7 @@ class PeltierThermal:
             self._head = (self._head + 1) % self.delay_steps
         else:
             delayed = self.current_A
-        target = self.static_temperature(delayed)
+        target = self.static_temperature(-delayed if self.cfg.reversed_wiring else delayed)
         t = self.temperature_C
         decay = self._decay_heating if target > t else self._decay_cooling
         self.temperature_C = target + (t - target) * decay
