@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.plant",
     "vo2rig.cli.calibrate",
     "vo2rig.cli.rig_check",
+    "vo2rig.cli.calibrate_psd",
     "vo2rig.cli.design",
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",

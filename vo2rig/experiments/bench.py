@@ -29,6 +29,7 @@ from vo2rig.loop.safety import OutputLimiter, Safety
 from vo2rig.loop.scheduler import Scheduler
 from vo2rig.sensing.estimator import Estimator as SelfSensingEstimator
 from vo2rig.config.schema import ConfigError
+from vo2rig.sensing.psd_calibration import calibrated_channels
 from vo2rig.sensing.model_file import SensingModels, load_models, rig_id_refusal
 
 
@@ -109,7 +110,9 @@ class Bench:
             SelfSensingEstimator(self.models, rig.sensing) if self.models else NoEstimator()
         )
         self.driver = driver or make_driver(rig, clock, seed=sim_seed, delta=delta)
-        self.cycle = ControlCycle(self.driver, rig.channels, self.estimator,
+        # the conversions the loop applies: the config's, with the PSD calibration file's
+        self.channels = calibrated_channels(rig.channels, loaded.resolve)
+        self.cycle = ControlCycle(self.driver, self.channels, self.estimator,
                                   Safety(rig.safety, self_sensing=self.models is not None),
                                   OutputLimiter(rig.safety, rig.loop.period_s), log=self.log)
         self.scheduler = Scheduler(clock, rig.loop.period_s, rig.loop.scheduler)

@@ -31,6 +31,7 @@ from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.bench import make_driver
 from vo2rig.sensing.channels import divider_resistance, psd_deflection, rtd_temperature
 from vo2rig.sensing.config import ChannelsConfig
+from vo2rig.sensing.psd_calibration import calibrated_channels
 
 PULSE_MAX_A = 0.5  # the largest pulse rig-check applies, whatever the limits allow
 PULSE_MAX_S = 60.0
@@ -130,8 +131,9 @@ def _ohm(r: float) -> str:
     return f"{r:.4g} ohm"
 
 
-def _quiet_checks(rep: RigCheckReport, rig: RigConfig, q: _Samples) -> None:
-    safety, ch = rig.safety, rig.channels
+def _quiet_checks(rep: RigCheckReport, rig: RigConfig, q: _Samples,
+                  ch: ChannelsConfig) -> None:
+    safety = rig.safety
     r = _median(q.resistance_ohm)
     ref = ch.divider.reference_ohm
     lo, hi = max(ref / 100, safety.film_short_ohm), min(ref * 100, safety.film_open_ohm)
@@ -286,16 +288,17 @@ def rig_check(loaded: LoadedConfig, *, pulse: bool = False, seconds: float = 3.0
         clock = VirtualClock() if isinstance(rig.driver, SimDriverConfig) else WallClock()
     rep = RigCheckReport("virtual" if isinstance(clock, VirtualClock) else "wall")
     say = on_phase or (lambda phase: None)
+    channels = calibrated_channels(rig.channels, loaded.resolve)  # before the driver opens
     driver = driver or make_driver(rig, clock)
     try:
         driver.open()
         driver.write(0.0)
-        reader = _Reader(driver, clock, rig.loop.period_s, rig.channels)
+        reader = _Reader(driver, clock, rig.loop.period_s, channels)
         quiet = _Samples()
         say(f"reading every channel for {seconds:g} s at zero current")
         for _ in range(max(3, round(seconds / rig.loop.period_s))):
             reader.read(quiet)
-        _quiet_checks(rep, rig, quiet)
+        _quiet_checks(rep, rig, quiet, channels)
         if pulse and rep.ok:
             say(f"heating pulse: {-min(abs(pulse_A), pulse_limit_A(rig)):+.3g} A for "
                 f"{pulse_s:g} s (Ctrl-C zeroes the current)")
