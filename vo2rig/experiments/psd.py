@@ -10,6 +10,7 @@ points is the calibration.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,7 +85,11 @@ def calibrate_psd(loaded: LoadedConfig, *, low: tuple[float, float] = (20.0, 0.0
                           "--low-um")
     rig = loaded.rig
     simulated = isinstance(rig.driver, SimDriverConfig)
-    bench = Bench(loaded, VirtualClock() if simulated else WallClock(), runs_dir=runs_dir,
+    # recorded with the config's own PSD numbers (the file may not exist yet, or be stale)
+    raw = dataclasses.replace(rig.channels, psd=dataclasses.replace(rig.channels.psd,
+                                                                    calibration_file=None))
+    uncal = dataclasses.replace(loaded, rig=dataclasses.replace(rig, channels=raw))
+    bench = Bench(uncal, VirtualClock() if simulated else WallClock(), runs_dir=runs_dir,
                   log=log, self_sensing=False)
     overrides = {"start_C": low[0], "turning_points_C": [high[0]], "rate_C_per_s": rate_C_per_s,
                  "hold_s": hold_s, "settle_s": settle_s}
