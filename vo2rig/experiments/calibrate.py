@@ -97,10 +97,11 @@ def check_program(data: RunData) -> ProgramCheck:
     max_current = float(np.max(np.abs(applied)))
     problems = []
     if peak < peak_asked - PEAK_TOLERANCE_C:
+        why = ("the current source or its limit (safety.current_limit_A) cannot reach it"
+               if longest_clamp > MAX_STRETCH_S else "the program ramps or holds too briefly "
+               "for the stage, or the Peltier is not coupled to it")
         problems.append(f"the {peak_asked:g} C peak was not reached (highest {peak:.1f} C at "
-                        f"up to {max_current:.3g} A): the current source or its limit "
-                        f"(safety.current_limit_A) cannot reach it, or the Peltier is not "
-                        f"coupled to the stage")
+                        f"up to {max_current:.3g} A): {why}")
     if longest_clamp > MAX_STRETCH_S:
         problems.append(f"the current was clamped for {longest_clamp:.0f} s in a row "
                         f"(at {max_current:.3g} A): the limit is too low for the program")
