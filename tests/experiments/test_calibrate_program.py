@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from vo2rig.cli.main import main
-from vo2rig.experiments.calibrate import check_program
+from vo2rig.experiments.program_check import check_program
 from vo2rig.recording import RunData
 
 REPO = Path(__file__).resolve().parents[2]

@@ -16,7 +16,7 @@ import yaml
 from _hil_helpers import REPO, emulator, serial_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "daemon"))
-from _daemon_helpers import running_daemon  # noqa: E402
+from _daemon_helpers import running_daemon
 
 pytestmark = [pytest.mark.hil, pytest.mark.wallclock, pytest.mark.subprocess]
 

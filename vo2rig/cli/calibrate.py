@@ -43,8 +43,9 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from vo2rig.config.rig import load_config
-    from vo2rig.experiments.calibrate import ProgramNotFollowed, calibrate, fit_runs
+    from vo2rig.experiments.calibrate import calibrate, fit_runs
     from vo2rig.experiments.definitions import parse_overrides
+    from vo2rig.experiments.program_check import ProgramNotFollowed
     from vo2rig.sensing.branches import CalibrationError
     from vo2rig.sensing.calibration import plot
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from vo2rig.clock import Clock, VirtualClock
 from vo2rig.config.rig import LoadedConfig, RigConfig
+from vo2rig.config.schema import ConfigError
 from vo2rig.drivers.base import Driver
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver
@@ -28,9 +29,8 @@ from vo2rig.loop.runner import LoopRunner
 from vo2rig.loop.safety import OutputLimiter, Safety
 from vo2rig.loop.scheduler import Scheduler
 from vo2rig.sensing.estimator import Estimator as SelfSensingEstimator
-from vo2rig.config.schema import ConfigError
-from vo2rig.sensing.psd_calibration import calibrated_channels
 from vo2rig.sensing.model_file import SensingModels, load_models, rig_id_refusal
+from vo2rig.sensing.psd_calibration import calibrated_channels
 
 
 class NoEstimator:

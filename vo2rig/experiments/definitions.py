@@ -214,7 +214,7 @@ def _score_multisine(data: RunData, run: ActiveRun, p: MultisineParams) -> dict[
 
 
 def _score_calibrate(data: RunData, run: ActiveRun, p: SweepParams) -> dict[str, Any]:
-    from vo2rig.experiments.calibrate import check_program
+    from vo2rig.experiments.program_check import check_program
 
     # whether the temperature program was followed; `vo2rig calibrate --from-run` fits on it
     return {"program": check_program(data).as_dict()}
