@@ -27,8 +27,9 @@ def test_each_kind_builds_its_program_from_default_parameters(name: str) -> None
     assert program.mode in ("deflection", "temperature", "current")
     assert program.duration_s > 0
     assert np.isfinite(program.reference(0.0)) and np.isfinite(program.reference(1e9))
-    # deflection programs are scored on tracking, the current steps by their fit
-    assert (kind.score is not None) == (program.mode != "temperature")
+    # deflection programs are scored on tracking, the current steps by their fit, the
+    # daemon's calibration cycle by whether its temperature program was followed
+    assert (kind.score is not None) == (program.mode != "temperature" or name == "calibrate")
 
 
 def test_a_kind_scores_its_record() -> None:
