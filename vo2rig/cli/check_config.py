@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from vo2rig.config.rig import LoadedConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -13,6 +17,28 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
+    from vo2rig.sensing.psd_calibration import calibrated_channels
+
     loaded = load_config(args.config)
+    calibrated_channels(loaded.rig.channels, loaded.resolve)  # the PSD calibration file, if named
     print(f"{loaded.path}: ok (rig {loaded.rig.rig_id}, driver {type(loaded.rig.driver).TYPE_TAG})")
+    _note_model(loaded)
     return 0
+
+
+def _note_model(loaded: LoadedConfig) -> None:
+    """Say so when the self-sensing model would not be used on this rig (not an error)."""
+    import sys
+
+    from vo2rig.sensing.model_file import load_models, rig_id_refusal
+
+    sensing = loaded.rig.sensing
+    path = loaded.resolve(sensing.model_file)
+    if not path.exists():
+        print(f"vo2rig: note: no self-sensing model at {path}: deflection experiments need "
+              f"`vo2rig calibrate` first", file=sys.stderr)
+        return
+    refusal = rig_id_refusal(load_models(path), loaded.rig.rig_id, sensing.accept_model_rig_id,
+                             str(path))
+    if refusal is not None:
+        print(f"vo2rig: note: {refusal}", file=sys.stderr)
