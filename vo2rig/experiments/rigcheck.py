@@ -87,17 +87,19 @@ class _Samples:
 
 
 class _Reader:
-    """Reads the driver once per loop period on the clock, converting each sample."""
+    """One exchange per loop period on the clock: the current written (every period, as the
+    loop does: it feeds a board's watchdog), then a sample read and converted."""
 
     def __init__(self, driver: Driver, clock: Clock, period_s: float,
                  channels: ChannelsConfig) -> None:
         self.driver, self.clock, self.period_s, self.ch = driver, clock, period_s, channels
         self._next = clock.now()
 
-    def read(self, into: _Samples) -> tuple[float, float]:
-        """One sample into `into`; returns (temperature_C, resistance_ohm)."""
+    def read(self, into: _Samples, current_A: float = 0.0) -> tuple[float, float]:
+        """Write `current_A`, then one sample into `into`; returns (temperature_C, R_ohm)."""
         self._next += self.period_s
         self.clock.sleep_until(self._next)
+        self.driver.write(current_A)
         s = self.driver.read()
         r = divider_resistance(self.ch.divider, s.film_V)
         t = rtd_temperature(self.ch.rtd, s.rtd_ohm)
@@ -219,8 +221,7 @@ def _pulse(rep: RigCheckReport, rig: RigConfig, driver: Driver, reader: _Reader,
     n = max(1, round(pulse_s / period))
     for _ in range(n + int(abs(target) / step) + 1):
         current = max(target, current - step)
-        driver.write(current)
-        t, _r = reader.read(hold)
+        t, _r = reader.read(hold, current)
         if not math.isfinite(t) or t >= t_max:
             stopped = f"over-temperature ({t:.3g} C, limit {t_max:.3g} C)"
             break
@@ -228,12 +229,11 @@ def _pulse(rep: RigCheckReport, rig: RigConfig, driver: Driver, reader: _Reader,
             stopped = f"the RTD fell {t0 - t:.2g} C under a heating current"
             break
     if stopped:
-        driver.safe()  # at once, as a safety trip does
+        driver.safe()  # at once, as a safety trip does (the reads below write zero)
     else:
         while current < 0.0:  # down at the slew limit
             current = min(0.0, current + step)
-            driver.write(current)
-            reader.read(_Samples())
+            reader.read(_Samples(), current)
     after = _Samples()
     for _ in range(max(2, round(1.0 / period))):
         reader.read(after)
