@@ -80,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
                "major_loop_run": str(cal.major_run),
                "minor_loop_run": str(cal.minor_run) if cal.minor_run else None,
                "program": [c.as_dict() for c in cal.checks]}
+    if args.daemon:
+        print(f"vo2rig: the daemon uses the model written to {cal.model_path} from its next "
+              f"start (e.g. `sudo systemctl restart vo2rig`)", file=sys.stderr)
     if args.plot:
         plot(cal.result, args.plot)
         summary["plot"] = args.plot
