@@ -18,6 +18,7 @@ from typing import Any
 
 from vo2rig.clock import Clock, VirtualClock
 from vo2rig.config.rig import LoadedConfig, RigConfig
+from vo2rig.config.schema import ConfigError
 from vo2rig.drivers.base import Driver
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver
@@ -28,7 +29,8 @@ from vo2rig.loop.runner import LoopRunner
 from vo2rig.loop.safety import OutputLimiter, Safety
 from vo2rig.loop.scheduler import Scheduler
 from vo2rig.sensing.estimator import Estimator as SelfSensingEstimator
-from vo2rig.sensing.model_file import SensingModels, load_models
+from vo2rig.sensing.model_file import SensingModels, load_models, rig_id_refusal
+from vo2rig.sensing.psd_calibration import calibrated_channels
 
 
 class NoEstimator:
@@ -77,6 +79,19 @@ def load_sensing_models(loaded: LoadedConfig) -> SensingModels | None:
     return load_models(path)
 
 
+def usable_sensing_models(loaded: LoadedConfig) -> tuple[SensingModels | None,
+                                                         ConfigError | None]:
+    """The rig's models if they were made on this rig (or are accepted explicitly); else
+    (None, why): the loop then runs without self-sensing and refuses deflection programs."""
+    models = load_sensing_models(loaded)
+    if models is None:
+        return None, None
+    sensing = loaded.rig.sensing
+    refusal = rig_id_refusal(models, loaded.rig.rig_id, sensing.accept_model_rig_id,
+                             str(loaded.resolve(sensing.model_file)))
+    return (None, refusal) if refusal else (models, None)
+
+
 class Bench:
     def __init__(self, loaded: LoadedConfig, clock: Clock, *, driver: Driver | None = None,
                  runs_dir: str | None = None, log: Callable[..., None] | None = None,
@@ -87,19 +102,25 @@ class Bench:
         self.clock = clock
         self.log = log or (lambda event, **kw: None)
         # Without self-sensing (calibration) the loop runs on the PSD and RTD alone.
-        self.models = load_sensing_models(loaded) if self_sensing else None
+        self.models, self.model_refused = (usable_sensing_models(loaded) if self_sensing
+                                           else (None, None))
+        if self.model_refused is not None:
+            self.log("model_refused", reason=str(self.model_refused))
         self.estimator: Estimator = (
             SelfSensingEstimator(self.models, rig.sensing) if self.models else NoEstimator()
         )
         self.driver = driver or make_driver(rig, clock, seed=sim_seed, delta=delta)
-        self.cycle = ControlCycle(self.driver, rig.channels, self.estimator,
+        # the conversions the loop applies: the config's, with the PSD calibration file's
+        self.channels = calibrated_channels(rig.channels, loaded.resolve)
+        self.cycle = ControlCycle(self.driver, self.channels, self.estimator,
                                   Safety(rig.safety, self_sensing=self.models is not None),
                                   OutputLimiter(rig.safety, rig.loop.period_s), log=self.log)
         self.scheduler = Scheduler(clock, rig.loop.period_s, rig.loop.scheduler)
         self.runner = LoopRunner(self.cycle, self.scheduler, log=self.log)
         self.session = Session(loaded, resolve_runs_dir(loaded, runs_dir), self.models,
                                log=self.log, sim_seed=sim_seed, delta=delta,
-                               background_finalise=background_finalise)
+                               background_finalise=background_finalise,
+                               model_refused=self.model_refused)
 
     @property
     def runs_dir(self) -> Path:

@@ -23,6 +23,10 @@ class SensingConfig:
     # Which model of the file the loop uses: the paper's 9th-degree polynomial, or the
     # Preisach (hysteresis-aware) model that also follows the residual hysteresis.
     model: ModelChoice = "preisach"
+    # A model file carries the rig id it was calibrated on; one made on another rig (above all
+    # the shipped simulator's, `sim-rig`, on hardware) is refused unless named here, e.g.
+    # `sim-rig` for an emulated board backed by the simulated rig.
+    accept_model_rig_id: str | None = None
     # Samples whose log10 R lies further than this outside the calibrated range are invalid
     # (the estimate is clamped at the range end either way: nothing is extrapolated).
     range_margin_decades: float = num(0.05, ge=0, le=1)
@@ -67,6 +71,9 @@ class PsdConfig:
     sensitivity_V_per_um: float = num(0.111, ge=1e-4, le=100)
     offset_V: float = num(-3.885, ge=-10.24, le=10.24)
     saturation_V: float = num(10.0, gt=0, le=10.24)
+    # A file written by `vo2rig calibrate-psd` (relative to the rig config's directory): when
+    # set, its sensitivity and offset replace the two above in the loop's conversion.
+    calibration_file: str | None = None
 
 
 @dataclass(frozen=True)
