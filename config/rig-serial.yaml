@@ -10,11 +10,12 @@ loop:
 
 driver:
   type: serial
-  port: /tmp/vo2rig-board    # or /dev/ttyACM0; pyserial URLs (loop://, socket://, spy://) work too
-  baudrate: 460800           # the board's UART0 (firmware_bridge/board/pins.h); ptys ignore it
-  reply_timeout_s: 0.04      # one request-reply per tick, well below the 125 ms period
-  watchdog_s: 0.5            # the board zeroes the current without a valid frame this long
-  max_missed_ticks: 3        # consecutive missed replies ridden through before a driver fault
+  options:
+    port: /tmp/vo2rig-board  # or /dev/ttyACM0; pyserial URLs (loop://, socket://, spy://) work too
+    baudrate: 460800         # the board's UART0 (firmware_bridge/board/pins.h); ptys ignore it
+    reply_timeout_s: 0.04    # one request-reply per tick, well below the 125 ms period
+    watchdog_s: 0.5          # the board zeroes the current without a valid frame this long
+    max_missed_ticks: 3      # consecutive missed replies ridden through before a driver fault
 
 channels:                    # raw channel -> engineering unit conversions (also the sim's sensors)
   divider:
@@ -70,7 +71,7 @@ safety:                      # any trip: zero current at once, run ends "faulted
   temperature_min_C: 5.0
   deflection_min_um: -10.0
   deflection_max_um: 80.0
-  current_limit_A: 1.0        # the board clamps at 1.0 A (driver.current_limit_A)
+  current_limit_A: 1.0        # the board clamps at 1.0 A (driver.options.current_limit_A)
   slew_limit_A_per_s: 2.0
   film_open_ohm: 2000000.0
   film_short_ohm: 100.0

@@ -6,8 +6,9 @@ loop:
   period_s: 0.125            # 8 Hz, the paper's sample time
 
 driver:
-  type: sim                  # sim | serial (see config/rig-serial.yaml)
-  seed: null                 # null: plant.seed
+  type: sim                  # a registered driver (`vo2rig drivers`): sim, serial, nidaqmx, ...
+  options:
+    seed: null               # null: plant.seed
 
 channels:                    # raw channel -> engineering unit conversions (also the sim's sensors)
   divider:

@@ -362,23 +362,23 @@ def test_per_tick_cost(bench: Bench) -> None:
 
 
 def test_config_is_strict_with_clear_messages() -> None:
-    cfg = build(SerialDriverConfig, {"type": "serial", "port": "/dev/ttyACM0"}, "rig.yaml",
-                "driver")
+    cfg = build(SerialDriverConfig, {"port": "/dev/ttyACM0"}, "rig.yaml",
+                "driver.options")
     assert (cfg.port, cfg.baudrate, cfg.watchdog_s, cfg.max_missed_ticks) == (
         "/dev/ttyACM0", 115200, 0.5, 3)
     cases = [
-        ({}, "rig.yaml: driver.port: missing required key"),
+        ({}, "rig.yaml: driver.options.port: missing required key"),
         ({"port": "x", "reply_timeout_s": 0.2},
-         "rig.yaml: driver.reply_timeout_s: expected a number > 0 and < 0.125, got 0.2"),
-        ({"port": "x", "baud": 9600}, "rig.yaml: driver.baud: unknown key"),
+         "rig.yaml: driver.options.reply_timeout_s: expected a number > 0 and < 0.125, got 0.2"),
+        ({"port": "x", "baud": 9600}, "rig.yaml: driver.options.baud: unknown key"),
         ({"port": "x", "watchdog_s": 0.01},
-         "rig.yaml: driver.watchdog_s: expected a number >= 0.05 and <= 2, got 0.01"),
+         "rig.yaml: driver.options.watchdog_s: expected a number >= 0.05 and <= 2, got 0.01"),
         ({"port": "x", "reconnect_initial_s": 2.0, "reconnect_max_s": 1.0},
-         "rig.yaml: driver: reconnect_max_s must be >= reconnect_initial_s"),
+         "rig.yaml: driver.options: reconnect_max_s must be >= reconnect_initial_s"),
     ]
     for data, message in cases:
         with pytest.raises(ConfigError) as err:
-            build(SerialDriverConfig, {"type": "serial", **data}, "rig.yaml", "driver")
+            build(SerialDriverConfig, data, "rig.yaml", "driver.options")
         assert str(err.value).startswith(message), str(err.value)
 
 

@@ -50,7 +50,8 @@ def test_default_config_loads(repo: Path) -> None:
         ("plant: {seed: 1.5}\n", "plant.seed: expected an integer >= 0 and <= 4294967295, got 1.5"),
         ("plant: {seed: true}\n",
          "plant.seed: expected an integer >= 0 and <= 4294967295, got True"),
-        ("driver: {type: usb}\n", "driver.type: expected one of 'sim', 'serial', got 'usb'"),
+        ("driver: {type: usb}\n", "driver.type: no driver 'usb' is installed (installed: "
+         "'python', 'serial', 'sim'; `vo2rig drivers` lists them)"),
         ("loop: 3\n", "loop: expected a mapping, got 3"),
         ("plant: {film: {structural: [{weight: -1}]}}\n",
          "plant.film.structural[0].weight: expected a number > 0 and <= 1000, got -1"),
@@ -171,15 +172,16 @@ def test_check_config_exits_2_without_traceback(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("driver", "loop", "message"),
     [
-        ("{type: serial, port: /dev/x, watchdog_s: 0.2}", "{period_s: 0.125}",
-         "driver.watchdog_s: expected at least 2 * loop.period_s = 0.25, got 0.2"),
-        ("{type: serial, port: /dev/x}", "{period_s: 1.0, scheduler: {}}",
-         "driver.watchdog_s: expected at least 2 * loop.period_s = 2, got 0.5"),
-        ("{type: serial, port: /dev/x, reply_timeout_s: 0.07}", "{period_s: 0.125}",
-         "driver.reply_timeout_s: expected less than loop.period_s / 2 = 0.0625 "
+        ("{type: serial, options: {port: /dev/x, watchdog_s: 0.2}}", "{period_s: 0.125}",
+         "driver.options.watchdog_s: expected at least 2 * loop.period_s = 0.25, got 0.2"),
+        ("{type: serial, options: {port: /dev/x}}", "{period_s: 1.0, scheduler: {}}",
+         "driver.options.watchdog_s: expected at least 2 * loop.period_s = 2, got 0.5"),
+        ("{type: serial, options: {port: /dev/x, reply_timeout_s: 0.07}}", "{period_s: 0.125}",
+         "driver.options.reply_timeout_s: expected less than loop.period_s / 2 = 0.0625 "
          "(two exchanges per tick), got 0.07"),
-        ("{type: serial, port: /dev/x, max_missed_ticks: 5}", "{period_s: 0.125}",
-         "driver.max_missed_ticks: expected at most driver.watchdog_s / loop.period_s = 4, got 5"),
+        ("{type: serial, options: {port: /dev/x, max_missed_ticks: 5}}", "{period_s: 0.125}",
+         "driver.options.max_missed_ticks: expected at most driver.options.watchdog_s / "
+         "loop.period_s = 4, got 5"),
     ],
 )
 def test_serial_timing_must_fit_the_loop_period(tmp_path: Path, driver: str, loop: str,
@@ -190,5 +192,7 @@ def test_serial_timing_must_fit_the_loop_period(tmp_path: Path, driver: str, loo
 
 def test_serial_defaults_fit_the_8_hz_loop(repo: Path) -> None:
     loaded = load_config(repo / "config" / "rig-serial.yaml")
-    assert isinstance(loaded.rig.driver, SerialDriverConfig)
-    assert loaded.rig.driver.watchdog_s == 0.5 and loaded.rig.driver.max_missed_ticks == 3
+    options = loaded.rig.driver.options
+    assert loaded.rig.driver.type == "serial" and not loaded.rig.driver.simulated
+    assert isinstance(options, SerialDriverConfig)
+    assert options.watchdog_s == 0.5 and options.max_missed_ticks == 3

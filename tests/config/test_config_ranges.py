@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 from vo2rig.cli.main import main
 from vo2rig.config.rig import RigConfig, load_config
 from vo2rig.config.schema import ConfigError, build, to_plain
+from vo2rig.drivers.config import driver_entry_points
 from vo2rig.experiments import definitions as defs
 
 REPO = Path(__file__).resolve().parents[2]
@@ -58,7 +59,12 @@ def _numeric(tp: Any, key: str, meta: dict[str, Any]) -> list[tuple[str, Any, di
     return []
 
 
-ALL_SECTIONS = [("rig", RigConfig)] + [(f"experiment {k}", cls) for k, cls in defs.PARAMS.items()]
+# Every installed driver's options (the `driver.options` section is chosen by `driver.type`).
+DRIVER_OPTIONS = [(name, eps[0].load().Options)
+                  for name, eps in sorted(driver_entry_points().items())
+                  if eps[0].value.startswith("vo2rig.")]
+ALL_SECTIONS = ([("rig", RigConfig)] + [(f"driver {k}", cls) for k, cls in DRIVER_OPTIONS]
+                + [(f"experiment {k}", cls) for k, cls in defs.PARAMS.items()])
 
 
 @pytest.mark.parametrize(("label", "cls"), ALL_SECTIONS, ids=[s[0] for s in ALL_SECTIONS])
@@ -72,7 +78,10 @@ def test_every_numeric_key_has_a_physical_range(label: str, cls: type) -> None:
 
 
 def test_the_whole_rig_has_many_bounded_keys() -> None:
-    assert len(_numeric_fields(RigConfig)) > 150  # the walk reaches every section
+    # the walk reaches every section, the built-in drivers' options included
+    assert {"sim", "serial"} <= {k for k, _ in DRIVER_OPTIONS}
+    options = sum(len(_numeric_fields(cls)) for _, cls in DRIVER_OPTIONS)
+    assert len(_numeric_fields(RigConfig)) + options > 150
 
 
 def check_config(path: Path) -> tuple[int, str]:
@@ -122,8 +131,8 @@ MUTATIONS: list[tuple[Path, dict[str, Any], str]] = [
      "plant.seed: expected an integer >= 0 and <= 4294967295, got an integer of 41 digits"),
     (RIG_YAML, {"channels.rtd.r0_ohm": 0.001},
      "channels.rtd.r0_ohm: expected a number >= 10 and <= 10000, got 0.001"),
-    (RIG_YAML, {"driver.faults": [{"kind": "drop"}] * 101},
-     "driver.faults: expected at most 100 items, got 101"),
+    (RIG_YAML, {"driver.options.faults": [{"kind": "drop"}] * 101},
+     "driver.options.faults: expected at most 100 items, got 101"),
     # cross-checks between sections, each naming the key to change
     (RIG_YAML, {"control.sample_time_s": 0.1},
      "control.sample_time_s: expected equal to loop.period_s = 0.125 (the controllers are "
@@ -136,12 +145,12 @@ MUTATIONS: list[tuple[Path, dict[str, Any], str]] = [
      "safety.current_limit_A: expected at most plant.thermal.current_limit_A = 1 (what the "
      "driver can source), got 1.2"),
     (SERIAL_YAML, {"safety.current_limit_A": 1.2},
-     "safety.current_limit_A: expected at most driver.current_limit_A = 1 (what the driver "
+     "safety.current_limit_A: expected at most driver.options.current_limit_A = 1 (what the driver "
      "can source), got 1.2"),
     (SERIAL_YAML, {"control.limits.min_A": -1.2},
      "control.limits.min_A: expected at least -safety.current_limit_A = -1, got -1.2"),
-    (SERIAL_YAML, {"driver.current_limit_A": 2.0},
-     "driver.current_limit_A: expected a number >= 0 and <= 1, got 2.0"),
+    (SERIAL_YAML, {"driver.options.current_limit_A": 2.0},
+     "driver.options.current_limit_A: expected a number >= 0 and <= 1, got 2.0"),
     (RIG_YAML, {"plant.thermal.ambient_C": 2.0},
      "plant.thermal.ambient_C: expected within safety.temperature_min_C .. temperature_max_C = "
      "5 .. 92 (the simulated rig starts there), got 2"),
@@ -253,19 +262,29 @@ def test_a_config_that_passes_builds_a_rig_that_runs(change: tuple[str, Any]) ->
 
 
 @pytest.mark.subprocess
-def test_config_loading_imports_no_plant_loop_or_experiments() -> None:
+@pytest.mark.parametrize(("config", "driver_modules"), [
+    (RIG_YAML, {"vo2rig.drivers.sim"}),
+    (SERIAL_YAML, {"vo2rig.bridge.serial_driver", "vo2rig.bridge.channels",
+                   "vo2rig.bridge.core", "vo2rig.bridge.protocol"}),
+], ids=["sim", "serial"])
+def test_config_loading_imports_no_plant_loop_or_experiments(config: Path,
+                                                             driver_modules: set[str]) -> None:
+    # Validating `driver.options` imports the named driver's module (its class declares the
+    # options) and the driver interface: nothing else above the config layer, and no numpy.
     code = ("import sys; import vo2rig.config.rig as r; r.load_config(sys.argv[1]); "
             "print(' '.join(sorted(m for m in sys.modules if m.startswith(('vo2rig', 'numpy')))))")
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.run([sys.executable, "-c", code, str(RIG_YAML)], capture_output=True,
+    proc = subprocess.run([sys.executable, "-c", code, str(config)], capture_output=True,
                           text=True, env=env, timeout=60, check=True)
     modules = proc.stdout.split()
     assert "vo2rig.config.rig" in modules
+    assert driver_modules <= set(modules)
+    allowed = driver_modules | {"vo2rig.drivers.base", "vo2rig.sensing.raw"}
     upward = [m for m in modules if m.startswith(("vo2rig.plant.", "vo2rig.loop.",
                                                   "vo2rig.experiments", "vo2rig.drivers.",
                                                   "vo2rig.control.", "vo2rig.sensing.",
                                                   "vo2rig.daemon.", "vo2rig.bridge."))
-              and not m.endswith(".config")]
+              and not m.endswith(".config") and m not in allowed]
     assert upward == []
     assert "numpy" not in modules  # a config is checked without the numeric stack
 

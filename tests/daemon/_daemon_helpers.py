@@ -26,7 +26,7 @@ def make_config(tmp: Path, faults: list[dict] | None = None) -> Path:
     data["sensing"]["model_file"] = str(REPO / "config" / "models" / "self_sensing.yaml")
     data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
     if faults:
-        data["driver"]["faults"] = faults
+        data["driver"].setdefault("options", {})["faults"] = faults
     cfg_dir = tmp / "etc"
     cfg_dir.mkdir(exist_ok=True)
     (cfg_dir / "experiments").symlink_to(REPO / "config" / "experiments")

@@ -52,9 +52,9 @@ FIRMWARE_REPLY_TIMEOUT_S = 0.06
 def serial_config(tmp: Path, link: Path, board: str = "emulator") -> Path:
     """config/rig-serial.yaml with its port at `link` and repo paths made absolute."""
     data = yaml.safe_load((REPO / "config" / "rig-serial.yaml").read_text())
-    data["driver"]["port"] = str(link)
+    data["driver"]["options"]["port"] = str(link)
     if board == "firmware":
-        data["driver"]["reply_timeout_s"] = FIRMWARE_REPLY_TIMEOUT_S
+        data["driver"]["options"]["reply_timeout_s"] = FIRMWARE_REPLY_TIMEOUT_S
     data["sensing"]["model_file"] = str(REPO / "config" / "models" / "self_sensing.yaml")
     data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
     cfg_dir = tmp / "etc"
@@ -87,7 +87,7 @@ def emulator(tmp: Path, config: Path, board: str = "emulator") -> Iterator[Emula
     """The board `board` ("emulator" or "firmware") serving the config's port."""
     if board == "firmware":
         require_firmware()
-    link = Path(yaml.safe_load(config.read_text())["driver"]["port"])
+    link = Path(yaml.safe_load(config.read_text())["driver"]["options"]["port"])
     proc = subprocess.Popen(
         [sys.executable, "-m", "vo2rig", _COMMAND[board], "--config", str(config),
          "--link", str(link), "--status-interval", "0.05"],

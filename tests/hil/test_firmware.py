@@ -114,8 +114,8 @@ def test_the_firmware_answers_each_shared_host_frame_as_the_vectors_say(
 def _driver(board: Emulator) -> SerialDriver:
     import yaml
 
-    section = yaml.safe_load(board.config.read_text())["driver"]  # type: ignore[attr-defined]
-    section.pop("type")
+    data = yaml.safe_load(board.config.read_text())  # type: ignore[attr-defined]
+    section = data["driver"]["options"]
     drv = SerialDriver(SerialDriverConfig(**section))
     drv.open()
     return drv

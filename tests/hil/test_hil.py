@@ -18,7 +18,7 @@ import pytest
 
 from vo2rig.clock import WallClock
 from vo2rig.config.rig import load_config
-from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.drivers.config import DriverSection
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.simulate import simulate
 from vo2rig.loop import safety as sf
@@ -65,7 +65,7 @@ def test_step_over_the_serial_link_matches_the_in_process_simulation(tmp_path: P
     # the same config (limits included), with only the driver swapped for the in-process rig
     loaded = load_config(cfg)
     in_process = dataclasses.replace(loaded, rig=dataclasses.replace(
-        loaded.rig, driver=SimDriverConfig()))
+        loaded.rig, driver=DriverSection("sim")))
     sim = simulate(in_process, "step", "pid", overrides=STEP,
                    runs_dir=str(tmp_path / "sim")).prepared.metrics
     # Same physics and seed on both sides. What differs: on the link the current leaves a few

@@ -10,7 +10,7 @@ import pytest
 from vo2rig.clock import VirtualClock
 from vo2rig.config.schema import ConfigError, build
 from vo2rig.drivers.base import DriverError
-from vo2rig.drivers.config import FaultConfig, FaultKind, SimDriverConfig
+from vo2rig.drivers.config import DriverSection, FaultConfig, FaultKind, SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver, Injection
 from vo2rig.drivers.sim import SimDriver
 from vo2rig.loop.cycle import (
@@ -111,9 +111,10 @@ def test_every_fault_kind_changes_the_read_it_is_scheduled_on(kind: FaultKind) -
 def test_rig_config_faults_reach_the_injector(tmp_path: Path) -> None:
     from vo2rig.experiments.bench import make_driver
 
-    rig = RIG.__class__(driver=SimDriverConfig(faults=(FaultConfig("error", at_read=1),)))
+    options = SimDriverConfig(faults=(FaultConfig("error", at_read=1),))
+    rig = RIG.__class__(driver=DriverSection("sim", options=options))
     drv = make_driver(rig, VirtualClock())
-    assert isinstance(drv, FaultInjectingDriver) and drv.injections == rig.driver.faults
+    assert isinstance(drv, FaultInjectingDriver) and drv.injections == options.faults
     drv.open()
     drv.read()
     with pytest.raises(DriverError, match="injected driver error"):

@@ -1,9 +1,9 @@
-"""Configuration of the serial driver: `driver: {type: serial, port: ..., baudrate: ...}`."""
+"""Options of the serial driver: `driver: {type: serial, options: {port: ..., baudrate: ...}}`."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any
 
 from vo2rig.config.schema import num
 
@@ -15,8 +15,6 @@ class SerialDriverConfig:
     Ranges are the smallest full scale the board must cover; it picks the
     nearest range at or above each and reports what it chose.
     """
-
-    TYPE_TAG: ClassVar[str] = "serial"
 
     port: str  # /dev/ttyACM0, a symlink to the emulator's pty, or loop://, socket://h:p, spy://...
     baudrate: int = num(115200, gt=0, le=12_000_000,
@@ -41,3 +39,21 @@ class SerialDriverConfig:
             raise ValueError("reconnect_max_s must be >= reconnect_initial_s")
         if not self.port:
             raise ValueError("port must not be empty")
+
+    def check_rig(self, rig: Any) -> None:
+        """The board's watchdog, the replies and the ride-through must fit the loop period."""
+        period = rig.loop.period_s
+        if self.watchdog_s < 2 * period:
+            # one current command per tick feeds the watchdog: one late tick must not trip it
+            raise ValueError(f"driver.options.watchdog_s: expected at least 2 * loop.period_s = "
+                             f"{2 * period:g}, got {self.watchdog_s:g}")
+        if 2 * self.reply_timeout_s >= period:
+            raise ValueError(f"driver.options.reply_timeout_s: expected less than "
+                             f"loop.period_s / 2 = {period / 2:g} (two exchanges per tick), "
+                             f"got {self.reply_timeout_s:g}")
+        if self.max_missed_ticks * period > self.watchdog_s + 1e-9:
+            # riding through longer than the board's watchdog would steer on a board already off
+            raise ValueError(f"driver.options.max_missed_ticks: expected at most "
+                             f"driver.options.watchdog_s / loop.period_s = "
+                             f"{int(self.watchdog_s / period + 1e-9)}, got "
+                             f"{self.max_missed_ticks}")

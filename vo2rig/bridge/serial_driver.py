@@ -40,7 +40,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, Final
+from typing import Any, ClassVar, Final
 
 import serial
 
@@ -109,18 +109,28 @@ SerialFactory = Callable[..., Any]
 
 
 class SerialDriver:
-    """The Driver for the vo2rig DAQ board; see the module docstring for the policy."""
+    """The Driver for the vo2rig DAQ board; see the module docstring for the policy.
+
+    Registered as `serial` (a hardware driver: the wall clock only). The board keeps its
+    own time and converts its channels itself, so the loop's `clock` and `channels` are
+    accepted for the driver contract and not used; the link's timeouts run on `monotonic`.
+    """
+
+    simulated: ClassVar[bool] = False
+    Options: ClassVar[type] = SerialDriverConfig
 
     def __init__(
         self,
-        config: SerialDriverConfig,
+        options: SerialDriverConfig,
         *,
+        channels: Any = None,
+        clock: Any = None,
         serial_factory: SerialFactory = serial.serial_for_url,
-        clock: Callable[[], float] = time.monotonic,
+        monotonic: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.config = config
+        self.config = options
         self._factory = serial_factory
-        self._clock = clock
+        self._clock = monotonic
         self._port: Any = None
         self._deframer = p.Deframer()
         self._seq = p.Sequencer()
@@ -141,7 +151,7 @@ class SerialDriver:
         self.identity: tuple[int, int, str, str, int] | None = None
         self.applied: dict[str, float] = {}
         self.counters: dict[str, int] = dict.fromkeys(_COUNTERS, 0)
-        cfg = config
+        cfg = options
         self._configure_values = (
             p.PROTO_MAJOR,
             p.PROTO_MINOR,

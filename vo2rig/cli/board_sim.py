@@ -5,7 +5,7 @@
 Runs firmware_bridge/build/board/vo2rig_board.uf2 (`make -C firmware_bridge
 board`) in rp2040js, with the board's converters and DAC modelled and the
 simulated rig of the config as the physics, and serves its UART0 on a pty
-linked at PATH (default: `driver.port` of the config, config/rig-serial.yaml).
+linked at PATH (default: `driver.options.port` of the config, config/rig-serial.yaml).
 Prints {"event": "ready", ...}, then one JSON status line per second
 (current_A from the emulated DAC and drive pin, watchdog_tripped, frames_ok,
 frames_bad, flags, lag_ms, ...). Commands, one per line, on stdin and the
@@ -41,7 +41,8 @@ def register(subparsers: Any) -> None:
         epilog="commands on stdin / the control FIFO:\n" + COMMANDS + "\n" + BOARD_COMMANDS,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--link", help="symlink to create to the pty (default: driver.port of --config)")
+    p.add_argument("--link", help="symlink to create to the pty "
+                   "(default: driver.options.port of --config)")
     p.add_argument("--config", help=f"rig config (default: {DEFAULT_CONFIG})")
     p.add_argument("--image", default=str(DEFAULT_IMAGE),
                    help="firmware image, .uf2 or raw .bin (default: the built one)")

@@ -2,7 +2,7 @@
 
     vo2rig bridge-emulator [--link PATH] [--config F] [--inner SPEC] [--control FIFO]
 
-The link defaults to the `driver.port` of the config (default
+The link defaults to the `driver.options.port` of the config (default
 config/rig-serial.yaml). The board's physics come from the simulated rig of
 that config, or from `--inner module:function`, a factory called with the
 config path that returns a Driver. Prints {"event": "ready", ...} once the
@@ -45,7 +45,8 @@ def register(subparsers: Any) -> None:
         epilog="commands on stdin / the control FIFO:\n" + COMMANDS,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--link", help="symlink to create to the pty (default: driver.port of --config)")
+    p.add_argument("--link", help="symlink to create to the pty "
+                   "(default: driver.options.port of --config)")
     p.add_argument("--config", help=f"rig config (default: {DEFAULT_CONFIG})")
     p.add_argument("--inner", default="sim",
                    help="the board's physics: 'sim' (the simulated rig of --config) or "
@@ -66,17 +67,17 @@ def _read_config(path: str) -> Any:
 
 
 def _load_driver_config(path: str, required: bool) -> SerialDriverConfig | None:
-    """The config's serial driver section; None if absent and not `required`."""
+    """The config's serial driver options; None if absent and not `required`."""
     data = _read_config(path)
     if data is None:
         return None
     driver = data.get("driver") if isinstance(data, dict) else None
-    if not isinstance(driver, dict) or driver.get("type") != SerialDriverConfig.TYPE_TAG:
+    if not isinstance(driver, dict) or driver.get("type") != "serial":
         if not required:
             return None
         raise ConfigError(path, "driver.type", "expected 'serial' (its port is the link to "
                           "serve), or pass --link")
-    return build(SerialDriverConfig, driver, path, "driver")
+    return build(SerialDriverConfig, driver.get("options") or {}, path, "driver.options")
 
 
 def sim_from_config(config_path: str) -> Driver:
@@ -87,7 +88,6 @@ def sim_from_config(config_path: str) -> Driver:
     seed included, as an in-process simulated run of the same config.
     """
     from vo2rig.clock import WallClock
-    from vo2rig.drivers.config import SimDriverConfig
     from vo2rig.drivers.sim import SimDriver
     from vo2rig.plant.config import PlantConfig
     from vo2rig.sensing.config import ChannelsConfig
@@ -99,7 +99,7 @@ def sim_from_config(config_path: str) -> Driver:
         raise ConfigError(config_path, "", "expected a mapping at the top level")
     plant = build(PlantConfig, data.get("plant") or {}, config_path, "plant")
     channels = build(ChannelsConfig, data.get("channels") or {}, config_path, "channels")
-    return SimDriver(SimDriverConfig(), plant, channels, WallClock())
+    return SimDriver(plant=plant, channels=channels, clock=WallClock())
 
 
 def _make_inner(spec: str, config_path: str) -> Driver:
@@ -131,14 +131,14 @@ def _open_fifo(path: str) -> int:
 
 def config_and_link(args: argparse.Namespace) -> tuple[str, str]:
     """The rig config an emulated board reads and the pty path it serves (`--link`, else
-    the config's `driver.port`)."""
+    the config's `driver.options.port`)."""
     config_path = args.config or DEFAULT_CONFIG
     if args.config and not Path(config_path).exists():
         raise CliError(f"{config_path}: no such file")
     cfg = _load_driver_config(config_path, required=not args.link)
     link = args.link or (cfg.port if cfg else None)
     if not link:
-        raise CliError(f"no --link given and no {config_path} naming driver.port")
+        raise CliError(f"no --link given and no {config_path} naming driver.options.port")
     if "://" in link:
         raise CliError(f"the link must be a path, not the URL {link!r}")
     return config_path, link

@@ -14,5 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vo2rig.config.rig import load_config
     loaded = load_config(args.config)
-    print(f"{loaded.path}: ok (rig {loaded.rig.rig_id}, driver {type(loaded.rig.driver).TYPE_TAG})")
+    drv = loaded.rig.driver
+    kind = "simulated" if drv.simulated else "hardware"
+    print(f"{loaded.path}: ok (rig {loaded.rig.rig_id}, driver {drv.name}, {kind})")
     return 0

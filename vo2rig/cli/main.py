@@ -22,6 +22,7 @@ from vo2rig.recording.writer import RecordError
 # sets `func(args) -> int` on them.
 COMMAND_MODULES = (
     "vo2rig.cli.check_config",
+    "vo2rig.cli.drivers",
     "vo2rig.cli.plant",
     "vo2rig.cli.calibrate",
     "vo2rig.cli.design",

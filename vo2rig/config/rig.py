@@ -11,12 +11,11 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build
 from vo2rig.control.config import ControlConfig, TemperatureControlConfig
 from vo2rig.daemon.config import DaemonConfig
-from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.drivers.config import DriverSection
 from vo2rig.loop.config import LoopConfig, SafetyConfig
 from vo2rig.plant.config import PlantConfig
 from vo2rig.recording.config import RecordingConfig
@@ -24,14 +23,12 @@ from vo2rig.sensing.config import ChannelsConfig, SensingConfig
 
 DEFAULT_LOCATIONS = (Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
 
-DriverConfig = SimDriverConfig | SerialDriverConfig  # chosen by `driver.type`
-
 
 @dataclass(frozen=True)
 class RigConfig:
     rig_id: str = "sim-rig"
     loop: LoopConfig = field(default_factory=LoopConfig)
-    driver: DriverConfig = field(default_factory=SimDriverConfig)
+    driver: DriverSection = field(default_factory=DriverSection)
     channels: ChannelsConfig = field(default_factory=ChannelsConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
@@ -62,8 +59,11 @@ class RigConfig:
             raise ValueError(f"plant.thermal.dead_time_s: expected a whole number of internal "
                              f"steps of {step:g} s (the delay line's), got "
                              f"{thermal.dead_time_s:g}")
-        if isinstance(self.driver, SerialDriverConfig):
-            _check_serial_timing(self.driver, period)
+        # A driver's own cross-checks (its timing against the loop period, a simulated rig's
+        # start against the safety band) raise ValueError("driver.options.key: ...").
+        check_rig = getattr(self.driver.options, "check_rig", None)
+        if callable(check_rig):
+            check_rig(self)
         _check_sections(self)
 
 
@@ -75,8 +75,9 @@ def _check_sections(rig: RigConfig) -> None:
                          f"(the controllers are built for the loop's period), got "
                          f"{rig.control.sample_time_s:g}")
     limit = rig.safety.current_limit_A
-    if isinstance(rig.driver, SerialDriverConfig):
-        source_key, source_limit = "driver.current_limit_A", rig.driver.current_limit_A
+    driver_limit = getattr(rig.driver.options, "current_limit_A", None)
+    if isinstance(driver_limit, int | float):  # what a hardware driver says it can source
+        source_key, source_limit = "driver.options.current_limit_A", float(driver_limit)
     else:
         source_key, source_limit = ("plant.thermal.current_limit_A",
                                     rig.plant.thermal.current_limit_A)
@@ -90,35 +91,6 @@ def _check_sections(rig: RigConfig) -> None:
     if lim.max_A > limit + 1e-12:
         raise ValueError(f"control.limits.max_A: expected at most safety.current_limit_A = "
                          f"{limit:g}, got {lim.max_A:g}")
-    if isinstance(rig.driver, SimDriverConfig):
-        # the simulated rig starts here: outside the safety band every run would fault at once
-        lo, hi = rig.safety.temperature_min_C, rig.safety.temperature_max_C
-        thermal = rig.plant.thermal
-        for key, value in (("driver.start_C", rig.driver.start_C),
-                           ("plant.thermal.initial_C", thermal.initial_C),
-                           ("plant.thermal.ambient_C", thermal.ambient_C)):
-            if value is not None:
-                if not lo <= value <= hi:
-                    raise ValueError(f"{key}: expected within safety.temperature_min_C .. "
-                                     f"temperature_max_C = {lo:g} .. {hi:g} (the simulated "
-                                     f"rig starts there), got {value:g}")
-                break
-
-
-def _check_serial_timing(drv: SerialDriverConfig, period: float) -> None:
-    """The board's watchdog, the replies and the ride-through must fit the loop period."""
-    if drv.watchdog_s < 2 * period:
-        # one current command per tick feeds the watchdog: one late tick must not trip it
-        raise ValueError(f"driver.watchdog_s: expected at least 2 * loop.period_s = "
-                         f"{2 * period:g}, got {drv.watchdog_s:g}")
-    if 2 * drv.reply_timeout_s >= period:
-        raise ValueError(f"driver.reply_timeout_s: expected less than loop.period_s / 2 = "
-                         f"{period / 2:g} (two exchanges per tick), got {drv.reply_timeout_s:g}")
-    if drv.max_missed_ticks * period > drv.watchdog_s + 1e-9:
-        # riding through longer than the board's watchdog would steer on a board already off
-        raise ValueError(f"driver.max_missed_ticks: expected at most driver.watchdog_s / "
-                         f"loop.period_s = {int(drv.watchdog_s / period + 1e-9)}, got "
-                         f"{drv.max_missed_ticks}")
 
 
 @dataclass(frozen=True)

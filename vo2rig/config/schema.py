@@ -252,20 +252,37 @@ class _Builder:
         kwargs = {}
         for name, f in fields.items():
             sub = f"{prefix}{name}"
-            if name in data:
+            type_from = f.metadata.get("type_from")
+            if type_from is not None:
+                # A section chosen by its siblings (a driver's options, by `type`): the hook
+                # names the key at fault ("type: ...") the way __post_init__ does.
+                try:
+                    section_tp = type_from(data)
+                except ValueError as exc:
+                    self.relative_fail(exc, fields, prefix, path)
+                given = data.get(name)
+                kwargs[name] = self.value(section_tp, {} if given is None else given, sub,
+                                          f.metadata)
+            elif name in data:
                 kwargs[name] = self.value(hints[name], data[name], sub, f.metadata)
             elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
                 self.fail(sub, "missing required key")
         try:
             obj = cls(**kwargs)
         except ValueError as exc:
-            # Cross-field checks in __post_init__ say "key: problem" (the key may be dotted,
-            # relative to this section); the builder puts the section's path in front.
-            head, sep, rest = str(exc).partition(": ")
-            if sep and head.split(".")[0].split("[")[0] in fields:
-                self.fail(f"{prefix}{head}", rest)
-            self.fail(path or "(top level)", str(exc))
+            self.relative_fail(exc, fields, prefix, path)
         return obj
+
+    def relative_fail(self, exc: ValueError, fields: Mapping[str, Any], prefix: str,
+                      path: str) -> typing.NoReturn:
+        # Cross-field checks in __post_init__ say "key: problem" (the key may be dotted,
+        # relative to this section); the builder puts the section's path in front.
+        if isinstance(exc, ConfigError):
+            raise exc
+        head, sep, rest = str(exc).partition(": ")
+        if sep and head.split(".")[0].split("[")[0] in fields:
+            self.fail(f"{prefix}{head}", rest)
+        self.fail(path or "(top level)", str(exc))
 
 
 def _type_tag(cls: Any) -> str | None:

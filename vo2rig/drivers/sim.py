@@ -7,25 +7,47 @@ time on the wall clock.
 
 from __future__ import annotations
 
+from dataclasses import replace
+from typing import ClassVar
+
 from vo2rig.clock import Clock
 from vo2rig.drivers.base import DriverError, Health, RawSample
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.plant.config import PlantConfig
-from vo2rig.plant.rig import SimRig
 from vo2rig.sensing.config import ChannelsConfig
 
 
 class SimDriver:
+    """Registered as `sim`. Besides the contract's keyword arguments it takes `plant`
+    (the rig's `plant:` section; the registry passes it to drivers that accept it)."""
+
+    simulated: ClassVar[bool] = True
+    Options: ClassVar[type] = SimDriverConfig
+
     def __init__(
         self,
-        cfg: SimDriverConfig,
-        plant: PlantConfig,
-        channels: ChannelsConfig,
-        clock: Clock,
+        options: SimDriverConfig | None = None,
+        plant: PlantConfig | None = None,
+        channels: ChannelsConfig | None = None,
+        clock: Clock | None = None,
+        *,
+        seed: int | None = None,
+        delta: float | None = None,
     ) -> None:
+        if clock is None:
+            raise TypeError("SimDriver needs a clock (the rig advances to clock.now())")
+        from vo2rig.plant.rig import SimRig  # the physics (numpy) only when a rig is built
+
+        cfg = options or SimDriverConfig()
+        plant = plant or PlantConfig()
+        if delta is not None:  # the plant family's draw: both time constants shift alike
+            thermal = replace(plant.thermal, delta_heating=delta, delta_cooling=delta)
+            plant = replace(plant, thermal=thermal)
+        if seed is not None:
+            cfg = replace(cfg, seed=seed)
         self.cfg = cfg
         self.clock = clock
-        self.rig = SimRig(plant, channels, cfg.seed)
+        self.rig = SimRig(plant, channels or ChannelsConfig(), cfg.seed)
         self._sample = RawSample()
         self._open = False
         self.reads = 0

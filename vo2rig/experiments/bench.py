@@ -1,7 +1,7 @@
 """The composition root: one rig config made runnable.
 
 `Bench` is the application's assembly. It opens the configured driver
-(`driver: {type: sim | serial}`) on an injected clock, builds the self-sensing
+(`driver: {type: ...}`, any registered driver) on an injected clock, builds the self-sensing
 estimator, the safety layer, the cycle, the scheduler and the runner, and a
 `Session` that turns (experiment, controller, overrides) into runs bound to
 their records. The daemon, `vo2rig simulate` and `vo2rig calibrate` each
@@ -12,16 +12,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from vo2rig.clock import Clock, VirtualClock
 from vo2rig.config.rig import LoadedConfig, RigConfig
 from vo2rig.drivers.base import Driver
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver
-from vo2rig.drivers.sim import SimDriver
+from vo2rig.drivers.registry import create
 from vo2rig.experiments.session import PreparedRun, Session, resolve_runs_dir
 from vo2rig.loop.cycle import ControlCycle, Estimator
 from vo2rig.loop.runner import LoopRunner
@@ -46,27 +44,19 @@ class NoEstimator:
 
 def make_driver(rig: RigConfig, clock: Clock, seed: int | None = None,
                 delta: float | None = None) -> Driver:
-    """The configured driver. `seed` and `delta` apply to the simulated rig only."""
-    cfg = rig.driver
-    if isinstance(cfg, SimDriverConfig):
-        plant = rig.plant
-        if delta is not None:
-            thermal = replace(plant.thermal, delta_heating=delta, delta_cooling=delta)
-            plant = replace(plant, thermal=thermal)
-        if seed is not None:
-            cfg = replace(cfg, seed=seed)
-        driver: Driver = SimDriver(cfg, plant, rig.channels, clock)
-        if cfg.faults:
-            sleep = clock.advance if isinstance(clock, VirtualClock) else time.sleep
-            driver = FaultInjectingDriver(driver, cfg.faults, sleep=sleep,
-                                          excitation_V=rig.channels.divider.excitation_V)
-        return driver
-    from vo2rig.bridge.config import SerialDriverConfig
-    from vo2rig.bridge.serial_driver import SerialDriver
+    """The configured driver, through the registry (`vo2rig.drivers.registry`).
 
-    if isinstance(cfg, SerialDriverConfig):
-        return SerialDriver(cfg)  # the board keeps its own time; the loop's clock paces reads
-    raise TypeError(f"no driver for {type(cfg).__name__}")
+    `seed` and `delta` reach simulated drivers only; a driver whose options have
+    `faults` entries is wrapped in the fault-injection driver.
+    """
+    driver = create(rig.driver, channels=rig.channels, clock=clock, seed=seed, delta=delta,
+                    plant=rig.plant)
+    faults = getattr(rig.driver.options, "faults", ())
+    if faults:
+        sleep = clock.advance if isinstance(clock, VirtualClock) else time.sleep
+        driver = FaultInjectingDriver(driver, faults, sleep=sleep,
+                                      excitation_V=rig.channels.divider.excitation_V)
+    return driver
 
 
 def load_sensing_models(loaded: LoadedConfig) -> SensingModels | None:

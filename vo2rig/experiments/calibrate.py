@@ -15,7 +15,6 @@ from typing import Any
 from vo2rig.clock import VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.bench import Bench
 from vo2rig.loop.cycle import Request
 from vo2rig.recording import load_run
@@ -52,7 +51,7 @@ def _recording(run_dir: Path) -> Recording:
 def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | None = None,
               overrides: dict[str, Any] | None = None, minor_loops: bool = True,
               log: Any = None) -> Calibration:
-    simulated = isinstance(loaded.rig.driver, SimDriverConfig)
+    simulated = loaded.rig.driver.simulated  # a simulated driver runs on the virtual clock
     clock = VirtualClock() if simulated else WallClock()
     bench = Bench(loaded, clock, runs_dir=runs_dir, log=log, self_sensing=False)
     bench.open()

@@ -18,7 +18,6 @@ import numpy as np
 
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import RigConfig
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.sim import SimDriver
 from vo2rig.experiments.sysid import crossing, fit_step
 from vo2rig.plant.film import VO2Film
@@ -97,7 +96,7 @@ class StepResponse:
 def current_step(rig: RigConfig, current_A: float, hold_s: float = 300.0) -> StepResponse:
     """Step from 0 A at ambient to `current_A`; read the RTD channel at the loop rate."""
     clock = VirtualClock()
-    driver = SimDriver(SimDriverConfig(), rig.plant, rig.channels, clock)
+    driver = SimDriver(plant=rig.plant, channels=rig.channels, clock=clock)
     driver.open()
     period = rig.loop.period_s
     n = int(round(hold_s / period))
@@ -118,7 +117,7 @@ def current_step(rig: RigConfig, current_A: float, hold_s: float = 300.0) -> Ste
 def real_time_factor(rig: RigConfig, seconds: float = 1000.0) -> float:
     """Simulated seconds per wall second: full rig with sensors, one read and write per tick."""
     clock = VirtualClock()
-    driver = SimDriver(SimDriverConfig(), rig.plant, rig.channels, clock)
+    driver = SimDriver(plant=rig.plant, channels=rig.channels, clock=clock)
     driver.open()
     period = rig.loop.period_s
     n = int(round(seconds / period))

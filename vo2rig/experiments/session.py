@@ -150,7 +150,7 @@ class Session:
                        "resolved": to_plain(self.rig)},
             "self_sensing": self._sensing_meta(),
             "versions": _versions(),
-            "driver": type(self.rig.driver).TYPE_TAG,
+            "driver": self.rig.driver.name,
             "period_s": self.rig.loop.period_s,
             "owner": catalog.owner(),
             "started": _now(),

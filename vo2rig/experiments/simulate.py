@@ -9,7 +9,6 @@ from typing import Any
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.session import PreparedRun
 from vo2rig.loop.cycle import Request
@@ -46,9 +45,11 @@ def simulate(loaded: LoadedConfig, experiment: str, controller: str | None = Non
              seed: int | None = None, delta: float | None = None,
              overrides: dict[str, Any] | None = None, runs_dir: str | None = None,
              log: Any = None) -> SimulationResult:
-    if not isinstance(loaded.rig.driver, SimDriverConfig):
+    if not loaded.rig.driver.simulated:
         raise ConfigError(str(loaded.path), "driver.type",
-                          "simulate runs on the simulated rig: expected 'sim'")
+                          f"simulate runs on a simulated driver (on the virtual clock): "
+                          f"{loaded.rig.driver.name!r} is hardware; use 'sim' or a driver "
+                          f"that declares simulated = True")
     bench = Bench(loaded, VirtualClock(), runs_dir=runs_dir, sim_seed=seed, delta=delta,
                   log=log)
     prepared = bench.prepare(experiment, controller, overrides, seed)
