@@ -7,6 +7,7 @@ time on the wall clock.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import ClassVar
 
@@ -71,6 +72,8 @@ class SimDriver:
         return self.rig.sample(self._sample)
 
     def write(self, current_A: float) -> None:
+        if not math.isfinite(current_A):
+            raise DriverError(f"sim driver: refusing to command a current of {current_A!r} A")
         self._advance()
         self.writes += 1
         self.rig.set_current(current_A)
