@@ -79,7 +79,7 @@ def test_every_numeric_key_has_a_physical_range(label: str, cls: type) -> None:
 
 def test_the_whole_rig_has_many_bounded_keys() -> None:
     # the walk reaches every section, the built-in drivers' options included
-    assert {"sim", "serial"} <= {k for k, _ in DRIVER_OPTIONS}
+    assert {"sim", "serial", "nidaqmx"} <= {k for k, _ in DRIVER_OPTIONS}
     options = sum(len(_numeric_fields(cls)) for _, cls in DRIVER_OPTIONS)
     assert len(_numeric_fields(RigConfig)) + options > 150
 
@@ -266,7 +266,8 @@ def test_a_config_that_passes_builds_a_rig_that_runs(change: tuple[str, Any]) ->
     (RIG_YAML, {"vo2rig.drivers.sim"}),
     (SERIAL_YAML, {"vo2rig.bridge.serial_driver", "vo2rig.bridge.channels",
                    "vo2rig.bridge.core", "vo2rig.bridge.protocol"}),
-], ids=["sim", "serial"])
+    (REPO / "config" / "rig-nidaqmx.yaml", {"vo2rig.drivers.daqmx"}),
+], ids=["sim", "serial", "nidaqmx"])
 def test_config_loading_imports_no_plant_loop_or_experiments(config: Path,
                                                              driver_modules: set[str]) -> None:
     # Validating `driver.options` imports the named driver's module (its class declares the

@@ -57,8 +57,10 @@ def test_the_built_ins_register_by_entry_point_like_any_plugin() -> None:
     eps = {ep.name: ep for ep in importlib.metadata.entry_points(group="vo2rig.drivers")}
     assert eps["sim"].value == "vo2rig.drivers.sim:SimDriver"
     assert eps["serial"].value == "vo2rig.bridge.serial_driver:SerialDriver"
+    assert eps["nidaqmx"].value == "vo2rig.drivers.daqmx:NidaqmxDriver"
     names = {i.name: i for i in registry.installed()}
     assert names["sim"].simulated is True and names["serial"].simulated is False
+    assert names["nidaqmx"].simulated is False
     assert all(i.error is None for i in names.values())
 
 
@@ -66,7 +68,9 @@ def test_drivers_json_lists_each_with_its_options_units_and_defaults() -> None:
     code, out, _ = run_cli("drivers", "--json")
     assert code == 0
     drivers = {d["name"]: d for d in json.loads(out)["drivers"]}
-    assert {"sim", "serial"} <= set(drivers)
+    assert {"sim", "serial", "nidaqmx"} <= set(drivers)
+    daq = {o["key"]: o for o in drivers["nidaqmx"]["options"]}
+    assert daq["modulation_V_per_A"]["unit"] == "V/A" and daq["timing"]["default"] == "software"
     serial = {o["key"]: o for o in drivers["serial"]["options"]}
     assert serial["port"]["required"] is True
     assert serial["watchdog_s"] == {**serial["watchdog_s"], "unit": "s", "default": 0.5,
