@@ -30,6 +30,22 @@ def test_driver_paced_mode_lets_the_blocking_read_set_the_pace() -> None:
     assert h.cycle.state == "running"
 
 
+@pytest.mark.parametrize("pacing", ["clock", "driver"])
+def test_loop_statistics_say_what_paced_the_loop(pacing: str) -> None:
+    from vo2rig.loop.runner import LoopRunner
+
+    h = harness([Injection("delay", at_read=0, reads=10_000, delay_s=0.125)] * (
+        pacing == "driver"), sched=SchedulerConfig(pacing=pacing, stats_interval_s=1.0,
+                                                   freeze_gc=False))
+    events: list[tuple[str, dict]] = []
+    runner = LoopRunner(h.cycle, h.runner.scheduler, log=lambda e, **kw: events.append((e, kw)))
+    h.start(ConstantProgram(duration_s=100.0))
+    runner.run(max_ticks=20)
+    stats = [kw for e, kw in events if e == "loop_stats"]
+    assert stats and all(kw["paced_by"] == pacing for kw in stats)
+    assert "lateness_p99_ms" in stats[0]
+
+
 @pytest.mark.wallclock
 def test_driver_io_is_measured_apart_from_the_rest_of_the_tick() -> None:
     h = harness([Injection("delay", at_read=5, reads=3, delay_s=0.02)])

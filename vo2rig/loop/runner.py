@@ -63,7 +63,9 @@ class LoopRunner:
                     next_stats = deadline + interval
                     stats = sched.stats.summary()
                     stats["clamps"] = cycle.limiter.clamps
-                    self.log("loop_stats", **stats)
+                    # what the lateness is measured against: the loop's clock, or the
+                    # driver's blocking read (a DAQ's sample clock)
+                    self.log("loop_stats", paced_by=sched.cfg.pacing, **stats)
                 if until is not None and until(cycle):
                     break
                 if max_ticks is not None and ran >= max_ticks:
