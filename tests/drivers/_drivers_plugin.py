@@ -132,6 +132,11 @@ class MutableOptions(LabBox):
     Options = Mutable
 
 
+class Explodes(LabBox):
+    def __init__(self, **kw: Any) -> None:
+        raise OSError("VISA library not found")
+
+
 class NotADriver:
     simulated = True
     Options = BoxOptions

@@ -26,6 +26,7 @@ from vo2rig.clock import VirtualClock, WallClock
 from vo2rig.config.rig import load_config
 from vo2rig.config.schema import ConfigError
 from vo2rig.drivers import registry
+from vo2rig.drivers.base import DriverError
 from vo2rig.experiments.bench import make_driver
 
 from _drivers_plugin import REPO, rig_config, write_plugin
@@ -188,6 +189,16 @@ def test_a_hardware_driver_is_refused_on_the_virtual_clock(plugin_dir: Path) -> 
     assert err == (f"vo2rig: {cfg}: driver.type: simulate runs on a simulated driver (on the "
                    f"virtual clock): 'lab_plant:LabBox' is hardware; use 'sim' or a driver "
                    f"that declares simulated = True\n")
+
+
+def test_a_constructor_that_fails_is_one_driver_error(plugin_dir: Path) -> None:
+    cfg = rig_config(plugin_dir.parent, {"type": "python", "factory": "lab_plant:Explodes"})
+    code, out, err = run_cli("simulate", "step", "--config", str(cfg))
+    assert code == 2  # a hardware driver: refused before it is built
+    rig = load_config(cfg).rig
+    with pytest.raises(DriverError, match=r"^driver 'lab_plant:Explodes': construction failed: "
+                       r"OSError: VISA library not found$"):
+        make_driver(rig, WallClock())
 
 
 def test_a_driver_registered_twice_is_named_with_both_origins(
