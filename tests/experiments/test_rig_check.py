@@ -28,7 +28,7 @@ def _config(tmp: Path, **thermal: Any) -> Path:
     faults = thermal.pop("faults", None)
     if faults:
         data["plant"]["thermal"].pop("faults")
-        data["driver"]["faults"] = faults
+        data["driver"].setdefault("options", {})["faults"] = faults
     path = tmp / "rig.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -76,7 +76,7 @@ def _spy(cfg: Path, **kw: Any) -> tuple[Any, Spy, VirtualClock]:
     loaded = load_config(cfg)
     clock = VirtualClock()
     rig = loaded.rig
-    inner = SimDriver(rig.driver, rig.plant, rig.channels, clock)  # type: ignore[arg-type]
+    inner = SimDriver(rig.driver.options, rig.plant, rig.channels, clock)
     return loaded, Spy(inner, **kw), clock
 
 

@@ -21,7 +21,9 @@ def run(args: argparse.Namespace) -> int:
 
     loaded = load_config(args.config)
     calibrated_channels(loaded.rig.channels, loaded.resolve)  # the PSD calibration file, if named
-    print(f"{loaded.path}: ok (rig {loaded.rig.rig_id}, driver {type(loaded.rig.driver).TYPE_TAG})")
+    drv = loaded.rig.driver
+    kind = "simulated" if drv.simulated else "hardware"
+    print(f"{loaded.path}: ok (rig {loaded.rig.rig_id}, driver {drv.name}, {kind})")
     _note_model(loaded)
     return 0
 

@@ -656,9 +656,10 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     calls whatever N is, plus work linear in N; memory is 3.4 MB per distinct film (its
     Everett tables): split a batch of many distinct films into chunks of about 100.
     """
-    if not isinstance(rig.driver, SimDriverConfig):
+    sim = rig.driver.options
+    if rig.driver.type != "sim" or not isinstance(sim, SimDriverConfig):
         raise ValueError("run_batch runs the simulated rig: expected driver type 'sim'")
-    if rig.driver.faults:
+    if sim.faults:
         raise NotImplementedError("injected driver faults have no batch form")
     bad = [k for k in keep if k not in KEEPABLE]
     if bad:
@@ -669,10 +670,10 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     n = len(points.plants)
     period = rig.loop.period_s
     seeds = points.seeds
-    if seeds is None and rig.driver.seed is not None:
-        seeds = [rig.driver.seed] * n
+    if seeds is None and sim.seed is not None:
+        seeds = [sim.seed] * n
     rigs = BatchRig(points.plants, rig.channels, period, seeds)
-    rigs.reset(rig.driver.start_C if points.start_C is None else points.start_C)
+    rigs.reset(sim.start_C if points.start_C is None else points.start_C)
     law = _batch_law(points.laws)
     est = _BatchEstimator(points.models, rig.sensing)
     saf = rig.safety

@@ -21,7 +21,6 @@ import numpy as np
 from vo2rig.clock import VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.calibrate import record_cycle
 from vo2rig.recording import load_run
@@ -84,7 +83,7 @@ def calibrate_psd(loaded: LoadedConfig, *, low: tuple[float, float] = (20.0, 0.0
         raise ConfigError("calibrate-psd", "--high-um", "expected a deflection different from "
                           "--low-um")
     rig = loaded.rig
-    simulated = isinstance(rig.driver, SimDriverConfig)
+    simulated = rig.driver.simulated
     # recorded with the config's own PSD numbers (the file may not exist yet, or be stale)
     raw = dataclasses.replace(rig.channels, psd=dataclasses.replace(rig.channels.psd,
                                                                     calibration_file=None))

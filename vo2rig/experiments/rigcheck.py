@@ -27,7 +27,6 @@ from typing import Any
 from vo2rig.clock import Clock, VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig, RigConfig
 from vo2rig.drivers.base import FLAG_ADC_OVERRANGE, FLAG_WATCHDOG_TRIPPED, Driver
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.bench import make_driver
 from vo2rig.sensing.channels import divider_resistance, psd_deflection, rtd_temperature
 from vo2rig.sensing.config import ChannelsConfig
@@ -285,7 +284,7 @@ def rig_check(loaded: LoadedConfig, *, pulse: bool = False, seconds: float = 3.0
     """Read every channel for `seconds`, judge them, then (with `pulse`) the heating pulse."""
     rig = loaded.rig
     if clock is None:
-        clock = VirtualClock() if isinstance(rig.driver, SimDriverConfig) else WallClock()
+        clock = VirtualClock() if rig.driver.simulated else WallClock()
     rep = RigCheckReport("virtual" if isinstance(clock, VirtualClock) else "wall")
     say = on_phase or (lambda phase: None)
     channels = calibrated_channels(rig.channels, loaded.resolve)  # before the driver opens
