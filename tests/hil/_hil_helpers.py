@@ -49,13 +49,20 @@ def require_firmware() -> None:
 FIRMWARE_REPLY_TIMEOUT_S = 0.06
 
 
-def serial_config(tmp: Path, link: Path, board: str = "emulator") -> Path:
-    """config/rig-serial.yaml with its port at `link` and repo paths made absolute."""
+def serial_config(tmp: Path, link: Path, board: str = "emulator",
+                  accept_sim_model: bool = True) -> Path:
+    """config/rig-serial.yaml with its port at `link` and repo paths made absolute.
+
+    The emulated board is backed by the simulated rig, so by default the config accepts the
+    shipped model made on it (`sensing.accept_model_rig_id: sim-rig`); rig-serial.yaml itself
+    does not."""
     data = yaml.safe_load((REPO / "config" / "rig-serial.yaml").read_text())
-    data["driver"]["port"] = str(link)
+    data["driver"]["options"]["port"] = str(link)
     if board == "firmware":
-        data["driver"]["reply_timeout_s"] = FIRMWARE_REPLY_TIMEOUT_S
+        data["driver"]["options"]["reply_timeout_s"] = FIRMWARE_REPLY_TIMEOUT_S
     data["sensing"]["model_file"] = str(REPO / "config" / "models" / "self_sensing.yaml")
+    if accept_sim_model:
+        data["sensing"]["accept_model_rig_id"] = "sim-rig"
     data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
     cfg_dir = tmp / "etc"
     cfg_dir.mkdir(exist_ok=True)
@@ -87,7 +94,7 @@ def emulator(tmp: Path, config: Path, board: str = "emulator") -> Iterator[Emula
     """The board `board` ("emulator" or "firmware") serving the config's port."""
     if board == "firmware":
         require_firmware()
-    link = Path(yaml.safe_load(config.read_text())["driver"]["port"])
+    link = Path(yaml.safe_load(config.read_text())["driver"]["options"]["port"])
     proc = subprocess.Popen(
         [sys.executable, "-m", "vo2rig", _COMMAND[board], "--config", str(config),
          "--link", str(link), "--status-interval", "0.05"],

@@ -22,8 +22,11 @@ from vo2rig.recording.writer import RecordError
 # sets `func(args) -> int` on them.
 COMMAND_MODULES = (
     "vo2rig.cli.check_config",
+    "vo2rig.cli.drivers",
     "vo2rig.cli.plant",
     "vo2rig.cli.calibrate",
+    "vo2rig.cli.rig_check",
+    "vo2rig.cli.calibrate_psd",
     "vo2rig.cli.design",
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",

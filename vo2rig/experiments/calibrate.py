@@ -22,10 +22,10 @@ import numpy as np
 from vo2rig.clock import VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.bench import Bench
+from vo2rig.experiments.program_check import ProgramCheck, ProgramNotFollowed, check_program
 from vo2rig.loop.cycle import Request
-from vo2rig.recording import load_run
+from vo2rig.recording import RunData, load_run
 from vo2rig.sensing.branches import Recording
 from vo2rig.sensing.calibration import CalibrationResult, fit_all
 from vo2rig.sensing.model_file import ActuationModel, ActuationStatistics, save_models
@@ -37,6 +37,7 @@ class Calibration:
     model_path: Path
     major_run: Path
     minor_run: Path | None
+    checks: tuple[ProgramCheck, ...] = ()
     forc_run: Path | None = None
     actuation: dict[str, Any] | None = None  # the hysteresis model's error figures
 
@@ -52,8 +53,8 @@ def record_cycle(bench: Bench, experiment: str, overrides: dict[str, Any] | None
     return prepared.run_dir
 
 
-def _recording(run_dir: Path) -> Recording:
-    data = load_run(run_dir)
+def _recording(data: RunData) -> Recording:
+    run_dir = data.path
     return Recording(data["t_s"], data["temperature_C"], data["resistance_ohm"],
                      data["deflection_actual_um"], source=run_dir.name)
 
@@ -89,7 +90,7 @@ def fit_actuation(major: Recording, forc: Recording, minor: Recording | None,
 def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | None = None,
               overrides: dict[str, Any] | None = None, minor_loops: bool = True,
               reversal_curves: bool = True, log: Any = None) -> Calibration:
-    simulated = isinstance(loaded.rig.driver, SimDriverConfig)
+    simulated = loaded.rig.driver.simulated  # a simulated driver runs on the virtual clock
     clock = VirtualClock() if simulated else WallClock()
     bench = Bench(loaded, clock, runs_dir=runs_dir, log=log, self_sensing=False)
     bench.open()
@@ -99,18 +100,54 @@ def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | N
         forc = record_cycle(bench, "sweep-forc", overrides) if reversal_curves else None
     finally:
         bench.close()
-    major_rec = _recording(major)
-    minor_rec = _recording(minor) if minor else None
+    return fit_runs(loaded, major, minor, out=out, forc=forc)
+
+
+def _sweep_record(run_dir: Path, what: str) -> RunData:
+    """A completed temperature-sweep record (a calibration cycle), or a ConfigError why not."""
+    data = load_run(run_dir)
+    meta = data.meta
+    kind = (meta.get("experiment") or {}).get("kind")
+    if kind not in SWEEP_KINDS or meta.get("mode") != "temperature":
+        raise ConfigError(str(run_dir), "meta.json", f"expected the record of a temperature "
+                          f"sweep (the calibration's {what}: `sweep`, `sweep-minor` or "
+                          f"`calibrate`), got kind {kind!r}")
+    if meta.get("outcome") != "completed":
+        raise ConfigError(str(run_dir), "meta.json", f"expected a completed run, got outcome "
+                          f"{meta.get('outcome')!r}")
+    return data
+
+
+SWEEP_KINDS = ("sweep", "calibrate")
+
+
+def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
+             out: str | None = None, forc: Path | None = None) -> Calibration:
+    """Fit both models on recorded cycles (`calibrate`, or `calibrate --from-run DIR`), and
+    with a reversal-curve recording `forc` the deflection-temperature model too.
+
+    Raises ProgramNotFollowed, writing nothing, when a recording did not follow its program."""
+    major_data = _sweep_record(major, "major loop")
+    minor_data = _sweep_record(minor, "minor loops") if minor is not None else None
+    forc_data = _sweep_record(forc, "reversal curves") if forc is not None else None
+    checks = [check_program(major_data)]
+    for extra in (minor_data, forc_data):
+        if extra is not None:
+            checks.append(check_program(extra))
+    if any(c.problems for c in checks):
+        raise ProgramNotFollowed(checks)
+    major_rec = _recording(major_data)
+    minor_rec = _recording(minor_data) if minor_data is not None else None
     result = fit_all(major_rec, minor_rec, config=loaded.rig.sensing, rig_id=loaded.rig.rig_id,
                      recording_id=major.name)
     models = result.models
     figs = None
-    if forc is not None:
-        act, figs = fit_actuation(major_rec, _recording(forc), minor_rec,
+    if forc_data is not None:
+        act, figs = fit_actuation(major_rec, _recording(forc_data), minor_rec,
                                   loaded.rig.sensing.error_smoothing_s)
         models = dataclasses.replace(models, actuation=act)
         result = dataclasses.replace(result, models=models)
     model_path = Path(out) if out else loaded.resolve(loaded.rig.sensing.model_file)
     model_path.parent.mkdir(parents=True, exist_ok=True)
     save_models(model_path, models)
-    return Calibration(result, model_path, major, minor, forc, figs)
+    return Calibration(result, model_path, major, minor, tuple(checks), forc, figs)
