@@ -23,7 +23,7 @@ import signal
 import stat
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.bridge.emulator import COMMANDS, PtyEmulator
@@ -157,12 +157,28 @@ def run(args: argparse.Namespace) -> int:
     return serve_board(emu, {"inner": type(inner).__name__}, args.control)
 
 
+class ServedEmulator(Protocol):
+    """An emulator the command line serves: the board on a pty, the LAN instruments."""
+
+    def add_control_fd(self, fd: int) -> None: ...
+    def serve(self) -> None: ...
+    def stop(self) -> None: ...
+    def close(self) -> None: ...
+
+
 def serve_board(emu: PtyEmulator, ready: dict[str, Any], control: str | None,
                 errors: tuple[type[Exception], ...] = (), label: str = "") -> int:
+    """Serve the board `emu`; its `ready` line names the link and the pty (serve_emulator)."""
+    return serve_emulator(emu, {"link": str(emu.link), "pty": emu.pty_name, **ready}, control,
+                          errors, label)
+
+
+def serve_emulator(emu: ServedEmulator, ready: dict[str, Any], control: str | None,
+                   errors: tuple[type[Exception], ...] = (), label: str = "") -> int:
     """Serve `emu` until SIGTERM/SIGINT, with commands from stdin and the `--control` FIFO.
 
-    Prints the `ready` JSON line (the link and pty plus `ready`) once serving and the
-    `stopped` line at the end, whatever ends it; an error in `errors` becomes one CLI message.
+    Prints the `ready` JSON line once serving and the `stopped` line at the end, whatever
+    ends it; an error in `errors` becomes one CLI message.
     """
 
     def stop(signum: int, frame: object) -> None:
@@ -181,8 +197,7 @@ def serve_board(emu: PtyEmulator, ready: dict[str, Any], control: str | None,
         if control:
             fifo = _open_fifo(control)
             emu.add_control_fd(fifo)
-        print(json.dumps({"event": "ready", "link": str(emu.link), "pty": emu.pty_name,
-                          **ready}), flush=True)
+        print(json.dumps({"event": "ready", **ready}), flush=True)
         try:
             emu.serve()
         except errors as exc:

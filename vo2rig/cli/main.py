@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.daemon",
     "vo2rig.cli.bridge_emulator",
     "vo2rig.cli.board_sim",
+    "vo2rig.cli.instrument_emulator",
 )
 
 

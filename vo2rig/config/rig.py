@@ -17,6 +17,7 @@ from vo2rig.config.schema import ConfigError, build
 from vo2rig.control.config import ControlConfig, TemperatureControlConfig
 from vo2rig.daemon.config import DaemonConfig
 from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.instruments.config import VisaDriverConfig
 from vo2rig.loop.config import LoopConfig, SafetyConfig
 from vo2rig.plant.config import PlantConfig
 from vo2rig.recording.config import RecordingConfig
@@ -24,7 +25,7 @@ from vo2rig.sensing.config import ChannelsConfig, SensingConfig
 
 DEFAULT_LOCATIONS = (Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
 
-DriverConfig = SimDriverConfig | SerialDriverConfig  # chosen by `driver.type`
+DriverConfig = SimDriverConfig | SerialDriverConfig | VisaDriverConfig  # by `driver.type`
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,9 @@ def _check_sections(rig: RigConfig) -> None:
     limit = rig.safety.current_limit_A
     if isinstance(rig.driver, SerialDriverConfig):
         source_key, source_limit = "driver.current_limit_A", rig.driver.current_limit_A
+    elif isinstance(rig.driver, VisaDriverConfig):
+        source_key = "driver.options.current_source.range_A"
+        source_limit = rig.driver.options.current_source.range_A
     else:
         source_key, source_limit = ("plant.thermal.current_limit_A",
                                     rig.plant.thermal.current_limit_A)

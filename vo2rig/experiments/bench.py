@@ -66,6 +66,11 @@ def make_driver(rig: RigConfig, clock: Clock, seed: int | None = None,
 
     if isinstance(cfg, SerialDriverConfig):
         return SerialDriver(cfg)  # the board keeps its own time; the loop's clock paces reads
+    from vo2rig.instruments.config import VisaDriverConfig
+    from vo2rig.instruments.driver import VisaDriver
+
+    if isinstance(cfg, VisaDriverConfig):
+        return VisaDriver(options=cfg.options, channels=rig.channels, clock=clock)
     raise TypeError(f"no driver for {type(cfg).__name__}")
 
 

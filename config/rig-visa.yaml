@@ -1,0 +1,116 @@
+# vo2rig rig config for bench instruments over VISA (driver: visa). Every key is checked at
+# load; unknown keys are errors. Units are in the key names.
+#
+# The resources below are the LAN instruments `vo2rig instrument-emulator` serves by default
+# (raw SCPI sockets on 127.0.0.1, backed by this file's plant section). On the bench set each
+# resource to the instrument (TCPIP::192.168.1.20::5025::SOCKET, USB0::0x05E6::0x2450::...::INSTR,
+# GPIB0::24::INSTR) and its dialect to the model; see the README's "Bench instruments over VISA".
+rig_id: bench-rig
+
+loop:
+  period_s: 0.125            # 8 Hz, the paper's sample time
+
+driver:
+  type: visa
+  options:
+    timeout_s: 0.1           # one reply; a timeout is a driver fault (safe state)
+    pipelined: true          # trigger every meter, then fetch each: the integrations overlap
+    current_source:          # sources the Peltier current, reads it back; output off on safe
+      resource: "TCPIP::127.0.0.1::5025::SOCKET"
+      dialect: keithley-2400
+      nplc: 0.5              # the current read-back
+      compliance_V: 10.0
+      range_A: 1.0
+    film_ohmmeter:           # the VO2 film, 1.5 k .. 250 k: the 1 Mohm range, 2-wire
+      resource: "TCPIP::127.0.0.1::5026::SOCKET"
+      dialect: keithley-dmm6500
+      nplc: 1.0
+      wires: 2
+      range_ohm: 1.0e6
+    rtd_ohmmeter:            # the Pt100, 4-wire, 1 kohm range
+      resource: "TCPIP::127.0.0.1::5027::SOCKET"
+      dialect: keysight-34465a
+      nplc: 1.0
+      measure: resistance
+      range_ohm: 1000.0
+    psd_voltmeter:           # the PSD, +-10 V
+      resource: "TCPIP::127.0.0.1::5028::SOCKET"
+      dialect: keithley-2000
+      nplc: 1.0
+      range_V: 10.0
+
+channels:                    # raw channel -> engineering unit conversions (also the sim's sensors)
+  divider:
+    excitation_V: 2.5
+    reference_ohm: 20000.0   # near the geometric mean of the film's 1.5 k .. 250 k range
+  psd:
+    sensitivity_V_per_um: 0.111
+    offset_V: -3.885         # 0 um reads -3.885 V, 70 um reads +3.885 V
+    saturation_V: 10.0
+  rtd:
+    r0_ohm: 100.0            # Pt100, IEC 60751 coefficients
+
+plant:                       # physics of the emulated instruments (instrument-emulator); unused on hardware
+  seed: 1
+  thermal:
+    ambient_C: 25.0
+    tau_s: 25.0
+    tau_uncertainty: 0.2     # tau = 25 (1 + 0.2 delta)
+    delta_heating: 0.0
+    delta_cooling: 0.0
+    dead_time_s: 0.375
+    internal_step_s: 0.015625
+    heating_gain_C_per_A: 50.55
+    heating_offset_C: 4.25
+    heating_knee_A: 0.05
+    cooling_gain_C_per_A: 20.0
+    current_limit_A: 1.2
+  film:
+    transition_deflection_um: 70.0
+    insulating_slope_um_per_C: 0.10
+    metallic_slope_um_per_C: 0.02
+    precursor_dip_um: 6.0
+    precursor_lead_C: 8.0
+    insulating_ohm_at_20C: 250000.0
+    activation_eV: 0.08
+    metallic_ohm_at_85C: 1500.0
+    metallic_tempco_per_C: 0.002
+    structural:
+      - {weight: 1.0, center_C: 65.5, center_sd_C: 3.0, half_width_C: 2.5, half_width_sd_C: 0.8}
+    electronic:
+      - {weight: 0.94, center_C: 65.4, center_sd_C: 3.0, half_width_C: 2.5, half_width_sd_C: 0.8}
+      - {weight: 0.06, center_C: 60.0, center_sd_C: 2.0, half_width_C: 4.5, half_width_sd_C: 0.8}
+  noise:
+    film_V: 5.0e-5
+    film_adc_bits: 16
+    film_adc_full_scale_V: 4.096
+    psd_um: 0.1
+    psd_adc_bits: 16
+    rtd_ohm: 0.005
+
+safety:                      # any trip: zero current at once, run ends "faulted", latched
+  temperature_max_C: 92.0    # 1.2 A holds ~90 C; the paper's cycle peaks at 85 C
+  temperature_min_C: 5.0
+  deflection_min_um: -10.0
+  deflection_max_um: 80.0
+  current_limit_A: 1.0        # the source's range (driver.options.current_source.range_A)
+  slew_limit_A_per_s: 2.0
+  film_open_ohm: 2000000.0
+  film_short_ohm: 100.0
+  psd_saturation_V: 9.9
+  stuck_s: 5.0
+
+sensing:
+  model_file: models/self_sensing.yaml   # written by `vo2rig calibrate`, relative to this file
+  model: preisach                        # preisach (hysteresis-aware) | polynomial (the paper's)
+
+recording:
+  runs_dir: null             # null: --runs-dir, else $STATE_DIRECTORY/runs, else ./runs
+
+control:
+  controller: hinf-paper
+  controllers_dir: controllers           # synthesised controllers (vo2rig design), relative here
+  limits:
+    min_A: -1.0              # within safety.current_limit_A
+  feedforward:
+    enabled: true            # u = u_ff(r) + K(e): the operating point from the calibration

@@ -1,0 +1,105 @@
+"""The `visa` driver's options: `driver: {type: visa, options: {...}}`.
+
+Four instrument roles, each naming a VISA resource and a SCPI dialect (see
+`vo2rig.instruments.dialects`): `current_source` (sources the Peltier current
+and reads it back), `film_ohmmeter`, `rtd_ohmmeter` and `psd_voltmeter`. Two
+roles may name the same resource (one session, identity checked once): a
+source-measure unit sourcing the current and measuring one quantity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Literal
+
+from vo2rig.config.schema import num
+
+# The dialects `vo2rig.instruments.dialects.DIALECTS` defines (checked against it in a test).
+DialectName = Literal["keithley-2400", "keithley-2000", "keithley-dmm6500", "keysight-34465a",
+                      "scpi-99"]
+ROLES = ("current_source", "film_ohmmeter", "rtd_ohmmeter", "psd_voltmeter")
+
+
+@dataclass(frozen=True)
+class _Role:
+    resource: str  # a VISA resource name: TCPIP::host::5025::SOCKET, USB0::..., GPIB0::24::INSTR
+    dialect: DialectName
+    # Integration time in power-line cycles (1 PLC = 20 ms at 50 Hz): the reading's noise
+    # against its time; NPLC / line frequency plus the model's overhead must fit the tick.
+    nplc: float = num(1.0, ge=0.0002, le=100)
+    # A substring the instrument's *IDN? answer must contain; empty: the dialect's own.
+    idn_contains: str = ""
+    autozero: bool = False  # off: one conversion per reading (on doubles the time)
+
+    def __post_init__(self) -> None:
+        if not self.resource.strip():
+            raise ValueError("resource: must not be empty")
+
+
+@dataclass(frozen=True)
+class CurrentSourceRole(_Role):
+    """Sources the Peltier current; output off on safe/close, checked."""
+
+    compliance_V: float = num(10.0, gt=0, le=210, doc="voltage limit of the source, set and "
+                                                      "checked at open")
+    range_A: float = num(1.0, gt=0, le=1.2, doc="the source range; also the driver's limit")
+
+
+@dataclass(frozen=True)
+class OhmmeterRole(_Role):
+    wires: Literal[2, 4] = 2
+    range_ohm: float = num(1e6, gt=0, le=1e9, doc="fixed range (autorange is off)")
+
+
+@dataclass(frozen=True)
+class RtdRole(_Role):
+    # resistance: 4-wire ohms of the Pt100; temperature: the instrument converts (its RTD
+    # type must match channels.rtd) and the driver turns degrees C back into ohms
+    measure: Literal["resistance", "temperature"] = "resistance"
+    range_ohm: float = num(1e3, gt=0, le=1e6, doc="fixed range (autorange is off)")
+
+
+@dataclass(frozen=True)
+class VoltmeterRole(_Role):
+    range_V: float = num(10.0, gt=0, le=1000, doc="fixed range (autorange is off)")
+
+
+@dataclass(frozen=True)
+class VisaOptions:
+    current_source: CurrentSourceRole
+    film_ohmmeter: OhmmeterRole
+    rtd_ohmmeter: RtdRole
+    psd_voltmeter: VoltmeterRole
+    timeout_s: float = num(0.1, gt=0, lt=0.125, doc="wait for one reply, below a tick")
+    open_timeout_s: float = num(5.0, gt=0, le=120, doc="identify + configure at open")
+    # trigger every meter, then fetch each (the integrations overlap); false: one READ? each
+    pipelined: bool = True
+    # consecutive unparseable replies ridden through (the last good values, flagged stale)
+    max_bad_replies: int = num(2, ge=0, le=100)
+    # pyvisa's backend: "@py" (pyvisa-py), "" (the system VISA), "file.yaml@sim" (pyvisa-sim)
+    backend: str = "@py"
+
+    def roles(self) -> dict[str, _Role]:
+        return {name: getattr(self, name) for name in ROLES}
+
+    def __post_init__(self) -> None:
+        by_resource: dict[str, list[str]] = {}
+        for name, role in self.roles().items():
+            by_resource.setdefault(role.resource, []).append(name)
+        for resource, names in by_resource.items():
+            meters = [n for n in names if n != "current_source"]
+            if len(meters) > 1:
+                raise ValueError(f"{meters[1]}.resource: {resource} is also the {meters[0]}: "
+                                 "one instrument measures one function per tick")
+            dialects = {self.roles()[n].dialect for n in names}
+            if len(dialects) > 1:
+                raise ValueError(f"{names[1]}.dialect: {resource} is named with the dialects "
+                                 f"{', '.join(sorted(dialects))}; one instrument has one")
+
+
+@dataclass(frozen=True)
+class VisaDriverConfig:
+    """`driver: {type: visa, options: {...}}` in the rig config."""
+
+    TYPE_TAG: ClassVar[str] = "visa"
+    options: VisaOptions

@@ -1,0 +1,422 @@
+"""Raw SCPI sockets for the emulated instruments: one TCP port per instrument, on 127.0.0.1.
+
+A LAN instrument's "raw socket" interface (port 5025 by convention): lines in,
+lines out, no framing beyond the newline; VISA names it
+`TCPIP::host::port::SOCKET`. `LanServer` accepts any number of clients per
+port, hands each line to that instrument's `ScpiParser`, and sends the reply
+when it is ready (a fetch waits for its integration), in order.
+
+The link faults act here, outside the instruments, as a sick instrument or
+network would produce them; commands come as text lines (stdin, a control
+FIFO, or `command()`; see COMMANDS). `WHO` is an instrument's name (the role,
+or roles joined by `+`), its port, or `all` (the default).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import random
+import selectors
+import socket
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import TextIO
+
+from vo2rig.instruments.device import RigBackend
+from vo2rig.instruments.scpi import ScpiParser
+
+COMMANDS = """\
+stall S [WHO]       stop answering for S seconds (input waits unread, then is answered)
+garbage [N] [WHO]   answer the next N queries with garbage (default 1)
+error [CODE] [WHO]  put an error in the queue (default -222 "Data out of range")
+drop [WHO]          close the connections (the client must reconnect)
+reset [WHO]         power-cycle: settings lost, output off, the power-on bit in *ESR?
+status              print a status line now
+help                list the commands
+quit                stop the emulator"""
+
+_MAX_LINE = 65536
+
+
+@dataclass
+class _Conn:
+    sock: socket.socket
+    port: int
+    inbuf: bytearray = field(default_factory=bytearray)
+    out: deque[tuple[float, bytes]] = field(default_factory=deque)
+
+
+@dataclass
+class Served:
+    """One instrument on its port, and its link faults."""
+
+    name: str
+    port: int
+    parser: ScpiParser
+    listener: socket.socket | None = None
+    stalled_until: float = 0.0
+    garbage: int = 0
+    replies: int = 0
+    drops: int = 0
+    paused: bool = False  # its connections are out of the selector while it stalls
+
+
+class LanServer:
+    """Serves `instruments` (name, port, parser) until stop(); see the module docstring."""
+
+    def __init__(self, instruments: list[tuple[str, int, ScpiParser]], rig: RigBackend, *,
+                 host: str = "127.0.0.1", status_interval_s: float = 1.0,
+                 status_out: TextIO | None = None, seed: int | None = None) -> None:
+        self.rig = rig
+        self.host = host
+        self.served = [Served(n, p, parser) for n, p, parser in instruments]
+        self.status_interval_s = status_interval_s
+        self.status_out = status_out
+        self._rng = random.Random(seed)
+        self._sel = selectors.DefaultSelector()
+        self._conns: dict[int, _Conn] = {}
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+        self._commands: deque[tuple[str, threading.Event | None, list[str]]] = deque()
+        self._control: dict[int, bytearray] = {}
+        self._running = False
+        self._closed = False
+        self._thread: threading.Thread | None = None
+        self._t0 = time.monotonic()
+
+    # -- lifecycle -----------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Open the rig and listen on every port (OSError if one is taken)."""
+        self.rig.open()
+        try:
+            for s in self.served:
+                lst = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+                lst.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                lst.bind((self.host, s.port))
+                lst.listen(8)
+                lst.setblocking(False)
+                s.listener = lst
+                self._sel.register(lst, selectors.EVENT_READ, ("listen", s))
+        except OSError:
+            self.close()
+            raise
+        self._sel.register(self._wake_r, selectors.EVENT_READ, ("wake", None))
+        self._running = True
+
+    def start_thread(self) -> threading.Thread:
+        self.start()
+        self._thread = threading.Thread(target=self.serve, name="instrument-emulator",
+                                        daemon=True)
+        self._thread.start()
+        return self._thread
+
+    def add_control_fd(self, fd: int) -> None:
+        os.set_blocking(fd, False)
+        self._control[fd] = bytearray()
+        self._sel.register(fd, selectors.EVENT_READ, ("control", None))
+
+    def stop(self) -> None:
+        self._running = False
+        if self._closed:
+            return
+        with contextlib.suppress(OSError):
+            os.write(self._wake_w, b"x")
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+
+    def close(self) -> None:
+        """Connections and ports closed, every output off, the rig at zero. Idempotent."""
+        if self._closed:
+            return
+        self.stop()
+        self._closed = True
+        for fd in list(self._conns):
+            self._drop_conn(fd)
+        for s in self.served:
+            if s.listener is not None:
+                with contextlib.suppress(KeyError, ValueError):
+                    self._sel.unregister(s.listener)
+                s.listener.close()
+                s.listener = None
+            with contextlib.suppress(Exception):
+                s.parser.device.reset()
+        with contextlib.suppress(Exception):
+            self.rig.close()
+        for fd in (self._wake_r, self._wake_w):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        with contextlib.suppress(Exception):
+            self._sel.close()
+
+    def ready_fields(self) -> dict[str, object]:
+        return {"instruments": {s.name: {"port": s.port, "dialect": s.parser.device.dialect.name,
+                                         "resource": f"TCPIP::{self.host}::{s.port}::SOCKET"}
+                                for s in self.served}}
+
+    # -- control ------------------------------------------------------------------------
+
+    def command(self, line: str, wait: bool = True) -> str:
+        """Queue a fault command for the serve loop; its answer."""
+        if self._closed:
+            return "error: emulator closed"
+        done = threading.Event() if wait else None
+        answer: list[str] = []
+        self._commands.append((line, done, answer))
+        with contextlib.suppress(OSError):
+            os.write(self._wake_w, b"c")
+        if done is not None and not done.wait(timeout=5.0):
+            return "error: emulator not responding"
+        return answer[0] if answer else "queued"
+
+    def _targets(self, who: str | None) -> list[Served] | str:
+        if who is None or who == "all":
+            return list(self.served)
+        hit = [s for s in self.served if who in (s.name, str(s.port)) or who in
+               s.name.split("+")]
+        return hit or f"error: no instrument {who!r} (names: " \
+                      f"{', '.join(s.name for s in self.served)}; or a port, or all)"
+
+    def apply(self, line: str) -> str:
+        words = line.split()
+        if not words:
+            return ""
+        cmd, args = words[0].lower(), words[1:]
+        nargs = {"stall": 1, "garbage": 1, "error": 1, "drop": 0, "reset": 0}
+        if cmd in ("status", "help", "quit"):
+            if cmd == "status":
+                self._emit(self.status())
+                return "ok status"
+            if cmd == "quit":
+                self._running = False
+                return "ok quit"
+            return COMMANDS
+        if cmd not in nargs:
+            return f"error: unknown command {cmd!r} (try help)"
+        numbers: list[float] = []
+        rest = list(args)
+        while rest and len(numbers) < nargs[cmd]:
+            try:
+                numbers.append(float(rest[0]))
+            except ValueError:
+                break
+            rest.pop(0)
+        if len(rest) > 1:
+            return f"error: too many arguments in {line!r}"
+        if cmd == "stall" and (not numbers or not 0 <= numbers[0] <= 3600):
+            return "error: stall S [WHO], 0 <= S <= 3600"
+        if cmd == "garbage" and numbers and not 1 <= numbers[0] <= 1000:
+            return "error: garbage N [WHO], 1 <= N <= 1000"
+        targets = self._targets(rest[0] if rest else None)
+        if isinstance(targets, str):
+            return targets
+        now = time.monotonic()
+        for s in targets:
+            if cmd == "stall":
+                s.stalled_until = now + numbers[0]
+            elif cmd == "garbage":
+                s.garbage += int(numbers[0]) if numbers else 1
+            elif cmd == "error":
+                code = int(numbers[0]) if numbers else -222
+                s.parser.device.error(code, "Data out of range" if code == -222
+                                      else "Emulated error")
+            elif cmd == "drop":
+                for fd, c in list(self._conns.items()):
+                    if c.port == s.port:
+                        self._drop_conn(fd)
+                s.drops += 1
+            elif cmd == "reset":
+                s.parser.device.reset(power_on=True)
+        return f"ok {line.strip()}"
+
+    def _run_commands(self) -> None:
+        while self._commands:
+            line, done, answer = self._commands.popleft()
+            answer.append(self.apply(line))
+            if done is not None:
+                done.set()
+
+    def _read_control(self, fd: int) -> None:
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            return
+        except OSError:
+            data = b""
+        if not data:
+            with contextlib.suppress(KeyError, ValueError):
+                self._sel.unregister(fd)
+            self._control.pop(fd, None)
+            return
+        buf = self._control[fd]
+        buf += data
+        while b"\n" in buf:
+            raw, _, rest = bytes(buf).partition(b"\n")
+            buf[:] = rest
+            text = raw.decode("utf-8", "replace").strip()
+            answer = self.apply(text)
+            if answer:
+                self._emit({"command": text, "ok": not answer.startswith("error"),
+                            "detail": answer})
+
+    # -- status -------------------------------------------------------------------------
+
+    def status(self) -> dict[str, object]:
+        now = time.monotonic()
+        return {
+            "t_s": round(now - self._t0, 3),
+            "current_A": self.rig.current_A,
+            "clients": len(self._conns),
+            "rig_reads": self.rig.reads,
+            "inner_errors": self.rig.inner_errors,
+            "instruments": {s.name: {
+                "port": s.port, "output": s.parser.device.output,
+                "level_A": s.parser.device.level_A, "lines": s.parser.lines,
+                "undefined": s.parser.undefined, "replies": s.replies,
+                "errors_queued": len(s.parser.device.errors),
+                "stalled": now < s.stalled_until, "resets": s.parser.device.resets,
+                "measurements": s.parser.device.measurements} for s in self.served},
+        }
+
+    def _emit(self, obj: dict[str, object]) -> None:
+        if self.status_out is not None:
+            print(json.dumps(obj), file=self.status_out, flush=True)
+
+    # -- sockets ------------------------------------------------------------------------
+
+    def _accept(self, s: Served) -> None:
+        assert s.listener is not None
+        try:
+            sock, _ = s.listener.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._conns[sock.fileno()] = _Conn(sock, s.port)
+        if not s.paused:
+            self._sel.register(sock, selectors.EVENT_READ, ("conn", s))
+
+    def _drop_conn(self, fd: int) -> None:
+        c = self._conns.pop(fd, None)
+        if c is None:
+            return
+        with contextlib.suppress(KeyError, ValueError):
+            self._sel.unregister(c.sock)
+        with contextlib.suppress(OSError):
+            c.sock.close()
+
+    def _read_conn(self, fd: int, s: Served, now: float) -> None:
+        c = self._conns.get(fd)
+        if c is None:
+            return
+        try:
+            data = c.sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._drop_conn(fd)
+            return
+        c.inbuf += data
+        if len(c.inbuf) > _MAX_LINE and b"\n" not in c.inbuf:
+            c.inbuf.clear()  # a line longer than any command: dropped, as an input overflow
+            s.parser.device.error(-363, "Input buffer overrun")
+        self._handle_lines(c, s)
+
+    def _handle_lines(self, c: _Conn, s: Served) -> None:
+        while b"\n" in c.inbuf:
+            raw, _, rest = bytes(c.inbuf).partition(b"\n")
+            c.inbuf[:] = rest
+            reply = s.parser.handle(raw.decode("ascii", "replace").strip("\r"))
+            if reply.text is None:
+                continue
+            text = reply.text.encode() + b"\n"
+            if s.garbage > 0:
+                s.garbage -= 1
+                text = bytes(self._rng.choice(b"#$%&@!?~^QZXJ") for _ in range(24)) + b"\n"
+            release = max(reply.ready_at, c.out[-1][0] if c.out else 0.0)
+            c.out.append((release, text))
+
+    def _pause(self, now: float) -> None:
+        """A stalled instrument's connections leave the selector (their bytes wait unread)
+        and come back when the stall ends."""
+        for s in self.served:
+            stalled = now < s.stalled_until
+            if stalled == s.paused:
+                continue
+            s.paused = stalled
+            for c in self._conns.values():
+                if c.port != s.port:
+                    continue
+                if stalled:
+                    with contextlib.suppress(KeyError, ValueError):
+                        self._sel.unregister(c.sock)
+                else:
+                    self._sel.register(c.sock, selectors.EVENT_READ, ("conn", s))
+
+    def _flush(self, now: float) -> None:
+        for fd, c in list(self._conns.items()):
+            s = next(x for x in self.served if x.port == c.port)
+            if now < s.stalled_until:
+                continue
+            while c.out and c.out[0][0] <= now:
+                _, data = c.out.popleft()
+                try:
+                    c.sock.sendall(data)
+                    s.replies += 1
+                except OSError:
+                    self._drop_conn(fd)
+                    break
+            if c.inbuf and b"\n" in c.inbuf:
+                self._handle_lines(c, s)
+
+    def _timeout(self, now: float, next_status: float) -> float:
+        t = next_status - now
+        for c in self._conns.values():
+            if c.out:
+                t = min(t, c.out[0][0] - now)
+        for s in self.served:
+            if s.stalled_until > now:
+                t = min(t, s.stalled_until - now)
+        return max(0.0, min(t, 0.25))
+
+    def serve(self) -> None:
+        """Serve until stop() or quit; every output off and the rig at zero on exit."""
+        next_status = time.monotonic() + self.status_interval_s
+        try:
+            while self._running:
+                now = time.monotonic()
+                self._pause(now)
+                for key, _ in self._sel.select(self._timeout(now, next_status)):
+                    kind, s = key.data
+                    now = time.monotonic()
+                    if kind == "listen":
+                        self._accept(s)
+                    elif kind == "conn":
+                        self._read_conn(int(key.fd), s, now)
+                    elif kind == "wake":
+                        with contextlib.suppress(BlockingIOError):
+                            os.read(self._wake_r, 4096)
+                    elif kind == "control":
+                        self._read_control(int(key.fd))
+                self._run_commands()
+                now = time.monotonic()
+                self._pause(now)
+                self._flush(now)
+                if now >= next_status:
+                    self._emit(self.status())
+                    next_status += self.status_interval_s
+                    if next_status < now:
+                        next_status = now + self.status_interval_s
+        finally:
+            for s in self.served:
+                with contextlib.suppress(Exception):
+                    s.parser.device.reset()
+            with contextlib.suppress(Exception):
+                self.rig.set_current(0.0)
