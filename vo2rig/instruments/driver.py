@@ -54,7 +54,7 @@ _MAX_ERRORS_READ = 10  # error-queue entries read into one message
 
 
 def _fmt(x: float) -> str:
-    return f"{x:.6g}"
+    return f"{x:.6G}"
 
 
 def role_function(name: str, role: Any) -> str:
