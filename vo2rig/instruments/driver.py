@@ -253,10 +253,10 @@ class VisaDriver:
 
         Opening an open driver (the loop's fault reset) closes the sessions first, so a
         reset or re-plugged instrument is configured anew."""
-        if self._open:
+        if any(i.session is not None for i in self.instruments):
             self.safe()
             self._close_sessions()
-            self._open = False
+        self._open = False
         rm = self._manager()
         try:
             for inst in self.instruments:
@@ -450,20 +450,43 @@ class VisaDriver:
         self.counters["writes"] += 1
 
     def safe(self) -> None:
-        """Level 0 A and the output off, read back. Never raises."""
-        inst, d = self._source, self._source.dialect
+        """Level 0 A and the output off, read back; over a session that failed (a dropped
+        connection, a garbled stream), once more over a new one. Never raises."""
+        inst = self._source
         if inst.session is None:
             return
         try:
-            self._write(inst, d.level.format(value=0.0))
-            self._write(inst, d.output_off)
-            state = self._query(inst, d.output_query)
-            self._output_off_checked = state in ("0", "OFF")
-            if not self._output_off_checked:
-                self._fault = f"{inst.label}: the output reads {state!r} after OUTP OFF"
+            self._output_off(inst)
         except DriverError as exc:
-            self._output_off_checked = False
-            self._fault = f"cannot switch the source off: {exc}"
+            try:
+                self._reconnect(inst)
+                self._output_off(inst)
+            except DriverError as again:
+                self._output_off_checked = False
+                self._fault = f"cannot switch the source off: {exc}; reconnected: {again}"
+
+    def _output_off(self, inst: Instrument) -> None:
+        d = inst.dialect
+        self._write(inst, d.level.format(value=0.0))
+        self._write(inst, d.output_off)
+        state = self._query(inst, d.output_query)
+        self._output_off_checked = state in ("0", "OFF")
+        if not self._output_off_checked:
+            self._fault = f"{inst.label}: the output reads {state!r} after OUTP OFF"
+
+    def _reconnect(self, inst: Instrument) -> None:
+        with contextlib.suppress(Exception):
+            inst.session.close()
+        inst.session = None
+        try:
+            inst.session = self._manager().open_resource(
+                inst.resource, read_termination="\n", write_termination="\n",
+                timeout=round(self.options.timeout_s * 1000),
+                open_timeout=round(self.options.timeout_s * 1000))
+        except self._io_errors() as exc:
+            raise DriverError(f"{inst.label}: cannot reconnect: {exc}") from exc
+        _no_delay(inst.session)
+        self._open = False  # the other instruments' sessions are configured anew at open
 
     def close(self) -> None:
         """Output off (checked), sessions closed. Idempotent; never raises."""
