@@ -13,7 +13,8 @@ loop:
 driver:
   type: visa
   options:
-    timeout_s: 0.1           # one reply; a timeout is a driver fault (safe state)
+    timeout_s: 0.1           # one reply
+    max_missed_ticks: 2      # timeouts in a row ridden through (stale), then a driver fault
     pipelined: true          # trigger every meter, then fetch each: the integrations overlap
     current_source:          # sources the Peltier current, reads it back; output off on safe
       resource: "TCPIP::127.0.0.1::5025::SOCKET"

@@ -71,6 +71,24 @@ def test_a_stall_shorter_than_the_timeout_is_ridden_through() -> None:
             drv.close()
 
 
+def test_a_stall_past_the_timeout_is_ridden_through_and_its_late_reply_drained() -> None:
+    with lan_emulator(timeout_s=0.05, max_missed_ticks=2) as (emu, opts):
+        drv = VisaDriver(options=opts, channels=CH, clock=WallClock())
+        drv.open()
+        try:
+            _tick(drv)
+            emu.command("stall 0.08 psd_voltmeter")
+            assert _tick(drv) & FLAG_STALE  # one timeout: the last values, flagged
+            time.sleep(0.1)  # the late reply arrives meanwhile
+            for _ in range(4):
+                assert _tick(drv) == 0
+                assert -4.5 < drv.read().psd_V < -3.0  # its own reply, not a stale one
+            counters = drv.health().counters
+            assert counters["timeouts"] == 1 and counters["bad_replies"] == 0
+        finally:
+            drv.close()
+
+
 @pytest.mark.parametrize(("command", "message"), [
     ("stall 0.6 film_ohmmeter", "film_ohmmeter .*no reply to :FETC\\?;\\*ESR\\? within 100 ms"),
     ("error -222 rtd_ohmmeter", 'rtd_ohmmeter .*SCPI error while measuring: -222,"Data out '

@@ -71,6 +71,9 @@ class VisaOptions:
     rtd_ohmmeter: RtdRole
     psd_voltmeter: VoltmeterRole
     timeout_s: float = num(0.1, gt=0, lt=0.125, doc="wait for one reply, below a tick")
+    # consecutive timeouts of one instrument ridden through (the last values, flagged
+    # stale; its late reply is drained) before the driver fails
+    max_missed_ticks: int = num(2, ge=0, le=16)
     open_timeout_s: float = num(5.0, gt=0, le=120, doc="identify + configure at open")
     # trigger every meter, then fetch each (the integrations overlap); false: one READ? each
     pipelined: bool = True

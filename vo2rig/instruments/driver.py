@@ -53,6 +53,15 @@ ESR_PON = 0x80
 _MAX_ERRORS_READ = 10  # error-queue entries read into one message
 
 
+class ReplyTimeout(DriverError):
+    """No reply within the timeout (ridden through `max_missed_ticks` times)."""
+
+
+# ticks an instrument stays suspect after a timeout: its input is drained before each query
+# (a late reply must not be taken for the next one)
+SUSPECT_TICKS = 8
+
+
 def _fmt(x: float) -> str:
     return f"{x:.6G}"
 
@@ -87,6 +96,8 @@ class Instrument:
     session: Any = None
     identity: str = ""
     stale_replies: int = 0
+    missed: int = 0  # consecutive timeouts
+    suspect: int = 0  # ticks left to drain the input first
     values: list[float] = field(default_factory=list)
 
     @property
@@ -228,7 +239,7 @@ class VisaDriver:
         except self._io_errors() as exc:
             if "VI_ERROR_TMO" in str(exc) or "Timeout" in type(exc).__name__:
                 self.counters["timeouts"] += 1
-                raise DriverError(f"{inst.label}: no reply to {what} within "
+                raise ReplyTimeout(f"{inst.label}: no reply to {what} within "
                                   f"{inst.session.timeout:g} ms") from exc
             raise DriverError(f"{inst.label}: {what}: {exc}") from exc
 
@@ -291,7 +302,7 @@ class VisaDriver:
             self._write(inst, command)
         self._check_queue(inst, "configuring")
         inst.session.timeout = round(self.options.timeout_s * 1000)
-        inst.stale_replies = 0
+        inst.stale_replies = inst.missed = inst.suspect = 0
         inst.values = [math.nan] * len(inst.roles)
 
     def _source_on(self) -> None:
@@ -346,18 +357,18 @@ class VisaDriver:
         started = time.perf_counter()
         s = self._sample
         s.flags = 0
-        d_tail = ";*ESR?"
+        tail = ";*ESR?"
         try:
+            for inst in self.instruments:
+                if inst.suspect:
+                    self._drain(inst)
             if self.options.pipelined:
                 for inst in self.instruments:
                     self._write(inst, inst.dialect.init)
-                replies = [self._query(inst, inst.dialect.fetch + d_tail)
-                           for inst in self.instruments]
-            else:
-                replies = [self._query(inst, inst.dialect.read + d_tail)
-                           for inst in self.instruments]
-            for inst, reply in zip(self.instruments, replies, strict=True):
-                s.flags |= self._take(inst, reply)
+            for inst in self.instruments:
+                d = inst.dialect
+                reply = self._reply(inst, (d.fetch if self.options.pipelined else d.read) + tail)
+                s.flags |= FLAG_STALE if reply is None else self._take(inst, reply)
         except DriverError as exc:
             self._fault = str(exc)
             raise
@@ -367,6 +378,20 @@ class VisaDriver:
         self._fill(s)
         self.counters["reads"] += 1
         return s
+
+    def _reply(self, inst: Instrument, query: str) -> str | None:
+        """The instrument's reply; None for a timeout ridden through (the last values)."""
+        try:
+            reply = self._query(inst, query)
+        except ReplyTimeout:
+            inst.missed += 1
+            inst.suspect = SUSPECT_TICKS
+            if inst.missed > self.options.max_missed_ticks:
+                raise
+            return None
+        inst.missed = 0
+        inst.suspect = max(0, inst.suspect - 1)
+        return reply
 
     def _take(self, inst: Instrument, reply: str) -> int:
         """Parse `values;esr` into the instrument's values; the sample's flags."""
