@@ -19,6 +19,7 @@ import pytest
 from vo2rig.config.rig import load_config
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.simulate import simulate
+from vo2rig.recording.reader import load_run
 
 from _instruments_emulator import emulator_process, free_ports, visa_config
 
@@ -41,15 +42,18 @@ def test_step_over_visa_completes_and_matches_the_in_process_simulation(tmp_path
         assert start.returncode == 0, start.stderr
         d.wait_state("running", timeout=10)
         status = d.wait_state("idle", timeout=60)
-        run_dir = Path(status["run_dir"])
-        deadline = time.monotonic() + 10
-        while not (run_dir / "metrics.json").exists() and time.monotonic() < deadline:
+        deadline = time.monotonic() + 10.0  # the record is finalised off the loop thread
+        while True:
+            runs = json.loads(d.cli("runs", "--json").stdout)
+            if runs[0]["outcome"] or time.monotonic() > deadline:
+                break
             time.sleep(0.1)
-        meta = json.loads((run_dir / "meta.json").read_text())
-        visa = json.loads((run_dir / "metrics.json").read_text())
+        run = load_run(runs[0]["run_dir"])
+        meta, visa = run.meta, run.metrics
         io_p99_ms = status["loop"]["driver_io_p99_ms"]
         counters = status["driver"]
     assert meta["outcome"] == "completed", meta
+    assert visa is not None
     loaded = load_config(cfg)
     in_process = dataclasses.replace(loaded, rig=dataclasses.replace(
         loaded.rig, driver=SimDriverConfig()))
@@ -78,7 +82,7 @@ def test_killing_the_emulator_mid_run_faults_the_daemon_within_a_second(tmp_path
         status = d.wait_state("faulted", timeout=5)
         t_fault = time.monotonic() - t_kill
     assert t_fault < 1.0, t_fault
-    assert status["fault"]["code"] == "driver", status["fault"]
+    assert status["fault"]["code"] == "driver_error", status["fault"]
     assert "driver read failed" in status["fault"]["message"] or \
         "driver write failed" in status["fault"]["message"]
     assert status["last"]["current_A"] == 0.0
