@@ -42,8 +42,13 @@ ROLES: dict[str, dict[str, Any]] = {
 }
 
 
+_RM: list[Any] = []
+
+
 def _driver(roles: dict[str, dict[str, Any]] | None = None, **extra: Any) -> VisaDriver:
-    rm = pyvisa.ResourceManager(SIM)
+    if not _RM:  # one simulated bench for the module: parsing the YAML takes a while
+        _RM.append(pyvisa.ResourceManager(SIM))
+    rm = _RM[0]
     return VisaDriver(options=options(roles or ROLES, backend=SIM, **extra), channels=CH,
                       clock=VirtualClock(), resource_manager=rm)
 

@@ -24,7 +24,7 @@ from vo2rig.recording.reader import load_run
 from _instruments_emulator import emulator_process, free_ports, visa_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "daemon"))
-from _daemon_helpers import running_daemon  # noqa: E402
+from _daemon_helpers import running_daemon
 
 pytest.importorskip("pyvisa_py", reason="the visa extra (pip install 'vo2rig[visa]')")
 pytestmark = [pytest.mark.wallclock, pytest.mark.subprocess]

@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise ConfigError(path, "driver.options", str(exc)) from None
     shift = 0 if args.port is None else args.port - min(ports)
-    if not (1 <= min(ports) + shift and max(ports) + shift <= 65535):
+    if not (min(ports) + shift >= 1 and max(ports) + shift <= 65535):
         raise CliError(f"--port {args.port}: the instruments' ports would leave 1..65535")
     if not 0 < args.status_interval <= 3600:
         raise CliError("--status-interval: expected a number > 0 and <= 3600")

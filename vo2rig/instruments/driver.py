@@ -33,8 +33,14 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from vo2rig.clock import Clock
-from vo2rig.drivers.base import FLAG_ADC_OVERRANGE, FLAG_CURRENT_LIMITED, FLAG_STALE
-from vo2rig.drivers.base import DriverError, Health, RawSample
+from vo2rig.drivers.base import (
+    FLAG_ADC_OVERRANGE,
+    FLAG_CURRENT_LIMITED,
+    FLAG_STALE,
+    DriverError,
+    Health,
+    RawSample,
+)
 from vo2rig.instruments.config import (
     CurrentSourceRole,
     OhmmeterRole,
@@ -176,7 +182,7 @@ def _no_delay(session: Any) -> None:
 
         session.set_visa_attribute(constants.ResourceAttribute.tcpip_nodelay, True)
         return
-    except Exception:  # noqa: BLE001 - not a TCPIP resource, or the library lacks it
+    except Exception:  # not a TCPIP resource, or the library lacks the attribute
         pass
     with contextlib.suppress(Exception):
         sock = session.visalib.sessions[session.session].interface
