@@ -124,10 +124,10 @@ def plan_instruments(options: VisaOptions) -> list[Instrument]:
     for name, role in options.roles().items():
         dialect = DIALECTS[role.dialect]
         key = role_function(name, role)
-        if key not in dialect.functions:
-            raise DriverError(f"{name}: the {dialect.name} dialect cannot measure {key}")
         if isinstance(role, CurrentSourceRole) and not dialect.can_source:
             raise DriverError(f"current_source: the {dialect.name} dialect cannot source")
+        if key not in dialect.functions:
+            raise DriverError(f"{name}: the {dialect.name} dialect cannot measure {key}")
         inst = by_resource.setdefault(role.resource, Instrument(role.resource, dialect, []))
         inst.roles.append((name, role))
     for inst in by_resource.values():
