@@ -27,7 +27,7 @@ driver:
       dialect: keithley-dmm6500
       nplc: 1.0
       wires: 2
-      range_ohm: 1.0e6
+      range_ohm: 1.0e+6
     rtd_ohmmeter:            # the Pt100, 4-wire, 1 kohm range
       resource: "TCPIP::127.0.0.1::5027::SOCKET"
       dialect: keysight-34465a

@@ -50,7 +50,7 @@ def test_default_config_loads(repo: Path) -> None:
         ("plant: {seed: 1.5}\n", "plant.seed: expected an integer >= 0 and <= 4294967295, got 1.5"),
         ("plant: {seed: true}\n",
          "plant.seed: expected an integer >= 0 and <= 4294967295, got True"),
-        ("driver: {type: usb}\n", "driver.type: expected one of 'sim', 'serial', got 'usb'"),
+        ("driver: {type: usb}\n", "driver.type: expected one of 'sim', 'serial', 'visa', got 'usb'"),
         ("loop: 3\n", "loop: expected a mapping, got 3"),
         ("plant: {film: {structural: [{weight: -1}]}}\n",
          "plant.film.structural[0].weight: expected a number > 0 and <= 1000, got -1"),
