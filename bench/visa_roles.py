@@ -25,11 +25,11 @@ from vo2rig.clock import WallClock
 from vo2rig.config.rig import load_config
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.sim import SimDriver
-from vo2rig.instruments.config import VisaDriverConfig
+from vo2rig.instruments.config import VisaOptions
 from vo2rig.instruments.device import InstrumentDevice, RigBackend
 from vo2rig.instruments.dialects import KEYSIGHT_34465A
 from vo2rig.instruments.driver import VisaDriver, _no_delay
-from vo2rig.instruments.emulator import build_emulator
+from vo2rig.instruments.emulator import build_emulator, shifted
 from vo2rig.instruments.scpi import ScpiParser
 from vo2rig.instruments.transport import LanServer
 from vo2rig.plant.config import PlantConfig
@@ -55,9 +55,9 @@ def meters(k: int, nplc: float, ticks: int) -> dict[str, Any]:
 
     rm = pyvisa.ResourceManager("@py")
     try:
-        sessions = []
+        sessions: list[Any] = []
         for i in range(k):
-            s = rm.open_resource(f"TCPIP::127.0.0.1::{BASE_PORT + i}::SOCKET",
+            s: Any = rm.open_resource(f"TCPIP::127.0.0.1::{BASE_PORT + i}::SOCKET",
                                  read_termination="\n", write_termination="\n", timeout=2000)
             _no_delay(s)
             for c in ("*RST", ':SENS:FUNC "VOLT:DC"', f":SENS:VOLT:DC:NPLC {nplc:g}",
@@ -89,18 +89,13 @@ def meters(k: int, nplc: float, ticks: int) -> dict[str, Any]:
 def driver(ticks: int) -> dict[str, Any]:
     loaded = load_config("config/rig-visa.yaml")
     cfg = loaded.rig.driver
-    assert isinstance(cfg, VisaDriverConfig)
+    assert isinstance(cfg.options, VisaOptions)
     shift = BASE_PORT - 5025
     inner = SimDriver(SimDriverConfig(), loaded.rig.plant, loaded.rig.channels, WallClock())
     emu = build_emulator(cfg.options, loaded.rig.channels, inner, port_shift=shift)
     emu.start_thread()
-    import dataclasses
-
-    roles = {n: dataclasses.replace(r, resource=r.resource.replace(
-        f"::{r.resource.split('::')[2]}::", f"::{int(r.resource.split('::')[2]) + shift}::"))
-        for n, r in cfg.options.roles().items()}
-    drv = VisaDriver(options=dataclasses.replace(cfg.options, **roles),
-                     channels=loaded.rig.channels, clock=WallClock())
+    drv = VisaDriver(options=shifted(cfg.options, shift), channels=loaded.rig.channels,
+                     clock=WallClock())
     try:
         drv.open()
         times = []
@@ -129,7 +124,8 @@ def main() -> int:
         return 0
     print(f"tick I/O over 127.0.0.1 raw sockets (pyvisa-py), {args.ticks} ticks each; "
           f"budget {PERIOD_MS:g} ms")
-    print(f"{'NPLC':>6} {'roles':>5} | {'pipelined p50/p99 ms':>21} | {'sequential p50/p99 ms':>22}")
+    print(f"{'NPLC':>6} {'roles':>5} | {'pipelined p50/p99 ms':>21} | "
+          f"{'sequential p50/p99 ms':>22}")
     for r in rows:
         p, s = r["pipelined"], r["sequential"]
         print(f"{r['nplc']:>6g} {r['roles']:>5} | {p['p50_ms']:>10.1f} {p['p99_ms']:>10.1f} | "

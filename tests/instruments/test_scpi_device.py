@@ -58,8 +58,8 @@ def _parser(dialect: str, quantities: dict[str, str]) -> tuple[ScpiParser, FakeR
 
 def test_the_driver_configuration_is_accepted_by_each_emulated_model() -> None:
     for inst in plan_instruments(options(emulator_roles(5025))):
-        from vo2rig.instruments.emulator import _QUANTITY
         from vo2rig.instruments.driver import role_function
+        from vo2rig.instruments.emulator import _QUANTITY
 
         quantities = {role_function(n, r): _QUANTITY[(n, role_function(n, r))]
                       for n, r in inst.roles}

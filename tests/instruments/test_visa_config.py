@@ -12,7 +12,7 @@ import yaml
 from vo2rig.cli.main import main
 from vo2rig.config.rig import load_config
 from vo2rig.config.schema import ConfigError
-from vo2rig.instruments.config import VisaDriverConfig
+from vo2rig.instruments.config import VisaOptions
 from vo2rig.instruments.driver import VisaDriver, plan_instruments
 
 from _instruments_roles import emulator_roles, options
@@ -29,7 +29,7 @@ def _roles(**changes: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 def test_the_shipped_visa_config_loads() -> None:
     rig = load_config(REPO / "config" / "rig-visa.yaml").rig
-    assert isinstance(rig.driver, VisaDriverConfig)
+    assert rig.driver.type == "visa" and isinstance(rig.driver.options, VisaOptions)
     assert [i.dialect.name for i in plan_instruments(rig.driver.options)] == [
         "keithley-2400", "keithley-dmm6500", "keysight-34465a", "keithley-2000"]
     assert VisaDriver.simulated is False and VisaDriver.Options is type(rig.driver.options)

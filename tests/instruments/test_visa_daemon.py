@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from vo2rig.config.rig import load_config
-from vo2rig.drivers.config import SimDriverConfig
+from vo2rig.drivers.config import DriverSection
 from vo2rig.experiments.simulate import simulate
 from vo2rig.recording.reader import load_run
 
@@ -56,7 +56,7 @@ def test_step_over_visa_completes_and_matches_the_in_process_simulation(tmp_path
     assert visa is not None
     loaded = load_config(cfg)
     in_process = dataclasses.replace(loaded, rig=dataclasses.replace(
-        loaded.rig, driver=SimDriverConfig()))
+        loaded.rig, driver=DriverSection("sim")))
     sim = simulate(in_process, "step", "pid", overrides=STEP,
                    runs_dir=str(tmp_path / "sim")).prepared.metrics
     print(f"visa {visa}\nsim {sim}\ndriver I/O p99 {io_p99_ms} ms, {counters}")

@@ -24,7 +24,7 @@ from vo2rig.cli.bridge_emulator import serve_emulator, sim_from_config
 from vo2rig.cli.errors import CliError
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build
-from vo2rig.instruments.config import VisaDriverConfig
+from vo2rig.instruments.config import VisaOptions
 from vo2rig.instruments.transport import COMMANDS
 from vo2rig.sensing.config import ChannelsConfig
 
@@ -51,28 +51,28 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _load(path: str) -> tuple[VisaDriverConfig, ChannelsConfig]:
+def _load(path: str) -> tuple[VisaOptions, ChannelsConfig]:
     if not Path(path).exists():
         raise CliError(f"{path}: no such file")
     data, _ = read_yaml(path)
     if not isinstance(data, dict):
         raise ConfigError(path, "", "expected a mapping at the top level")
     driver = data.get("driver")
-    if not isinstance(driver, dict) or driver.get("type") != VisaDriverConfig.TYPE_TAG:
+    if not isinstance(driver, dict) or driver.get("type") != "visa":
         raise ConfigError(path, "driver.type", "expected 'visa' (its roles name the "
                                                "instruments to emulate)")
-    cfg = build(VisaDriverConfig, driver, path, "driver")
+    opts = build(VisaOptions, driver.get("options") or {}, path, "driver.options")
     channels = build(ChannelsConfig, data.get("channels") or {}, path, "channels")
-    return cfg, channels
+    return opts, channels
 
 
 def run(args: argparse.Namespace) -> int:
     from vo2rig.instruments.emulator import build_emulator, socket_port
 
     path = args.config or DEFAULT_CONFIG
-    cfg, channels = _load(path)
+    opts, channels = _load(path)
     try:
-        ports = [socket_port(r.resource) for r in cfg.options.roles().values()]
+        ports = [socket_port(r.resource) for r in opts.roles().values()]
     except ValueError as exc:
         raise ConfigError(path, "driver.options", str(exc)) from None
     shift = 0 if args.port is None else args.port - min(ports)
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--port {args.port}: the instruments' ports would leave 1..65535")
     if not 0 < args.status_interval <= 3600:
         raise CliError("--status-interval: expected a number > 0 and <= 3600")
-    emu = build_emulator(cfg.options, channels, sim_from_config(path), port_shift=shift,
+    emu = build_emulator(opts, channels, sim_from_config(path), port_shift=shift,
                          status_interval_s=args.status_interval, status_out=sys.stdout,
                          seed=args.seed)
     try:

@@ -1,4 +1,4 @@
-"""The `visa` driver's options: `driver: {type: visa, options: {...}}`.
+"""The `visa` driver's options (`VisaDriver.Options`): `driver: {type: visa, options: {...}}`.
 
 Four instrument roles, each naming a VISA resource and a SCPI dialect (see
 `vo2rig.instruments.dialects`): `current_source` (sources the Peltier current
@@ -10,7 +10,7 @@ source-measure unit sourcing the current and measuring one quantity.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar, Literal
+from typing import Any, Literal
 
 from vo2rig.config.schema import num
 
@@ -85,6 +85,14 @@ class VisaOptions:
     def roles(self) -> dict[str, _Role]:
         return {name: getattr(self, name) for name in ROLES}
 
+    def check_rig(self, rig: Any) -> None:
+        """The registry's cross-check: the loop's current limit within the source's range."""
+        limit, source = rig.safety.current_limit_A, self.current_source.range_A
+        if limit > source + 1e-12:
+            raise ValueError(f"safety.current_limit_A: expected at most "
+                             f"driver.options.current_source.range_A = {source:g} (what the "
+                             f"source can drive), got {limit:g}")
+
     def __post_init__(self) -> None:
         by_resource: dict[str, list[str]] = {}
         for name, role in self.roles().items():
@@ -98,11 +106,3 @@ class VisaOptions:
             if len(dialects) > 1:
                 raise ValueError(f"{names[1]}.dialect: {resource} is named with the dialects "
                                  f"{', '.join(sorted(dialects))}; one instrument has one")
-
-
-@dataclass(frozen=True)
-class VisaDriverConfig:
-    """`driver: {type: visa, options: {...}}` in the rig config."""
-
-    TYPE_TAG: ClassVar[str] = "visa"
-    options: VisaOptions

@@ -463,6 +463,8 @@ class VisaDriver:
     def write(self, current_A: float) -> None:
         if not self._open:
             raise DriverError("visa driver is not open")
+        if not math.isfinite(current_A):
+            raise DriverError(f"refusing a non-finite current ({current_A!r})")
         started = time.perf_counter()
         limit = self._src_role.range_A
         value = min(max(current_A, -limit), limit)

@@ -7,8 +7,9 @@ the TCP port of its resource (`transport`), all measuring one simulated rig.
 
 from __future__ import annotations
 
+import dataclasses
 import re
-from typing import TextIO
+from typing import Any, TextIO
 
 from vo2rig.drivers.base import Driver
 from vo2rig.instruments.config import VisaOptions
@@ -32,6 +33,20 @@ def socket_port(resource: str) -> int:
         raise ValueError(f"{resource!r} is not a raw-socket resource "
                          "(TCPIP::127.0.0.1::PORT::SOCKET): the emulator serves only those")
     return int(m.group(2))
+
+
+def shifted(options: VisaOptions, port_shift: int) -> VisaOptions:
+    """`options` with each raw-socket resource's port moved by `port_shift` (the driver's
+    side of `--port`)."""
+    def move(role: Any) -> Any:
+        port = socket_port(role.resource)
+        return dataclasses.replace(role, resource=_SOCKET.sub(
+            lambda m: f"TCPIP::{m.group(1)}::{port + port_shift}::SOCKET", role.resource))
+
+    return dataclasses.replace(
+        options, current_source=move(options.current_source),
+        film_ohmmeter=move(options.film_ohmmeter), rtd_ohmmeter=move(options.rtd_ohmmeter),
+        psd_voltmeter=move(options.psd_voltmeter))
 
 
 def build_emulator(options: VisaOptions, channels: ChannelsConfig, inner: Driver, *,
