@@ -128,7 +128,6 @@ class BoardSim(PtyEmulator):
         self.io.active = True
         self._apply_current()
         self._open_pty()
-        self._sel.register(self._wake_r, selectors.EVENT_READ, "wake")
         self._sel.register(self._proc.stdout.fileno(), selectors.EVENT_READ, "harness")
         self._running = True
 
@@ -435,12 +434,9 @@ class BoardSim(PtyEmulator):
                         self._read_harness()
                     elif key.data == "master" and self._master >= 0:
                         self._read_master(now)
-                    elif key.data == "wake":
-                        with contextlib.suppress(BlockingIOError):
-                            os.read(self._wake_r, 4096)
-                    elif key.data == "control":
-                        self._read_control(int(key.fd))
-                self._run_commands()
+                    else:
+                        self._channel.handle(key)
+                self._channel.run_pending()
                 now = time.monotonic()
                 if now >= self._next_analog:
                     self._send_analog()

@@ -32,6 +32,7 @@ from typing import TextIO
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge.core import ST_ARMED, BoardCore, Codes, Identity
 from vo2rig.drivers.base import Driver, DriverError
+from vo2rig.emulation import CommandChannel
 
 EMULATOR_IDENTITY = Identity(firmware="1.1.0", board="vo2rig-emu", uid=0x00000000000000E1)
 
@@ -154,11 +155,7 @@ class PtyEmulator:
         self._master = -1
         self._slave = -1
         self.pty_name = ""
-        self._wake_r, self._wake_w = os.pipe()
-        os.set_blocking(self._wake_r, False)
-        os.set_blocking(self._wake_w, False)
-        self._commands: deque[tuple[str, threading.Event | None, list[str]]] = deque()
-        self._control: dict[int, bytearray] = {}
+        self._channel = CommandChannel(self._sel, self._apply, self._emit)
         self._pending: deque[tuple[float, bytes]] = deque()  # delayed replies
         self._running = False
         self._closed = False
@@ -189,14 +186,11 @@ class PtyEmulator:
         self.io.active = True
         self.core.power_up()
         self._open_pty()
-        self._sel.register(self._wake_r, selectors.EVENT_READ, "wake")
         self._running = True
 
     def add_control_fd(self, fd: int) -> None:
         """Read fault-injection commands, one per line, from `fd` (stdin, a FIFO)."""
-        os.set_blocking(fd, False)
-        self._control[fd] = bytearray()
-        self._sel.register(fd, selectors.EVENT_READ, "control")
+        self._channel.add_fd(fd)
 
     def start_thread(self) -> threading.Thread:
         """start() and serve in a daemon thread (tests, in-process use)."""
@@ -210,8 +204,7 @@ class PtyEmulator:
         self._running = False
         if self._closed:
             return
-        with contextlib.suppress(OSError):
-            os.write(self._wake_w, b"x")
+        self._channel.wake()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=5.0)
 
@@ -224,9 +217,7 @@ class PtyEmulator:
         self._close_pty()
         with contextlib.suppress(Exception):
             self.inner.close()
-        for fd in (self._wake_r, self._wake_w):
-            with contextlib.suppress(OSError):
-                os.close(fd)
+        self._channel.close()
         with contextlib.suppress(Exception):
             self._sel.close()
 
@@ -280,14 +271,7 @@ class PtyEmulator:
         """Queue a fault-injection command for the serve loop; returns its answer."""
         if self._closed:
             return "error: emulator closed"
-        done = threading.Event() if wait else None
-        answer: list[str] = []
-        self._commands.append((line, done, answer))
-        with contextlib.suppress(OSError):
-            os.write(self._wake_w, b"c")
-        if done is not None and not done.wait(timeout=5.0):
-            return "error: emulator not responding"
-        return answer[0] if answer else "queued"
+        return self._channel.command(line, wait)
 
     def _apply(self, line: str) -> str:
         words = line.split()
@@ -345,35 +329,6 @@ class PtyEmulator:
         self.core.power_up()
         self._pending.clear()
         self.resets += 1
-
-    def _run_commands(self) -> None:
-        while self._commands:
-            line, done, answer = self._commands.popleft()
-            answer.append(self._apply(line))
-            if done is not None:
-                done.set()
-
-    def _read_control(self, fd: int) -> None:
-        try:
-            data = os.read(fd, 4096)
-        except BlockingIOError:
-            return
-        except OSError:
-            data = b""
-        if not data:  # EOF: stop reading this source, keep serving
-            with contextlib.suppress(KeyError, ValueError):
-                self._sel.unregister(fd)
-            self._control.pop(fd, None)
-            return
-        buf = self._control[fd]
-        buf += data
-        while b"\n" in buf:
-            raw, _, rest = bytes(buf).partition(b"\n")
-            buf[:] = rest
-            answer = self._apply(raw.decode("utf-8", "replace"))
-            if answer:
-                self._emit({"command": raw.decode("utf-8", "replace").strip(),
-                            "ok": not answer.startswith("error"), "detail": answer})
 
     # -- status --------------------------------------------------------------------
 
@@ -507,12 +462,9 @@ class PtyEmulator:
                     now = time.monotonic()
                     if key.data == "master" and self._master >= 0:
                         self._read_master(now)
-                    elif key.data == "wake":
-                        with contextlib.suppress(BlockingIOError):
-                            os.read(self._wake_r, 4096)
-                    elif key.data == "control":
-                        self._read_control(int(key.fd))
-                self._run_commands()
+                    else:
+                        self._channel.handle(key)
+                self._channel.run_pending()
                 now = time.monotonic()
                 self.core.poll()
                 self._flush_pending(now)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import random
 import selectors
 import socket
@@ -26,6 +25,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import TextIO
 
+from vo2rig.emulation import CommandChannel
 from vo2rig.instruments.device import RigBackend
 from vo2rig.instruments.scpi import ScpiParser
 
@@ -79,11 +79,7 @@ class LanServer:
         self._rng = random.Random(seed)
         self._sel = selectors.DefaultSelector()
         self._conns: dict[int, _Conn] = {}
-        self._wake_r, self._wake_w = os.pipe()
-        os.set_blocking(self._wake_r, False)
-        os.set_blocking(self._wake_w, False)
-        self._commands: deque[tuple[str, threading.Event | None, list[str]]] = deque()
-        self._control: dict[int, bytearray] = {}
+        self._channel = CommandChannel(self._sel, self.apply, self._emit)
         self._running = False
         self._closed = False
         self._thread: threading.Thread | None = None
@@ -106,7 +102,6 @@ class LanServer:
         except OSError:
             self.close()
             raise
-        self._sel.register(self._wake_r, selectors.EVENT_READ, ("wake", None))
         self._running = True
 
     def start_thread(self) -> threading.Thread:
@@ -117,16 +112,13 @@ class LanServer:
         return self._thread
 
     def add_control_fd(self, fd: int) -> None:
-        os.set_blocking(fd, False)
-        self._control[fd] = bytearray()
-        self._sel.register(fd, selectors.EVENT_READ, ("control", None))
+        self._channel.add_fd(fd)
 
     def stop(self) -> None:
         self._running = False
         if self._closed:
             return
-        with contextlib.suppress(OSError):
-            os.write(self._wake_w, b"x")
+        self._channel.wake()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=5.0)
 
@@ -148,9 +140,7 @@ class LanServer:
                 s.parser.device.reset()
         with contextlib.suppress(Exception):
             self.rig.close()
-        for fd in (self._wake_r, self._wake_w):
-            with contextlib.suppress(OSError):
-                os.close(fd)
+        self._channel.close()
         with contextlib.suppress(Exception):
             self._sel.close()
 
@@ -165,14 +155,7 @@ class LanServer:
         """Queue a fault command for the serve loop; its answer."""
         if self._closed:
             return "error: emulator closed"
-        done = threading.Event() if wait else None
-        answer: list[str] = []
-        self._commands.append((line, done, answer))
-        with contextlib.suppress(OSError):
-            os.write(self._wake_w, b"c")
-        if done is not None and not done.wait(timeout=5.0):
-            return "error: emulator not responding"
-        return answer[0] if answer else "queued"
+        return self._channel.command(line, wait)
 
     def _targets(self, who: str | None) -> list[Served] | str:
         if who is None or who == "all":
@@ -233,36 +216,6 @@ class LanServer:
             elif cmd == "reset":
                 s.parser.device.reset(power_on=True)
         return f"ok {line.strip()}"
-
-    def _run_commands(self) -> None:
-        while self._commands:
-            line, done, answer = self._commands.popleft()
-            answer.append(self.apply(line))
-            if done is not None:
-                done.set()
-
-    def _read_control(self, fd: int) -> None:
-        try:
-            data = os.read(fd, 4096)
-        except BlockingIOError:
-            return
-        except OSError:
-            data = b""
-        if not data:
-            with contextlib.suppress(KeyError, ValueError):
-                self._sel.unregister(fd)
-            self._control.pop(fd, None)
-            return
-        buf = self._control[fd]
-        buf += data
-        while b"\n" in buf:
-            raw, _, rest = bytes(buf).partition(b"\n")
-            buf[:] = rest
-            text = raw.decode("utf-8", "replace").strip()
-            answer = self.apply(text)
-            if answer:
-                self._emit({"command": text, "ok": not answer.startswith("error"),
-                            "detail": answer})
 
     # -- status -------------------------------------------------------------------------
 
@@ -394,18 +347,15 @@ class LanServer:
                 now = time.monotonic()
                 self._pause(now)
                 for key, _ in self._sel.select(self._timeout(now, next_status)):
+                    if self._channel.handle(key):
+                        continue
                     kind, s = key.data
                     now = time.monotonic()
                     if kind == "listen":
                         self._accept(s)
-                    elif kind == "conn":
+                    else:
                         self._read_conn(int(key.fd), s, now)
-                    elif kind == "wake":
-                        with contextlib.suppress(BlockingIOError):
-                            os.read(self._wake_r, 4096)
-                    elif kind == "control":
-                        self._read_control(int(key.fd))
-                self._run_commands()
+                self._channel.run_pending()
                 now = time.monotonic()
                 self._pause(now)
                 self._flush(now)
