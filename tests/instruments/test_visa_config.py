@@ -12,7 +12,8 @@ import yaml
 from vo2rig.cli.main import main
 from vo2rig.config.rig import load_config
 from vo2rig.config.schema import ConfigError
-from vo2rig.instruments.config import VisaOptions
+from vo2rig.instruments.config import MEASURES, MULTI_ELEMENT, SOURCES, VisaOptions
+from vo2rig.instruments.dialects import DIALECTS
 from vo2rig.instruments.driver import VisaDriver, plan_instruments
 
 from _instruments_roles import emulator_roles, options
@@ -68,13 +69,24 @@ def test_an_smu_may_also_measure_one_role_in_the_same_reply() -> None:
 
 
 def test_a_dmm_cannot_source_and_a_2400_cannot_read_temperature() -> None:
-    from vo2rig.drivers.base import DriverError
+    with pytest.raises(ConfigError, match="current_source.dialect: keithley-2000 cannot "
+                                          "source a current"):
+        options(_roles(current_source={"dialect": "keithley-2000"}))
+    with pytest.raises(ConfigError, match="rtd_ohmmeter.dialect: keithley-2400 cannot "
+                                          "measure temp"):
+        options(_roles(rtd_ohmmeter={"dialect": "keithley-2400", "measure": "temperature"}))
+    with pytest.raises(ConfigError, match="psd_voltmeter.resource: .* a scpi-99 "
+                                          "returns one reading per trigger"):
+        options(_roles(current_source={"dialect": "scpi-99"},
+                       psd_voltmeter={"resource": "TCPIP::127.0.0.1::5025::SOCKET",
+                                      "dialect": "scpi-99"}))
 
-    with pytest.raises(DriverError, match="keithley-2000 dialect cannot source"):
-        plan_instruments(options(_roles(current_source={"dialect": "keithley-2000"})))
-    with pytest.raises(DriverError, match="keithley-2400 dialect cannot measure temp"):
-        plan_instruments(options(_roles(rtd_ohmmeter={"dialect": "keithley-2400",
-                                                      "measure": "temperature"})))
+
+def test_the_configs_capability_tables_agree_with_the_dialects() -> None:
+    for name, dialect in DIALECTS.items():
+        assert MEASURES[name] == set(dialect.functions), name
+        assert (name in SOURCES) == dialect.can_source, name
+        assert (name in MULTI_ELEMENT) == bool(dialect.elements), name
 
 
 def test_the_safety_limit_may_not_exceed_the_source_range(tmp_path: Path) -> None:

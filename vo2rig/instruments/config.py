@@ -18,6 +18,16 @@ from vo2rig.config.schema import num
 DialectName = Literal["keithley-2400", "keithley-2000", "keithley-dmm6500", "keysight-34465a",
                       "scpi-99"]
 ROLES = ("current_source", "film_ohmmeter", "rtd_ohmmeter", "psd_voltmeter")
+# What each dialect's table can do, so that a config asking for more fails at load (a test
+# checks these against vo2rig.instruments.dialects): the functions it measures, whether it
+# sources, whether one reply carries several elements (a meter role beside the source).
+MEASURES = {"keithley-2400": frozenset({"res", "fres", "volt", "curr"}),
+            "keithley-2000": frozenset({"res", "fres", "volt", "temp"}),
+            "keithley-dmm6500": frozenset({"res", "fres", "volt", "temp"}),
+            "keysight-34465a": frozenset({"res", "fres", "volt", "temp"}),
+            "scpi-99": frozenset({"res", "fres", "volt", "temp", "curr"})}
+SOURCES = frozenset({"keithley-2400", "scpi-99"})
+MULTI_ELEMENT = frozenset({"keithley-2400"})
 
 
 @dataclass(frozen=True)
@@ -34,6 +44,14 @@ class _Role:
     def __post_init__(self) -> None:
         if not self.resource.strip():
             raise ValueError("resource: must not be empty")
+        if self.function not in MEASURES[self.dialect]:
+            raise ValueError(f"dialect: {self.dialect} cannot measure {self.function} "
+                             f"(it measures {', '.join(sorted(MEASURES[self.dialect]))})")
+
+    @property
+    def function(self) -> str:
+        """The function key (vo2rig.instruments.dialects.FUNCTIONS) this role measures."""
+        raise NotImplementedError
 
 
 @dataclass(frozen=True)
@@ -44,11 +62,25 @@ class CurrentSourceRole(_Role):
                                                       "checked at open")
     range_A: float = num(1.0, gt=0, le=1.2, doc="the source range; also the driver's limit")
 
+    def __post_init__(self) -> None:
+        if self.dialect not in SOURCES:
+            raise ValueError(f"dialect: {self.dialect} cannot source a current (sources: "
+                             f"{', '.join(sorted(SOURCES))})")
+        super().__post_init__()
+
+    @property
+    def function(self) -> str:
+        return "curr"
+
 
 @dataclass(frozen=True)
 class OhmmeterRole(_Role):
     wires: Literal[2, 4] = 2
     range_ohm: float = num(1e6, gt=0, le=1e9, doc="fixed range (autorange is off)")
+
+    @property
+    def function(self) -> str:
+        return "fres" if self.wires == 4 else "res"
 
 
 @dataclass(frozen=True)
@@ -58,10 +90,18 @@ class RtdRole(_Role):
     measure: Literal["resistance", "temperature"] = "resistance"
     range_ohm: float = num(1e3, gt=0, le=1e6, doc="fixed range (autorange is off)")
 
+    @property
+    def function(self) -> str:
+        return "temp" if self.measure == "temperature" else "fres"
+
 
 @dataclass(frozen=True)
 class VoltmeterRole(_Role):
     range_V: float = num(10.0, gt=0, le=1000, doc="fixed range (autorange is off)")
+
+    @property
+    def function(self) -> str:
+        return "volt"
 
 
 @dataclass(frozen=True)
@@ -106,3 +146,7 @@ class VisaOptions:
             if len(dialects) > 1:
                 raise ValueError(f"{names[1]}.dialect: {resource} is named with the dialects "
                                  f"{', '.join(sorted(dialects))}; one instrument has one")
+            if len(names) > 1 and dialects.pop() not in MULTI_ELEMENT:
+                raise ValueError(f"{names[1]}.resource: {resource} is also the {names[0]}, "
+                                 f"and a {self.roles()[names[0]].dialect} returns one reading "
+                                 f"per trigger; give each role its own instrument")

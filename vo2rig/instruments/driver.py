@@ -74,15 +74,7 @@ def _fmt(x: float) -> str:
 
 def role_function(name: str, role: Any) -> str:
     """The driver's function key (see dialects.FUNCTIONS) a role measures."""
-    if isinstance(role, CurrentSourceRole):
-        return "curr"
-    if isinstance(role, OhmmeterRole):
-        return "fres" if role.wires == 4 else "res"
-    if isinstance(role, RtdRole):
-        return "temp" if role.measure == "temperature" else "fres"
-    if isinstance(role, VoltmeterRole):
-        return "volt"
-    raise TypeError(f"unknown role {name}")
+    return str(role.function)
 
 
 def role_range(role: Any) -> float | None:
