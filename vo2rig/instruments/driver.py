@@ -43,10 +43,7 @@ from vo2rig.drivers.base import (
 )
 from vo2rig.instruments.config import (
     CurrentSourceRole,
-    OhmmeterRole,
-    RtdRole,
     VisaOptions,
-    VoltmeterRole,
 )
 from vo2rig.instruments.dialects import DIALECTS, OVERLOAD, Dialect, identity_matches
 from vo2rig.instruments.dialects import parse_error as parse_scpi_error
