@@ -15,7 +15,7 @@ from typing import Any, get_args
 import pytest
 
 from vo2rig.clock import VirtualClock
-from vo2rig.drivers.base import FLAG_STALE, DriverError
+from vo2rig.drivers.base import FLAG_CURRENT_LIMITED, FLAG_STALE, DriverError
 from vo2rig.instruments.config import DialectName
 from vo2rig.instruments.dialects import DIALECTS
 from vo2rig.instruments.driver import VisaDriver
@@ -73,7 +73,8 @@ def test_four_models_open_read_write_and_switch_the_output_off() -> None:
         drv.write(-0.25)
         assert drv.read().current_A == pytest.approx(-0.25)  # the SMU reads back its level
         drv.write(-5.0)  # beyond the source's range: clamped and flagged
-        assert drv.read().current_A == pytest.approx(-1.0)
+        s = drv.read()
+        assert s.current_A == pytest.approx(-1.0) and s.flags & FLAG_CURRENT_LIMITED
         source = drv.instruments[0].session
         assert source.query(":OUTP?") == "ON"
         drv.safe()

@@ -198,6 +198,7 @@ class VisaDriver:
         self._source = next(i for i in self.instruments if i.source is not None)
         self._src_role: CurrentSourceRole = self._source.source  # type: ignore[assignment]
         self._output_off_checked = True
+        self._limited = False
         self._fault = ""
         self._tick_io_s = 0.0
         self._read_io_s = 0.0
@@ -351,7 +352,7 @@ class VisaDriver:
             raise DriverError("visa driver is not open")
         started = time.perf_counter()
         s = self._sample
-        s.flags = 0
+        s.flags = FLAG_CURRENT_LIMITED if self._limited else 0  # the last write's clamp
         tail = ";*ESR?"
         try:
             for inst in self.instruments:
@@ -457,8 +458,7 @@ class VisaDriver:
         started = time.perf_counter()
         limit = self._src_role.range_A
         value = min(max(current_A, -limit), limit)
-        if value != current_A:
-            self._sample.flags |= FLAG_CURRENT_LIMITED
+        self._limited = value != current_A
         try:
             self._write(self._source, self._source.dialect.level.format(value=value))
         except DriverError as exc:
