@@ -83,6 +83,7 @@ def test_killing_the_emulator_mid_run_faults_the_daemon_within_a_second(tmp_path
         emu.proc.wait(timeout=10)
         status = d.wait_state("faulted", timeout=5)
         t_fault = time.monotonic() - t_kill
+    print(f"faulted {t_fault:.2f} s after the kill: {status['fault']}")
     assert t_fault < 1.0, t_fault
     assert status["fault"]["code"] == "driver_error", status["fault"]
     assert "driver read failed" in status["fault"]["message"] or \
