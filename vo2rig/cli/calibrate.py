@@ -22,6 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vo2rig.cli.progress import for_command
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.calibrate import calibrate
     from vo2rig.experiments.definitions import parse_overrides
@@ -29,11 +30,15 @@ def run(args: argparse.Namespace) -> int:
     from vo2rig.sensing.calibration import plot
 
     loaded = load_config(args.config)
+    progress = for_command(args.json)
     try:
         cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir,
-                        overrides=parse_overrides(args.set), minor_loops=not args.no_minor_loops)
+                        overrides=parse_overrides(args.set), minor_loops=not args.no_minor_loops,
+                        progress=progress)
     except CalibrationError as exc:
         raise CliError(f"calibration failed: {exc}", EXIT_FAILURE) from None
+    finally:
+        progress.end()
     summary = {**cal.result.summary(), "model_path": str(cal.model_path),
                "major_loop_run": str(cal.major_run),
                "minor_loop_run": str(cal.minor_run) if cal.minor_run else None}

@@ -102,19 +102,24 @@ def _fmt(x: Any, spec: str) -> str:
 
 
 def cmd_status(args: argparse.Namespace) -> int:
+    from vo2rig.cli.progress import bar, duration
+
     s = _client(args).request("status")
     s.pop("ok", None)
     if args.json:
         print(json.dumps(s))
         return 0
+    unit = s.get("reference_unit") or "um"
     print(f"state      {s['state']}")
     if s["experiment"]:
-        print(f"experiment {s['experiment']} with {s['controller']}, "
-              f"{_fmt(s['elapsed_s'], '.1f')} s, {100 * (s['progress'] or 0):.0f} %")
+        mode = f" ({s['mode']} mode, reference in {unit})" if s.get("mode") else ""
+        print(f"experiment {s['experiment']} with {s['controller']}{mode}")
+        print(f"progress   {bar(s['progress'] or 0)} {100 * (s['progress'] or 0):3.0f} %  "
+              f"{duration(s['elapsed_s'])} elapsed, {duration(s.get('remaining_s'))} left")
     if s["run_dir"]:
         print(f"run        {s['run_dir']}")
     last = s["last"]
-    print(f"last       t {last['t_s']:.2f} s  ref {_fmt(last['reference_um'], '.2f')}  "
+    print(f"last       t {last['t_s']:.2f} s  ref {_fmt(last['reference_um'], '.2f')} {unit}  "
           f"self {_fmt(last['deflection_self_um'], '.2f')} um  "
           f"psd {_fmt(last['deflection_actual_um'], '.2f')} um  "
           f"T {_fmt(last['temperature_C'], '.2f')} C  I {last['current_A']:+.3f} A")
@@ -180,20 +185,87 @@ def cmd_runs(args: argparse.Namespace) -> int:
     return 0
 
 
+def watch_header(unit: str | None) -> str:
+    """The column header of `watch`: the reference's unit is the running experiment's."""
+    ref = f"ref_{unit or 'um'}"
+    return f"     t_s {ref:>8s}  self_um   psd_um      T_C        I_A  state"
+
+
+class _RunBar:
+    """On a terminal, `watch` keeps a progress bar of the running experiment below its lines."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.bar: Any = None
+        self.origin = 0.0  # elapsed_s - t_s at the status that began the bar
+
+    def begin(self, status: dict[str, Any]) -> None:
+        self.close()
+        if not self.enabled or not status.get("duration_s") or status.get("elapsed_s") is None:
+            return
+        from tqdm import tqdm
+
+        self.origin = status["elapsed_s"] - status["last"]["t_s"]
+        self.bar = tqdm(total=status["duration_s"], desc=status["experiment"], file=sys.stderr,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} s "
+                                   "[{elapsed} elapsed, {remaining} left]", leave=False)
+
+    def update(self, t_s: float) -> None:
+        if self.bar is not None:
+            self.bar.update(min(self.bar.total, max(0.0, self.origin + t_s)) - self.bar.n)
+
+    def write(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line, file=sys.stdout)
+        else:
+            print(line, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _status_once(client: Client) -> dict[str, Any]:
+    """A status on a connection of its own (the client's is streaming samples)."""
+    other = Client(client.path)
+    try:
+        return other.request("status")
+    finally:
+        other.close()
+
+
 def cmd_watch(args: argparse.Namespace) -> int:
     client = _client(args)
+    status = _status_once(client)
     client.request("subscribe")
-    print("     t_s   ref_um  self_um   psd_um      T_C        I_A  state", flush=True)
+    runbar = _RunBar(sys.stdout.isatty() and sys.stderr.isatty())
+    print(watch_header(status.get("reference_unit")), flush=True)
+    active = status["state"] in ("running", "stopping")
+    if active:
+        runbar.begin(status)
     try:
         for s in client.stream():
-            print(f"{s['t_s']:8.2f} {_fmt(s['reference'], '8.2f')} "
-                  f"{_fmt(s['deflection_self_um'], '8.2f')} "
-                  f"{_fmt(s['deflection_actual_um'], '8.2f')} {_fmt(s['temperature_C'], '8.2f')} "
-                  f"{s['current_A']:+10.4f}  {s['state']}", flush=True)
+            now_active = s["state"] in ("running", "stopping")
+            if now_active and not active:  # a run began: its unit, its length
+                runbar.close()
+                status = _status_once(client)
+                print(watch_header(status.get("reference_unit")), flush=True)
+                runbar.begin(status)
+            elif active and not now_active:
+                runbar.close()
+            active = now_active
+            runbar.write(f"{s['t_s']:8.2f} {_fmt(s['reference'], '8.2f')} "
+                         f"{_fmt(s['deflection_self_um'], '8.2f')} "
+                         f"{_fmt(s['deflection_actual_um'], '8.2f')} "
+                         f"{_fmt(s['temperature_C'], '8.2f')} "
+                         f"{s['current_A']:+10.4f}  {s['state']}")
+            runbar.update(s["t_s"])
     except KeyboardInterrupt:
         pass
     except BrokenPipeError:
         sys.stderr.close()
     finally:
+        runbar.close()
         client.close()
     return 0

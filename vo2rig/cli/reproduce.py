@@ -26,14 +26,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
+    from vo2rig.cli.progress import for_command
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.reproduce import markdown_table, reproduce, write_outputs
 
     loaded = load_config(args.config)
     out = Path(args.out)
-    result = reproduce(loaded, out, quick=args.quick, seed=args.seed,
-                       feedforward_off_too=not args.no_feedforward_comparison,
-                       reference_yaml=loaded.path.parent / "paper-results.yaml")
+    progress = for_command(args.json)
+    try:
+        result = reproduce(loaded, out, quick=args.quick, seed=args.seed,
+                           feedforward_off_too=not args.no_feedforward_comparison,
+                           reference_yaml=loaded.path.parent / "paper-results.yaml",
+                           progress=progress)
+    finally:
+        progress.end()
     files = write_outputs(result, out)
     result["files"] = files
     if args.json:

@@ -278,6 +278,12 @@ class Daemon:
             "run_dir": str(prepared.run_dir) if prepared and running else self.last_run_dir,
             "elapsed_s": snap.elapsed_s,
             "progress": snap.progress,
+            "duration_s": snap.duration_s,
+            "remaining_s": (max(0.0, snap.duration_s - snap.elapsed_s)
+                            if snap.duration_s is not None and snap.elapsed_s is not None
+                            else None),
+            "mode": prepared.run.program.mode if prepared and running else None,
+            "reference_unit": prepared.meta["reference_unit"] if prepared and running else None,
             "last": {
                 "t_s": snap.t_s, "reference_um": _num(snap.reference),
                 "deflection_self_um": _num(snap.deflection_self_um),

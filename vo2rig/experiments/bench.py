@@ -99,7 +99,8 @@ class Bench:
         self.runner = LoopRunner(self.cycle, self.scheduler, log=self.log)
         self.session = Session(loaded, resolve_runs_dir(loaded, runs_dir), self.models,
                                log=self.log, sim_seed=sim_seed, delta=delta,
-                               background_finalise=background_finalise)
+                               background_finalise=background_finalise,
+                               clock="virtual" if isinstance(clock, VirtualClock) else "wall")
 
     @property
     def runs_dir(self) -> Path:

@@ -17,6 +17,7 @@ from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments.bench import Bench
+from vo2rig.experiments.progress import NO_PROGRESS, Progress, run_listener
 from vo2rig.loop.cycle import Request
 from vo2rig.recording import load_run
 from vo2rig.sensing.branches import Recording
@@ -32,10 +33,20 @@ class Calibration:
     minor_run: Path | None
 
 
-def record_cycle(bench: Bench, experiment: str, overrides: dict[str, Any] | None) -> Path:
+def record_cycle(bench: Bench, experiment: str, overrides: dict[str, Any] | None,
+                 progress: Progress = NO_PROGRESS) -> Path:
     prepared = bench.prepare(experiment, "temperature-pid", overrides)
-    bench.cycle.submit(Request("start", prepared.run))
-    bench.runner.run(until=lambda c: prepared.done)
+    run = prepared.run
+    progress.phase(f"{experiment} (recording)", run.program.duration_s, "s")
+    listener = run_listener(progress, lambda: run.t_start_s if bench.cycle.run is run else None)
+    bench.cycle.listeners.append(listener)
+    bench.cycle.submit(Request("start", run))
+    try:
+        bench.runner.run(until=lambda c: prepared.done)
+    finally:
+        bench.cycle.listeners.remove(listener)
+    progress.advance(run.program.duration_s)
+    progress.end()
     if prepared.run.outcome != "completed":
         fault = prepared.run.fault
         raise ConfigError(str(prepared.run_dir), "", f"calibration cycle {experiment} ended "
@@ -51,20 +62,23 @@ def _recording(run_dir: Path) -> Recording:
 
 def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | None = None,
               overrides: dict[str, Any] | None = None, minor_loops: bool = True,
-              log: Any = None) -> Calibration:
+              log: Any = None, progress: Progress = NO_PROGRESS) -> Calibration:
     simulated = isinstance(loaded.rig.driver, SimDriverConfig)
     clock = VirtualClock() if simulated else WallClock()
     bench = Bench(loaded, clock, runs_dir=runs_dir, log=log, self_sensing=False)
     bench.open()
     try:
-        major = record_cycle(bench, "sweep", overrides)
-        minor = record_cycle(bench, "sweep-minor", overrides) if minor_loops else None
+        major = record_cycle(bench, "sweep", overrides, progress)
+        minor = record_cycle(bench, "sweep-minor", overrides, progress) if minor_loops else None
     finally:
         bench.close()
+    progress.phase("fit", 1, "fit")
     result = fit_all(_recording(major), _recording(minor) if minor else None,
                      config=loaded.rig.sensing, rig_id=loaded.rig.rig_id,
                      recording_id=major.name)
     model_path = Path(out) if out else loaded.resolve(loaded.rig.sensing.model_file)
     model_path.parent.mkdir(parents=True, exist_ok=True)
     save_models(model_path, result.models)
+    progress.advance(1)
+    progress.end()
     return Calibration(result, model_path, major, minor)

@@ -195,7 +195,7 @@ def _tracking_metrics(data: RunData, run: ActiveRun,
     from vo2rig.experiments.metrics import run_metrics
 
     program = run.program
-    t = data["t_s"] - run.t_start_s
+    t = data["t_s"]  # from 0 at the run's first row (record format 2)
     t0 = getattr(program, "scored_from_s", 0.0)
     keep = (t >= t0 - 1e-9) & (t < program.duration_s)
     metrics = run_metrics(

@@ -17,6 +17,7 @@ import yaml
 
 from vo2rig.config.rig import LoadedConfig, RigConfig
 from vo2rig.control.config import CONTROLLER_NAMES
+from vo2rig.experiments.progress import NO_PROGRESS, Progress
 from vo2rig.experiments.simulate import simulate
 
 EXPERIMENTS = ("step", "multisine", "multisine-noise")
@@ -51,10 +52,11 @@ def _with_feedforward(loaded: LoadedConfig, enabled: bool) -> LoadedConfig:
 
 def reproduce(loaded: LoadedConfig, out: Path, *, quick: bool = False, seed: int = 1,
               feedforward_off_too: bool = True, reference_yaml: Path | None = None,
-              ) -> dict[str, Any]:
+              progress: Progress = NO_PROGRESS) -> dict[str, Any]:
     runs_dir = out / "runs"
     variants = [("on", True)] + ([("off", False)] if feedforward_off_too else [])
-    rows = []
+    rows: list[dict[str, Any]] = []
+    progress.phase("reproduce", len(variants) * len(EXPERIMENTS) * len(CONTROLLERS), "run")
     for ff_label, ff in variants:
         cfg = _with_feedforward(loaded, ff)
         for exp in EXPERIMENTS:
@@ -65,6 +67,9 @@ def reproduce(loaded: LoadedConfig, out: Path, *, quick: bool = False, seed: int
                 rows.append({"experiment": exp, "controller": ctrl, "feedforward": ff_label,
                              "outcome": s["outcome"], "run_dir": s["run_dir"],
                              "ticks": s["ticks"], **s["metrics"]})
+                progress.advance(len(rows), f"{exp} {ctrl} feedforward {ff_label}: "
+                                 f"{s['outcome']}")
+    progress.end()
     paper = paper_results(reference_yaml)
     return {"quick": quick, "seed": seed, "rows": rows, "paper": paper,
             "improvement_vs_pid_percent": improvements(rows)}

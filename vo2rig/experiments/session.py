@@ -28,11 +28,20 @@ from vo2rig.experiments import definitions as defs
 from vo2rig.experiments.controllers import Binding, UnknownController, bind_controller
 from vo2rig.loop.cycle import ActiveRun
 from vo2rig.loop.safety import Fault
-from vo2rig.recording import COLUMNS, RunWriter, catalog, create_run, load_run
+from vo2rig.recording import (
+    COLUMNS,
+    FLAG_BITS,
+    RECORD_FORMAT,
+    RunWriter,
+    catalog,
+    column_units,
+    create_run,
+    load_run,
+)
+from vo2rig.recording.writer import REFERENCE_UNITS
 from vo2rig.sensing.model_file import SensingModels
 
 _FINALISE_RETRY_S = 1.0  # a refused final meta.json is tried again this often
-REFERENCE_UNITS = {"deflection": "um", "temperature": "C", "current": "A"}
 
 
 def config_hash(loaded: LoadedConfig) -> str:
@@ -90,8 +99,10 @@ class Session:
 
     def __init__(self, loaded: LoadedConfig, runs_dir: Path, models: SensingModels | None, *,
                  log: Callable[..., None], sim_seed: int | None = None,
-                 delta: float | None = None, background_finalise: bool = False) -> None:
+                 delta: float | None = None, background_finalise: bool = False,
+                 clock: str = "wall") -> None:
         self.loaded = loaded
+        self.clock = clock  # "wall" (the daemon) or "virtual" (simulations): meta.json says
         self.rig = loaded.rig
         self.runs_dir = runs_dir
         self.models = models  # None: no self-sensing (deflection programs are refused)
@@ -138,6 +149,7 @@ class Session:
                               "no self-sensing model: run `vo2rig calibrate` first")
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S")
         meta = {
+            "record_format": RECORD_FORMAT,
             "run_id": None,  # the unique directory name, set when the record is created
             "experiment": {"name": name, "kind": exp.kind, "params": exp.plain_params(),
                            "source": exp.source},
@@ -158,6 +170,13 @@ class Session:
             "outcome": None,
             "fault": None,
             "columns": list(COLUMNS),
+            "units": column_units(program.mode),
+            "flags": {str(bit): name for bit, name in FLAG_BITS.items()},
+            # t_s counts from the run's first row; the clock it was read from; the wall time
+            # of that first row (set when the record ends; the first row's wall_time_s too)
+            "clock": self.clock,
+            "t0_unix_s": None,
+            "t0_utc": None,
         }
         # raises RecordError, leaving nothing behind, when the disk refuses the record
         writer = create_run(self.runs_dir, f"{stamp}-{name}-{ctrl}", meta,
@@ -211,6 +230,10 @@ class Session:
             self._record_io(prepared, f"metrics.json: {exc}")
         except Exception as exc:  # metrics must never keep the record from being finalised
             self.log("metrics_error", run=run_id, error=repr(exc))
+        t0 = writer.t0_unix_s
+        if t0 is not None:
+            prepared.meta.update(t0_unix_s=round(t0, 3), t0_utc=dt.datetime.fromtimestamp(
+                t0, dt.UTC).isoformat(timespec="milliseconds"))
         prepared.meta.update(ended=_now(), outcome=outcome,
                              fault=fault.as_dict() if fault else None)
         self._write_final_meta(prepared)

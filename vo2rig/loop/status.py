@@ -45,6 +45,7 @@ class LoopStatus:
     clamps: int = 0  # output-limiter clamps so far
     driver_ok: bool = False  # the driver's health at the last poll
     driver: Mapping[str, int] = field(default_factory=lambda: _NO_COUNTERS)  # at the last poll
+    duration_s: float | None = None  # the running program's length
 
 
 class StatusPublisher:
@@ -65,16 +66,17 @@ class StatusPublisher:
             self._since_poll = 0
             self._poll(cycle.driver.health())
         run = cycle.run
-        name = elapsed = progress = None
+        name = elapsed = progress = duration = None
         if run is not None and cycle.state in (RUNNING, STOPPING):
             name = run.name
             elapsed = max(0.0, rec.t_s - run.t_start_s)
-            progress = min(1.0, elapsed / run.program.duration_s)
+            duration = run.program.duration_s
+            progress = min(1.0, elapsed / duration)
         self.latest = LoopStatus(
             rec.k, rec.t_s, cycle.state, rec.reference, rec.deflection_self_um,
             rec.deflection_actual_um, rec.temperature_C, rec.resistance_ohm, rec.current_A,
             name, elapsed, progress, cycle.fault, cycle.limiter.clamps, self._health_ok,
-            self._counters)
+            self._counters, duration)
 
     def _poll(self, health: Health) -> None:
         self._health_ok = health.ok

@@ -21,9 +21,12 @@ if TYPE_CHECKING:
     from vo2rig.recording.reader import RunData, load_run
     from vo2rig.recording.writer import (
         COLUMNS,
+        FLAG_BITS,
+        RECORD_FORMAT,
         RecordError,
         RunWriter,
         atomic_write_json,
+        column_units,
         create_run,
     )
 
@@ -31,13 +34,14 @@ _WHERE = {
     "INTERRUPTED": "catalog", "discard": "catalog", "is_live": "catalog",
     "list_runs": "catalog", "mark_interrupted": "catalog", "resolve_runs_dir": "catalog",
     "RunData": "reader", "load_run": "reader",
-    "COLUMNS": "writer", "RecordError": "writer", "RunWriter": "writer",
+    "COLUMNS": "writer", "FLAG_BITS": "writer", "RECORD_FORMAT": "writer",
+    "column_units": "writer", "RecordError": "writer", "RunWriter": "writer",
     "atomic_write_json": "writer", "create_run": "writer",
 }
 
 __all__ = [
-    "COLUMNS", "INTERRUPTED", "RecordError", "RunData", "RunWriter", "atomic_write_json",
-    "create_run", "discard", "is_live", "list_runs", "load_run", "mark_interrupted",
+    "COLUMNS", "FLAG_BITS", "INTERRUPTED", "RECORD_FORMAT", "RecordError", "RunData",
+    "RunWriter", "atomic_write_json", "column_units", "create_run", "discard", "is_live", "list_runs", "load_run", "mark_interrupted",
     "resolve_runs_dir",
 ]
 

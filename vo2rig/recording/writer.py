@@ -36,15 +36,38 @@ import os
 import secrets
 import shutil
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
+# The record format's version (meta.json `record_format`; CHANGELOG.md). 2: `t_s` starts at 0
+# at the run's start, the `wall_time_s` column, `units`, `flags` and `t0_unix_s` in meta.json.
+RECORD_FORMAT = 2
 COLUMNS = (
     "t_s", "reference", "deflection_self_um", "deflection_actual_um", "resistance_ohm",
     "temperature_C", "controller_A", "noise_A", "current_A", "lateness_ms", "flags",
+    "wall_time_s",
 )
-# The reference's unit depends on the experiment's mode (um, C or A); meta.json names it.
-_ROW = "{:.4f},{:.6g},{:.4f},{:.4f},{:.6g},{:.4f},{:.6f},{:.6f},{:.6f},{:.3f},{:d}\n"
+# The reference's unit depends on the experiment's mode (um, C or A): see `column_units`.
+_ROW = "{:.4f},{:.6g},{:.4f},{:.4f},{:.6g},{:.4f},{:.6f},{:.6f},{:.6f},{:.3f},{:d},{:.3f}\n"
+REFERENCE_UNITS = {"deflection": "um", "temperature": "C", "current": "A"}
+_UNITS = {
+    "t_s": "s", "deflection_self_um": "um", "deflection_actual_um": "um",
+    "resistance_ohm": "ohm", "temperature_C": "C", "controller_A": "A", "noise_A": "A",
+    "current_A": "A", "lateness_ms": "ms", "flags": "", "wall_time_s": "s",
+}
+# The bits of the `flags` column (the cycle's FLAG_* constants, vo2rig/loop/cycle.py).
+FLAG_BITS = {
+    1: "sensing_invalid",  # the self-sensing estimator clamped or held this sample
+    2: "clamped",  # the output limiter changed the command
+    4: "tripped",  # a fault tripped on this tick
+    8: "board_flag",  # the board reported a status flag
+}
+
+
+def column_units(mode: str) -> dict[str, str]:
+    """The unit of every column of a record whose program runs in `mode`."""
+    return {c: REFERENCE_UNITS[mode] if c == "reference" else _UNITS[c] for c in COLUMNS}
 
 LOCK_NAME = ".lock"
 RESERVE_NAME = ".meta.final"
@@ -108,6 +131,9 @@ class RunWriter:
         self.samples_path = run_dir / "samples.csv"
         self.rows = 0
         self.closed = False
+        # the run's clock at its first row (its start tick): `t_s` is written from there
+        self.origin_s: float | None = None
+        self.t0_unix_s: float | None = None  # the wall time of that first row
         # an I/O error of the fsync thread, raised by the next `record` (the tick's thread)
         self.error: OSError | None = None
         self._lock_fd = -1
@@ -207,11 +233,14 @@ class RunWriter:
         if self.error is not None:
             self.closed = True
             raise self.error
+        now = time.time()
+        if self.origin_s is None:
+            self.origin_s, self.t0_unix_s = rec.t_s, now
         try:
             self._write(_ROW.format(
-                rec.t_s, rec.reference, rec.deflection_self_um, rec.deflection_actual_um,
+                rec.t_s - self.origin_s, rec.reference, rec.deflection_self_um, rec.deflection_actual_um,
                 rec.resistance_ohm, rec.temperature_C, rec.controller_A, rec.noise_A,
-                rec.current_A, rec.lateness_s * 1e3, rec.flags,
+                rec.current_A, rec.lateness_s * 1e3, rec.flags, now,
             ).encode())
         except OSError:
             self.closed = True

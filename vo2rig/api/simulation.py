@@ -1,0 +1,48 @@
+"""`vo2rig.simulate(...)`: one experiment on the simulated rig (virtual clock), from Python."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from vo2rig.api.errors import InvalidParameter, RecordIOError, RigError, UnknownName
+from vo2rig.api.records import Run, open_run
+
+
+def simulate(experiment: str, controller: str | None = None, *,
+             config: str | Path | None = None, seed: int | None = None,
+             delta: float | None = None, runs_dir: str | Path | None = None,
+             **params: Any) -> Run:
+    """Run `experiment` on the simulated rig of `config` (default: the usual lookup) as
+    `vo2rig simulate` does, parameters overridden by keyword (`hold_s=20`), and return the
+    record it wrote (`Run`: `.outcome`, `.metrics`, `.data`).
+
+    Raises UnknownName, InvalidParameter (bad name, parameter or config), RecordIOError."""
+    from vo2rig.config.rig import load_config
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.experiments.controllers import UnknownController
+    from vo2rig.experiments.definitions import UnknownExperiment
+    from vo2rig.experiments.simulate import simulate as run_simulation
+    from vo2rig.recording.writer import RecordError
+
+    if delta is not None and not -1.0 <= delta <= 1.0:
+        raise InvalidParameter(f"delta: expected a number in [-1, 1], got {delta}")
+    try:
+        loaded = load_config(str(config) if config is not None else None)
+        result = run_simulation(loaded, experiment, controller, seed=seed, delta=delta,
+                                overrides=params or None,
+                                runs_dir=str(runs_dir) if runs_dir is not None else None)
+    except (UnknownExperiment, UnknownController) as exc:
+        raise UnknownName(str(exc), getattr(exc, "kind", None)) from None
+    except ConfigError as exc:
+        raise InvalidParameter(str(exc)) from None
+    except RecordError as exc:
+        raise RecordIOError(str(exc)) from None
+    run = open_run(result.prepared.run_dir)
+    if result.prepared.record_error:
+        raise RigError(f"{run.path}: record incomplete: {result.prepared.record_error}",
+                       "record_io")
+    return run
+
+
+__all__ = ["simulate"]

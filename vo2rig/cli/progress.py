@@ -1,0 +1,120 @@
+"""Progress of long commands on the terminal or as lines (see vo2rig.experiments.progress).
+
+On a terminal (stderr a TTY, no `--json`): a tqdm bar per phase with elapsed and remaining
+time. Otherwise one JSON line per phase on stderr when it starts and ends, and one per noted
+step (`{"event": "progress", "phase": ..., "done": ..., "total": ..., "elapsed_s": ...,
+"remaining_s": ...}`), so logs and `--json` output (on stdout) stay machine-readable.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from typing import IO, Any
+
+
+def _eta(done: float, total: float, elapsed: float) -> float | None:
+    if done <= 0 or total <= 0:
+        return None
+    return max(0.0, elapsed * (total - done) / done)
+
+
+class BarProgress:
+    """A tqdm bar per phase (on stderr)."""
+
+    def __init__(self, stream: IO[str] | None = None) -> None:
+        self.stream = stream or sys.stderr
+        self._bar: Any = None
+
+    def phase(self, name: str, total: float, unit: str) -> None:
+        from tqdm import tqdm
+
+        self.end()
+        fmt = ("{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} " + unit +
+               " [{elapsed} elapsed, {remaining} left]")
+        self._bar = tqdm(total=total, desc=name, file=self.stream, bar_format=fmt,
+                         dynamic_ncols=True, mininterval=0.2, leave=True)
+
+    def advance(self, done: float, note: str = "") -> None:
+        bar = self._bar
+        if bar is None:
+            return
+        if note:
+            bar.set_postfix_str(note, refresh=False)
+        bar.update(min(done, bar.total) - bar.n)
+
+    def end(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+class LineProgress:
+    """One JSON line per phase start and end and per noted step."""
+
+    def __init__(self, stream: IO[str] | None = None, clock: Any = time.monotonic) -> None:
+        self.stream = stream or sys.stderr
+        self.clock = clock
+        self._name: str | None = None
+        self._total = 0.0
+        self._unit = ""
+        self._done = 0.0
+        self._started = 0.0
+
+    def _line(self, state: str, note: str = "") -> None:
+        elapsed = self.clock() - self._started
+        remaining = 0.0 if state == "done" else _eta(self._done, self._total, elapsed)
+        line = {"event": "progress", "phase": self._name, "state": state,
+                "done": round(self._done, 3), "total": round(self._total, 3),
+                "unit": self._unit, "elapsed_s": round(elapsed, 2),
+                "remaining_s": None if remaining is None else round(remaining, 2)}
+        if note:
+            line["note"] = note
+        print(json.dumps(line), file=self.stream, flush=True)
+
+    def phase(self, name: str, total: float, unit: str) -> None:
+        self.end()
+        self._name, self._total, self._unit = name, float(total), unit
+        self._done, self._started = 0.0, self.clock()
+        self._line("started")
+
+    def advance(self, done: float, note: str = "") -> None:
+        if self._name is None:
+            return
+        self._done = min(float(done), self._total)
+        if note:
+            self._line("step", note)
+
+    def end(self) -> None:
+        if self._name is not None:
+            self._done = self._total
+            self._line("done")
+            self._name = None
+
+
+def for_command(json_output: bool, stream: IO[str] | None = None) -> BarProgress | LineProgress:
+    """A bar on a terminal, lines otherwise (and always with --json)."""
+    stream = stream or sys.stderr
+    if not json_output and stream.isatty():
+        return BarProgress(stream)
+    return LineProgress(stream)
+
+
+def bar(fraction: float, width: int = 24) -> str:
+    """A text bar for one-shot output (`status`): [#########---------------]."""
+    fraction = min(1.0, max(0.0, fraction))
+    n = int(round(fraction * width))
+    return "[" + "#" * n + "-" * (width - n) + "]"
+
+
+def duration(seconds: float | None) -> str:
+    """1:02:03, 2:03 or 3.2 s."""
+    if seconds is None:
+        return "-"
+    if seconds < 60:
+        return f"{seconds:.1f} s"
+    s = int(round(seconds))
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
