@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         m = s["metrics"]
         print(f"{s['experiment']} with {s['controller']}: {s['outcome']} after {s['ticks']} "
               f"ticks ({s['duration_s']:.0f} s simulated) -> {s['run_dir']}")
-        for k, v in m.items():
+        for k, v in {**m, **s.get("metrics_C", {})}.items():
             if v is not None:
                 print(f"  {k:24s} {v:10.3f}")
         if "sysid" in s:

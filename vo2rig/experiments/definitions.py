@@ -21,11 +21,12 @@ within `safety.current_limit_A`, frequencies below the loop's Nyquist frequency.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, NoReturn
 
 from vo2rig.config.files import parse_yaml_value, read_yaml
 from vo2rig.config.schema import (
@@ -138,6 +139,76 @@ class SysidParams:
         _within_a_day("hold_s", len(self.currents_A) * (self.hold_s + self.rest_s))
 
 
+WAVEFORM_CSV_RE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}(/[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63})"
+                             r"{0,3}\.csv")
+
+
+@dataclass(frozen=True)
+class WaveformParams:
+    """Your own reference: a CSV file of (time_s, value) or an expression of t, in um or C."""
+
+    mode: Literal["deflection", "temperature"] = "deflection"
+    # a function of t (seconds from the waveform's start): vo2rig/experiments/expression.py
+    expression: str = ""
+    # a CSV file in the experiments directory (or below it): vo2rig/experiments/waveform.py
+    csv: str = ""
+    # the waveform's length; 0: the CSV's last time (an expression needs one)
+    duration_s: float = num(0.0, ge=0, le=DAY_S)
+    # hold the waveform's first value this long first (recorded, not scored)
+    initial_s: float = num(0.0, ge=0, le=DAY_S)
+    # the CSV's rows, read when the experiment is loaded (not a parameter)
+    times: tuple[float, ...] = field(default=(), init=False, compare=False, repr=False)
+    values: tuple[float, ...] = field(default=(), init=False, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if bool(self.expression) == bool(self.csv):
+            raise ValueError("expression: expected exactly one of expression and csv")
+        if self.expression:
+            from vo2rig.experiments.expression import compile_expression
+
+            try:
+                compile_expression(self.expression)
+            except ValueError as exc:
+                raise ValueError(f"expression: {exc}") from None
+            if self.duration_s <= 0:
+                raise ValueError("duration_s: expected a length > 0 s for an expression")
+        if self.csv and not WAVEFORM_CSV_RE.fullmatch(self.csv):
+            raise ValueError("csv: expected a relative path of names ending in .csv, inside "
+                             "the experiments directory (no '..', at most 4 levels)")
+        _within_a_day("duration_s", self.initial_s + self.duration_s)
+
+    @property
+    def length_s(self) -> float:
+        """The waveform's length: duration_s, else the CSV's last time."""
+        return self.duration_s or (self.times[-1] if self.times else 0.0)
+
+    def load(self, directory: Path, source: str) -> None:
+        """Read the CSV (relative to the experiments directory) into `times` and `values`."""
+        if not self.csv:
+            return
+        from vo2rig.experiments.waveform import read_waveform_csv
+
+        root = directory.resolve()
+        path = (directory / self.csv).resolve()
+        if root not in path.parents:
+            raise ConfigError(source, "params.csv", "expected a file inside the experiments "
+                              "directory")
+        times, values = read_waveform_csv(path, str(directory / self.csv))
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "values", values)
+        if self.length_s <= 0:
+            raise ConfigError(source, "params.duration_s", "the CSV ends at t = 0: give a "
+                              "duration_s > 0")
+        _within_a_day_config(source, self.initial_s + self.length_s)
+
+
+def _within_a_day_config(source: str, total_s: float) -> None:
+    try:
+        _within_a_day("duration_s", total_s)
+    except ValueError as exc:
+        raise ConfigError(source, "params.duration_s", str(exc).partition(": ")[2]) from None
+
+
 def _within_a_day(key: str, total_s: float) -> None:
     if total_s > DAY_S:
         raise ValueError(f"{key}: expected a run of at most a day ({DAY_S:g} s) in all, got "
@@ -189,6 +260,14 @@ def _sysid_program(p: SysidParams, period_s: float, seed: int | None) -> Program
                             mode="current")
 
 
+def _waveform_program(p: WaveformParams, period_s: float, seed: int | None) -> Program:
+    from vo2rig.experiments.expression import compile_expression
+    from vo2rig.experiments.waveform import WaveformProgram
+
+    fn = compile_expression(p.expression) if p.expression else None
+    return WaveformProgram(p.length_s, p.mode, p.times, p.values, fn, p.initial_s)
+
+
 def _tracking_metrics(data: RunData, run: ActiveRun,
                       step_info: tuple[float, Any, float] | None) -> dict[str, Any]:
     """Deflection tracking over the scored part: from the program's scored_from_s to its end."""
@@ -213,6 +292,22 @@ def _score_multisine(data: RunData, run: ActiveRun, p: MultisineParams) -> dict[
     return _tracking_metrics(data, run, None)
 
 
+def _score_waveform(data: RunData, run: ActiveRun, p: WaveformParams) -> dict[str, Any]:
+    if p.mode == "deflection":
+        return _tracking_metrics(data, run, None)
+    import numpy as np
+
+    t = data["t_s"]
+    t0 = p.initial_s
+    keep = (t >= t0 - 1e-9) & (t < run.program.duration_s)
+    e = data["reference"][keep] - data["temperature_C"][keep]
+    if not len(e):
+        return {"scored_from_s": t0}
+    return {"rmse_C": float(np.sqrt(np.mean(e ** 2))), "max_error_C": float(np.max(np.abs(e))),
+            "effort_sd_ma": float(1000 * np.std(data["controller_A"][keep])),
+            "scored_from_s": t0}
+
+
 def _score_sysid(data: RunData, run: ActiveRun, p: SysidParams) -> dict[str, Any]:
     from vo2rig.experiments.sysid import fit_steps
 
@@ -226,13 +321,14 @@ KINDS: dict[str, Kind] = {
     "multisine": Kind(MultisineParams, _multisine_program, _score_multisine),
     "sweep": Kind(SweepParams, _sweep_program),  # a calibration recording: no metrics
     "sysid": Kind(SysidParams, _sysid_program, _score_sysid),
+    "waveform": Kind(WaveformParams, _waveform_program, _score_waveform),
 }
 PARAMS = {name: kind.params for name, kind in KINDS.items()}
 
 
 @dataclass(frozen=True)
 class ExperimentFile:
-    kind: Literal["step", "multisine", "sweep", "sysid"]
+    kind: Literal["step", "multisine", "sweep", "sysid", "waveform"]
     description: str = ""
     controllers: tuple[str, ...] = DEFLECTION_CONTROLLERS
     default_controller: str = "hinf"
@@ -250,7 +346,8 @@ class Experiment:
     source: str
 
     def plain_params(self) -> dict[str, Any]:
-        return {f.name: getattr(self.params, f.name) for f in dataclasses.fields(self.params)}
+        return {f.name: getattr(self.params, f.name) for f in dataclasses.fields(self.params)
+                if f.init}
 
 
 class UnknownExperiment(ConfigError):
@@ -327,7 +424,7 @@ def rig_limits(rig: Any, models: Any = None) -> RigLimits:
 
 def check_against_rig(kind: str, params: Any, limits: RigLimits, source: str) -> None:
     """Raise a ConfigError naming the parameter that asks for more than the rig allows."""
-    def fail(key: str, message: str) -> None:
+    def fail(key: str, message: str) -> NoReturn:
         raise ConfigError(source, f"params.{key}", message)
 
     if kind in ("step", "multisine"):
@@ -357,11 +454,43 @@ def check_against_rig(kind: str, params: Any, limits: RigLimits, source: str) ->
             if not lo <= v <= hi:
                 fail(key, f"expected within safety.temperature_min_C .. temperature_max_C = "
                      f"{lo:g} .. {hi:g} C, got {v:g}")
+    if kind == "waveform":
+        _check_waveform(params, limits, fail)
     if kind == "sysid":
         for i, v in enumerate(params.currents_A):
             if abs(v) > limits.current_A + 1e-12:
                 fail(f"currents_A[{i}]", f"expected within +-safety.current_limit_A = "
                      f"+-{limits.current_A:g} A, got {v:g}")
+
+
+def _check_waveform(p: WaveformParams, limits: RigLimits,
+                    fail: Callable[[str, str], NoReturn]) -> None:
+    """Every tick's reference within the rig's range: the CSV's rows (interpolation stays
+    between them), or the expression evaluated at every tick of the run."""
+    if p.mode == "deflection":
+        (lo, hi), what, unit = limits.deflection_um, limits.deflection_what, "um"
+    else:
+        (lo, hi), unit = limits.temperature_C, "C"
+        what = "safety.temperature_min_C .. temperature_max_C ="
+    span = f"{what} {lo:.4g} .. {hi:.4g} {unit}"
+    if p.csv:
+        for i, (t, v) in enumerate(zip(p.times, p.values, strict=True)):
+            if not lo - 1e-9 <= v <= hi + 1e-9:
+                fail("csv", f"{p.csv}: row {i + 1} (t = {t:g} s): expected a value within "
+                     f"{span}, got {v:g}")
+        return
+    from vo2rig.experiments.expression import compile_expression
+
+    fn = compile_expression(p.expression)
+    period = 0.5 / limits.nyquist_Hz
+    for k in range(int(p.length_s / period) + 1):
+        t = k * period
+        try:
+            v = fn(t)
+        except (ArithmeticError, ValueError) as exc:
+            fail("expression", f"at t = {t:g} s: cannot be evaluated: {exc}")
+        if not (math.isfinite(v) and lo - 1e-9 <= v <= hi + 1e-9):
+            fail("expression", f"at t = {t:g} s: expected a value within {span}, got {v:g}")
 
 
 def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None = None,
@@ -393,6 +522,8 @@ def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None
         params.update(overrides)
         source = f"{path} (with --set)"
     built: Any = build(PARAMS[spec.kind], params, source, "params")
+    if isinstance(built, WaveformParams):
+        built.load(directory, source)
     if limits is not None:
         check_against_rig(spec.kind, built, limits, source)
     return Experiment(

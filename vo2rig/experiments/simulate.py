@@ -38,6 +38,9 @@ class SimulationResult:
             "record_error": p.record_error,
             "metrics": {k: m.get(k) for k in ("rmse_um", "max_error_um", "steady_state_error_um",
                                                "effort_sd_ma", "self_sensing_rmse_um")},
+            # a temperature-mode run is scored in C
+            **({"metrics_C": {k: m[k] for k in ("rmse_C", "max_error_C")}}
+               if "rmse_C" in m else {}),
             **({"sysid": m["steps"]} if "steps" in m else {}),
         }
 
