@@ -38,7 +38,8 @@ def _numeric_fields(cls: type, prefix: str = "") -> list[tuple[str, Any, dict[st
     out: list[tuple[str, Any, dict[str, Any]]] = []
     hints = get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        out.extend(_numeric(hints[f.name], f"{prefix}{f.name}", dict(f.metadata)))
+        if f.init:  # a field the schema does not read (a waveform's CSV rows) is no key
+            out.extend(_numeric(hints[f.name], f"{prefix}{f.name}", dict(f.metadata)))
     return out
 
 

@@ -99,7 +99,8 @@ def test_unknown_name_lists_only_valid_names(rig_dir: Path) -> None:
         defs.load_experiment(rig_dir / "experiments", "nope")
     msg = str(exc.value)
     assert msg.endswith("unknown experiment 'nope' (available: multisine, multisine-noise, step, "
-                        "sweep, sweep-minor, sysid)")
+                        "sweep, sweep-minor, sysid, waveform, waveform-csv, "
+                        "waveform-temperature)")
 
 
 def test_a_directory_named_like_an_experiment_is_unknown(rig_dir: Path) -> None:

@@ -23,7 +23,9 @@ def test_the_definition_file_accepts_exactly_the_registered_kinds() -> None:
 @pytest.mark.parametrize("name", sorted(defs.KINDS))
 def test_each_kind_builds_its_program_from_default_parameters(name: str) -> None:
     kind = defs.KINDS[name]
-    program = kind.program(kind.params(), 0.125, None)
+    # a waveform has no default reference: the least it needs
+    needed = {"waveform": {"expression": "35", "duration_s": 10.0}}.get(name, {})
+    program = kind.program(kind.params(**needed), 0.125, None)
     assert program.mode in ("deflection", "temperature", "current")
     assert program.duration_s > 0
     assert np.isfinite(program.reference(0.0)) and np.isfinite(program.reference(1e9))

@@ -82,7 +82,7 @@ def test_corrupt_middle_row_is_a_clear_error(tmp_path: Path) -> None:
     lines = path.read_text().splitlines()
     lines[2] = "1,2"
     path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(ConfigError, match=r"samples.csv: line 3: expected 11 fields, got 2"):
+    with pytest.raises(ConfigError, match=r"samples.csv: line 3: expected 12 fields, got 2"):
         load_run(tmp_path / "r")
 
 
@@ -111,7 +111,10 @@ def test_rows_are_flushed_as_they_are_written(tmp_path: Path) -> None:
     rec.t_s = 1.0
     w.record(rec)
     # another reader sees the row at once, without close()
-    assert load_run(tmp_path / "r")["t_s"].tolist() == [1.0]
+    assert load_run(tmp_path / "r")["t_s"].tolist() == [0.0]  # from the run's first row
+    rec.t_s = 1.125
+    w.record(rec)
+    assert load_run(tmp_path / "r")["t_s"].tolist() == [0.0, 0.125]
     w.close()
 
 
