@@ -59,16 +59,16 @@ def _plot(path: Path, loop, steps) -> None:
     t, y, r = loop.temperature_C, loop.deflection_um, loop.resistance_ohm
     ax[0, 0].plot(t[h], y[h], label="heating")
     ax[0, 0].plot(t[c], y[c], label="cooling")
-    ax[0, 0].set(xlabel="temperature (C)", ylabel="deflection (um)", title="deflection vs T")
+    ax[0, 0].set(xlabel="temperature (°C)", ylabel="deflection (µm)", title="deflection vs T")
     ax[0, 1].semilogy(t[h], r[h], label="heating")
     ax[0, 1].semilogy(t[c], r[c], label="cooling")
-    ax[0, 1].set(xlabel="temperature (C)", ylabel="resistance (ohm)", title="resistance vs T")
+    ax[0, 1].set(xlabel="temperature (°C)", ylabel="resistance (Ω)", title="resistance vs T")
     ax[1, 0].semilogx(r[h], y[h], label="heating")
     ax[1, 0].semilogx(r[c], y[c], label="cooling")
-    ax[1, 0].set(xlabel="resistance (ohm)", ylabel="deflection (um)", title="deflection vs R")
+    ax[1, 0].set(xlabel="resistance (Ω)", ylabel="deflection (µm)", title="deflection vs R")
     for s in steps:
         ax[1, 1].plot(s.t_s, s.temperature_C, label=f"{s.current_A:+.1f} A")
-    ax[1, 1].set(xlabel="time (s)", ylabel="RTD temperature (C)", title="Table I current steps")
+    ax[1, 1].set(xlabel="time (s)", ylabel="RTD temperature (°C)", title="Table I current steps")
     for a in ax.flat:
         a.grid(True, alpha=0.3)
         a.legend()

@@ -1,53 +1,161 @@
-"""Figures like the paper's from run records: deflection vs reference, error, effort, spectrum."""
+"""Figures like the paper's from run records (`vo2rig report`, `vo2rig reproduce`).
+
+Deflection runs (Fig. 6-12 of the paper): the PSD's deflection and the self-sensed one
+beside it (Fig. 6(a)/(b)), each against the reference; the tracking error over the scored
+part only, its axis scaled to that part; the Peltier input (the applied current, including
+any injected noise, with the controller's own output for noise runs: Fig. 11(b)); the error
+spectrum of the scored part (Fig. 12), noise and no-noise runs overlaid when both are given.
+The unscored pre-hold is shaded where the whole run is drawn. Temperature runs are drawn and
+scored in °C (the RTD against the reference). Every overlaid run gets its own legend entry.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from vo2rig.config.schema import ConfigError
 from vo2rig.experiments.metrics import spectrum
-from vo2rig.recording import load_run
+from vo2rig.recording import RunData, load_run
+
+UNIT_LABEL = {"um": "µm", "C": "°C", "A": "A"}
+_MEASURED = {"deflection": "deflection_actual_um", "temperature": "temperature_C"}
 
 
-def report_figure(run_dirs: Sequence[Path], out: Path, title: str = "") -> Path:
+def _mode(run: RunData) -> str:
+    return str(run.meta.get("mode") or "deflection")
+
+
+def _scored_from(run: RunData) -> float:
+    if run.metrics and "scored_from_s" in run.metrics:
+        return float(run.metrics["scored_from_s"])
+    params = (run.meta.get("experiment") or {}).get("params") or {}
+    return float(params.get("initial_s", 0.0) or 0.0)
+
+
+def _noise(run: RunData) -> bool:
+    return bool(len(run) and np.any(run["noise_A"] != 0.0))
+
+
+def run_labels(runs: Sequence[RunData]) -> list[str]:
+    """One distinct legend entry per run: the controller, then what tells equal ones apart
+    (noise, feedforward off, the run id)."""
+    base = []
+    for run in runs:
+        ctrl = (run.meta.get("controller") or {}).get("name") or run.path.name
+        extras = []
+        if _noise(run):
+            extras.append("noise")
+        resolved = ((run.meta.get("config") or {}).get("resolved") or {})
+        ff = ((resolved.get("control") or {}).get("feedforward") or {}).get("enabled")
+        if ff is False and _mode(run) == "deflection":
+            extras.append("ff off")
+        base.append(f"{ctrl} ({', '.join(extras)})" if extras else str(ctrl))
+    out = []
+    for label, run in zip(base, runs, strict=True):
+        out.append(label if base.count(label) == 1 else f"{label} {run.path.name}")
+    return out
+
+
+def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
+    """The report as a matplotlib Figure (Agg), not saved; all runs must share one mode."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = [load_run(d) for d in run_dirs]
-    fig, ax = plt.subplots(2, 2, figsize=(12, 8))
+    modes = {_mode(r) for r in runs}
+    if len(modes) != 1:
+        raise ConfigError(", ".join(str(r.path) for r in runs), "",
+                          f"cannot overlay runs of different modes ({', '.join(sorted(modes))})")
+    mode = modes.pop()
+    if mode not in _MEASURED:
+        raise ConfigError(str(runs[0].path), "", f"no report for {mode}-mode runs (an "
+                          "open-loop current program: plot its columns from the record)")
+    unit = UNIT_LABEL["um" if mode == "deflection" else "C"]
+    measured = _MEASURED[mode]
+    labels = run_labels(runs)
+    deflection = mode == "deflection"
+    fig, axes = plt.subplots(3 if deflection else 2, 2, figsize=(13, 11 if deflection else 8))
+    ax = {name: a for name, a in zip(
+        ["psd", "self", "error", "input", "spectrum", "self_error"] if deflection else
+        ["psd", "error", "input", "spectrum"], axes.flat, strict=True)}
     ref_drawn = False
-    for run in runs:
-        label = (run.meta.get("controller") or {}).get("name", run.path.name)
+    err_lo, err_hi = np.inf, -np.inf
+    scored_max = 0.0
+    for run, label in zip(runs, labels, strict=True):
         t = run["t_s"] - run["t_s"][0] if len(run) else run["t_s"]
-        scored = run.metrics.get("scored_from_s", 0.0) if run.metrics else 0.0
-        keep = t >= scored
+        scored = _scored_from(run)
+        scored_max = max(scored_max, scored)
+        keep = t >= scored - 1e-9
         ref = run["reference"]
-        err = ref - run["deflection_actual_um"]
+        err = ref - run[measured]
+        finite = keep & np.isfinite(err)
+        rmse = float(np.sqrt(np.mean(err[finite] ** 2))) if finite.any() else float("nan")
         if not ref_drawn:
-            ax[0, 0].plot(t, ref, "k--", lw=1, label="reference")
+            ax["psd"].plot(t, ref, "k--", lw=1, label="reference")
+            if deflection:
+                ax["self"].plot(t, ref, "k--", lw=1, label="reference")
             ref_drawn = True
-        ax[0, 0].plot(t, run["deflection_actual_um"], lw=1, label=f"{label} (PSD)")
-        ax[0, 1].plot(t, err, lw=0.8, label=label)
-        ax[1, 0].plot(t, run["controller_A"] * 1e3, lw=0.8, label=label)
-        e = err[keep & np.isfinite(err)]
+        ax["psd"].plot(t, run[measured], lw=1, label=label)
+        ax["error"].plot(t[keep], err[keep], lw=0.8, label=f"{label}: RMSE {rmse:.3g} {unit}")
+        if finite.any():
+            err_lo, err_hi = min(err_lo, float(err[finite].min())), max(err_hi,
+                                                                       float(err[finite].max()))
+        (line,) = ax["input"].plot(t, run["current_A"] * 1e3, lw=0.8,
+                                   label=f"{label}: applied" + (" (with noise)"
+                                                                if _noise(run) else ""))
+        if _noise(run):
+            ax["input"].plot(t, run["controller_A"] * 1e3, lw=0.8, ls="--",
+                             color=line.get_color(), label=f"{label}: controller output")
+        if deflection:
+            ax["self"].plot(t, run["deflection_self_um"], lw=1, label=label)
+            ax["self_error"].plot(t[keep], (run["deflection_self_um"] - run[measured])[keep],
+                                  lw=0.8, label=label)
+        e = err[finite]
         if len(e) > 8:
             f, amp = spectrum(e - e.mean(), float(run.meta.get("period_s", 0.125)))
-            ax[1, 1].loglog(f[1:], amp[1:], lw=0.8, label=label)
-    ax[0, 0].set(xlabel="time (s)", ylabel="deflection (um)", title="actual deflection")
-    ax[0, 1].set(xlabel="time (s)", ylabel="error (um)", title="tracking error (ref - PSD)")
-    ax[1, 0].set(xlabel="time (s)", ylabel="controller effort (mA)", title="controller effort")
-    ax[1, 1].set(xlabel="frequency (Hz)", ylabel="|E(f)| (um)",
-                 title="tracking error spectrum (scored part)")
-    for a in ax.flat:
+            ax["spectrum"].loglog(f[1:], amp[1:], lw=0.8, label=label)
+    what = "deflection" if deflection else "temperature"
+    ax["psd"].set(xlabel="time (s)", ylabel=f"{what} ({unit})",
+                  title="measured (PSD) deflection" if deflection else "RTD temperature")
+    ax["error"].set(xlabel="time from the run's start (s)",
+                    ylabel=f"error ({unit})",
+                    title=f"tracking error, reference - {'PSD' if deflection else 'RTD'} "
+                          "(scored part)")
+    if np.isfinite(err_lo) and err_hi > err_lo:
+        pad = 0.05 * (err_hi - err_lo)
+        ax["error"].set_ylim(err_lo - pad, err_hi + pad)  # scaled to the scored part
+    ax["input"].set(xlabel="time (s)", ylabel="current (mA)", title="Peltier input")
+    ax["spectrum"].set(xlabel="frequency (Hz)", ylabel=f"|E(f)| ({unit})",
+                       title="tracking error spectrum (scored part)")
+    if deflection:
+        ax["self"].set(xlabel="time (s)", ylabel=f"deflection ({unit})",
+                       title="self-sensed deflection (from the film's resistance)")
+        ax["self_error"].set(xlabel="time (s)", ylabel=f"self-sensed - PSD ({unit})",
+                             title="self-sensing error (scored part)")
+    if scored_max > 0:
+        for name in ("psd", "self", "input"):
+            if name in ax:
+                ax[name].axvspan(0.0, scored_max, color="0.85", zorder=0,
+                                 label="pre-hold, not scored")
+    for a in ax.values():
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=8)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
+    return fig
+
+
+def report_figure(run_dirs: Sequence[Path], out: Path, title: str = "") -> Path:
+    import matplotlib.pyplot as plt
+
+    fig = build_report_figure([load_run(d) for d in run_dirs], title)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
     plt.close(fig)

@@ -151,8 +151,10 @@ def write_outputs(result: dict[str, Any], out: Path) -> dict[str, str]:
     (out / "table.md").write_text(md)
     files = {"table_json": str(out / "table.json"), "table_md": str(out / "table.md")}
     for exp in EXPERIMENTS:
+        # the noise runs overlaid on the same controllers without noise (the paper's Fig. 12)
+        shown = (exp, "multisine") if exp == "multisine-noise" else (exp,)
         dirs = [Path(r["run_dir"]) for r in result["rows"]
-                if r["experiment"] == exp and r["feedforward"] == "on"]
+                if r["experiment"] in shown and r["feedforward"] == "on"]
         png = out / f"{exp}.png"
         try:
             report_figure(dirs, png, title=f"{exp}: simulated rig, feedforward on")

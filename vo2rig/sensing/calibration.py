@@ -393,8 +393,8 @@ def plot(result: CalibrationResult, path: str | Path) -> Path:
     ax.plot(r, result.hysteresis_major.estimate_um, "-", lw=0.8, color="tab:green",
             label="Preisach model (along the recording)")
     ax.set_xscale("log")
-    ax.set_xlabel("film resistance (ohm)")
-    ax.set_ylabel("deflection (um)")
+    ax.set_xlabel("film resistance (Ω)")
+    ax.set_ylabel("deflection (µm)")
     ax.set_title("(a) deflection vs resistance, major loop")
     ax.legend(fontsize=8)
 
@@ -407,8 +407,8 @@ def plot(result: CalibrationResult, path: str | Path) -> Path:
     for level in (-2.0, 2.0):
         ax.axhline(level, color="0.6", lw=0.8, ls=":")
     ax.set_xscale("log")
-    ax.set_xlabel("film resistance (ohm)")
-    ax.set_ylabel("model error (um)")
+    ax.set_xlabel("film resistance (Ω)")
+    ax.set_ylabel("model error (µm)")
     ax.set_title(f"(b) error vs resistance: max {pm.max_um:.2f} um polynomial, "
                  f"{hm.max_um:.2f} um Preisach", fontsize=10)
     ax.legend(fontsize=8)
@@ -429,8 +429,8 @@ def plot(result: CalibrationResult, path: str | Path) -> Path:
         ax.plot(mrec.resistance_ohm, moving_average(hn.estimate_um, n) - avg, "-", lw=0.8,
                 color="tab:green", label="Preisach model")
         ax.set_xscale("log")
-        ax.set_xlabel("film resistance (ohm)")
-        ax.set_ylabel("deflection - branch average (um)")
+        ax.set_xlabel("film resistance (Ω)")
+        ax.set_ylabel("deflection - branch average (µm)")
         ax.set_title("(c) minor loops (not used for fitting)")
         ax.legend(fontsize=8)
         ax = axes[1][1]
@@ -440,9 +440,9 @@ def plot(result: CalibrationResult, path: str | Path) -> Path:
                 label=f"Preisach, max {hn.max_um:.2f} um")
         ax2 = ax.twinx()
         ax2.plot(mrec.t_s, mrec.temperature_C, "-", color="tab:orange", lw=0.6, alpha=0.6)
-        ax2.set_ylabel("temperature (C)", color="tab:orange")
+        ax2.set_ylabel("temperature (°C)", color="tab:orange")
         ax.set_xlabel("time (s)")
-        ax.set_ylabel("model error (um)")
+        ax.set_ylabel("model error (µm)")
         ax.set_title("(d) minor-loop error over time")
         ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
