@@ -17,7 +17,8 @@ pytestmark = pytest.mark.slow  # matplotlib's layout takes seconds per figure he
 
 
 def _run(path: Path, mode: str = "deflection", controller: str = "pid", noise: float = 0.0,
-         scored_from: float = 2.0, n: int = 64, error: float = 0.5) -> Path:
+         scored_from: float = 2.0, n: int = 64, error: float = 0.5,
+         **extra_metrics: float) -> Path:
     w = RunWriter(path, background_sync=False)
     rec = TickRecord()
     rng = np.random.default_rng(1)
@@ -37,7 +38,7 @@ def _run(path: Path, mode: str = "deflection", controller: str = "pid", noise: f
     w.write_meta({"record_format": 2, "mode": mode, "units": column_units(mode),
                   "controller": {"name": controller}, "period_s": 0.125,
                   "experiment": {"params": {"initial_s": scored_from}}})
-    w.write_metrics({"scored_from_s": scored_from})
+    w.write_metrics({"scored_from_s": scored_from, **extra_metrics})
     return path
 
 
@@ -105,3 +106,11 @@ def test_runs_of_different_modes_are_not_overlaid(tmp_path: Path) -> None:
     runs = [load_run(_run(tmp_path / "a")), load_run(_run(tmp_path / "t", mode="temperature"))]
     with pytest.raises(ConfigError, match="different modes"):
         build_report_figure(runs)
+
+
+def test_a_step_run_has_its_steady_state_error_readable(tmp_path: Path) -> None:
+    fig = build_report_figure([load_run(_run(tmp_path / "s", steady_state_error_um=0.42))])
+    err = _axes_by_title(fig)["tracking error, reference - PSD (scored part)"]
+    assert err.get_yscale() == "symlog"
+    assert err.get_ylabel().startswith("error (µm")
+    assert "steady state 0.42 µm" in err.get_legend_handles_labels()[1][0]

@@ -86,6 +86,7 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
     ref_drawn = False
     err_lo, err_hi = np.inf, -np.inf
     scored_max = 0.0
+    steps = False  # step runs: the error axis is linear to +-1 um, logarithmic beyond
     for run, label in zip(runs, labels, strict=True):
         t = run["t_s"] - run["t_s"][0] if len(run) else run["t_s"]
         scored = _scored_from(run)
@@ -101,7 +102,10 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
                 ax["self"].plot(t, ref, "k--", lw=1, label="reference")
             ref_drawn = True
         ax["psd"].plot(t, run[measured], lw=1, label=label)
-        ax["error"].plot(t[keep], err[keep], lw=0.8, label=f"{label}: RMSE {rmse:.3g} {unit}")
+        sse = (run.metrics or {}).get("steady_state_error_um")
+        steps = steps or sse is not None
+        ax["error"].plot(t[keep], err[keep], lw=0.8, label=f"{label}: RMSE {rmse:.3g} {unit}" + (
+            f", steady state {sse:.2f} {unit}" if sse is not None else ""))
         if finite.any():
             err_lo, err_hi = min(err_lo, float(err[finite].min())), max(err_hi,
                                                                        float(err[finite].max()))
@@ -129,6 +133,10 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
     if np.isfinite(err_lo) and err_hi > err_lo:
         pad = 0.05 * (err_hi - err_lo)
         ax["error"].set_ylim(err_lo - pad, err_hi + pad)  # scaled to the scored part
+    if steps:
+        # a step's transient is tens of um, its steady-state error tenths: both readable
+        ax["error"].set_yscale("symlog", linthresh=1.0)
+        ax["error"].set_ylabel(f"error ({unit}; linear within ±1, logarithmic beyond)")
     ax["input"].set(xlabel="time (s)", ylabel="current (mA)", title="Peltier input")
     ax["spectrum"].set(xlabel="frequency (Hz)", ylabel=f"|E(f)| ({unit})",
                        title="tracking error spectrum (scored part)")
