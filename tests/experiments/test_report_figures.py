@@ -73,11 +73,15 @@ def test_noise_runs_show_the_input_with_noise_and_overlay_no_noise(tmp_path: Pat
     ax = _axes_by_title(fig)
     labels = ax["Peltier input"].get_legend_handles_labels()[1]
     assert "pid (noise): applied (with noise)" in labels
-    assert "pid (noise): controller output" in labels and "pid: applied" in labels
+    assert "pid (noise): controller output" in labels
+    assert "pid: applied" not in labels  # the no-noise run's input is not the one compared
     noisy = ax["Peltier input"].lines[0].get_ydata()
     assert np.std(noisy[noisy != -500.0]) > 1.0  # the drawn input includes the noise (mA)
     spectrum = ax["tracking error spectrum (scored part)"].get_legend_handles_labels()[1]
     assert spectrum == ["pid (noise)", "pid"]
+    lines = ax["tracking error spectrum (scored part)"].lines
+    assert lines[0].get_color() == lines[1].get_color()  # one controller, one colour
+    assert lines[0].get_linestyle() == "-" and lines[1].get_linestyle() == ":"
 
 
 def test_overlaid_runs_get_distinct_legend_entries(tmp_path: Path) -> None:

@@ -32,7 +32,7 @@ class BarProgress:
 
         self.end()
         fmt = ("{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} " + unit +
-               " [{elapsed} elapsed, {remaining} left]")
+               " [{elapsed} elapsed, {remaining} left]{postfix}")
         self._bar = tqdm(total=total, desc=name, file=self.stream, bar_format=fmt,
                          dynamic_ncols=True, mininterval=0.2, leave=True)
 

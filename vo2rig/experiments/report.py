@@ -87,7 +87,14 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
     err_lo, err_hi = np.inf, -np.inf
     scored_max = 0.0
     steps = False  # step runs: the error axis is linear to +-1 um, logarithmic beyond
-    for run, label in zip(runs, labels, strict=True):
+    # one colour per controller; with noise and no-noise runs overlaid, no noise is dotted
+    noisy = [_noise(r) for r in runs]
+    mixed = any(noisy) and not all(noisy)
+    ctrl_names = [(r.meta.get("controller") or {}).get("name") or r.path.name for r in runs]
+    palette = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = {c: palette[i % len(palette)] for i, c in enumerate(dict.fromkeys(ctrl_names))}
+    for run, label, noise, ctrl in zip(runs, labels, noisy, ctrl_names, strict=True):
+        style = {"color": colours[ctrl], "ls": ":" if mixed and not noise else "-"}
         t = run["t_s"] - run["t_s"][0] if len(run) else run["t_s"]
         scored = _scored_from(run)
         scored_max = max(scored_max, scored)
@@ -101,28 +108,28 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
             if deflection:
                 ax["self"].plot(t, ref, "k--", lw=1, label="reference")
             ref_drawn = True
-        ax["psd"].plot(t, run[measured], lw=1, label=label)
+        ax["psd"].plot(t, run[measured], lw=1, label=label, **style)
         sse = (run.metrics or {}).get("steady_state_error_um")
         steps = steps or sse is not None
-        ax["error"].plot(t[keep], err[keep], lw=0.8, label=f"{label}: RMSE {rmse:.3g} {unit}" + (
+        ax["error"].plot(t[keep], err[keep], lw=0.8, **style, label=f"{label}: RMSE {rmse:.3g} {unit}" + (
             f", steady state {sse:.2f} {unit}" if sse is not None else ""))
         if finite.any():
             err_lo, err_hi = min(err_lo, float(err[finite].min())), max(err_hi,
                                                                        float(err[finite].max()))
-        (line,) = ax["input"].plot(t, run["current_A"] * 1e3, lw=0.8,
-                                   label=f"{label}: applied" + (" (with noise)"
-                                                                if _noise(run) else ""))
-        if _noise(run):
-            ax["input"].plot(t, run["controller_A"] * 1e3, lw=0.8, ls="--",
-                             color=line.get_color(), label=f"{label}: controller output")
+        if noise or not mixed:  # with noise runs given, their input is the one shown
+            ax["input"].plot(t, run["current_A"] * 1e3, lw=0.8, color=style["color"],
+                             label=f"{label}: applied" + (" (with noise)" if noise else ""))
+        if noise:
+            ax["input"].plot(t, run["controller_A"] * 1e3, lw=0.8, ls="--", color="k",
+                             alpha=0.6, label=f"{label}: controller output")
         if deflection:
-            ax["self"].plot(t, run["deflection_self_um"], lw=1, label=label)
+            ax["self"].plot(t, run["deflection_self_um"], lw=1, label=label, **style)
             ax["self_error"].plot(t[keep], (run["deflection_self_um"] - run[measured])[keep],
-                                  lw=0.8, label=label)
+                                  lw=0.8, label=label, **style)
         e = err[finite]
         if len(e) > 8:
             f, amp = spectrum(e - e.mean(), float(run.meta.get("period_s", 0.125)))
-            ax["spectrum"].loglog(f[1:], amp[1:], lw=0.8, label=label)
+            ax["spectrum"].loglog(f[1:], amp[1:], lw=0.8, label=label, **style)
     what = "deflection" if deflection else "temperature"
     ax["psd"].set(xlabel="time (s)", ylabel=f"{what} ({unit})",
                   title="measured (PSD) deflection" if deflection else "RTD temperature")
