@@ -222,7 +222,8 @@ def run_scenario(name: str, path: Path, pid: int, args: argparse.Namespace) -> d
         raise SystemExit(f"start failed: {started}")
     time.sleep(2.0)
     _, st0 = ask(path, STATUS)
-    clock_offset = st0["last"]["t_s"] - time.monotonic()  # the loop's clock vs. ours
+    # the run's clock (a record's t_s counts from the run's start) vs. ours
+    clock_offset = st0["elapsed_s"] - time.monotonic()
     rss0 = rss_kb(pid)
     peak = [rss0]
     sampling = threading.Event()
@@ -271,7 +272,7 @@ def run_scenario(name: str, path: Path, pid: int, args: argparse.Namespace) -> d
         time.sleep(0.2)
     run = load_run(run_dir)
     t = run["t_s"]
-    window = (t >= st0["last"]["t_s"]) & (t <= attack_end)
+    window = (t >= st0["elapsed_s"]) & (t <= attack_end)
     lat = run["lateness_ms"][window]
     return {
         "scenario": name,
