@@ -12,7 +12,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from vo2rig.version import __version__
 
 if TYPE_CHECKING:
     from vo2rig.api.client import RigClient, connect
@@ -39,7 +39,11 @@ _WHERE = {
         "InvalidParameter", "RecordIOError", "RecordError")},
 }
 
-__all__ = ["__version__", *sorted(_WHERE)]
+__all__ = [
+    "Busy", "DaemonNotRunning", "Faulted", "InvalidParameter", "NotRunning", "RecordError",
+    "RecordIOError", "RigClient", "RigError", "Run", "UnknownName", "__version__", "connect",
+    "open_run", "simulate",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -11,8 +11,13 @@ import numpy as np
 import pytest
 
 import vo2rig
-from vo2rig.loop.cycle import FLAG_BOARD, FLAG_CLAMPED, FLAG_SENSING_INVALID, FLAG_TRIPPED
-from vo2rig.loop.cycle import TickRecord
+from vo2rig.loop.cycle import (
+    FLAG_BOARD,
+    FLAG_CLAMPED,
+    FLAG_SENSING_INVALID,
+    FLAG_TRIPPED,
+    TickRecord,
+)
 from vo2rig.recording import FLAG_BITS, RunWriter, column_units
 
 REPO = Path(__file__).resolve().parents[2]

@@ -54,7 +54,7 @@ def test_a_bad_expression_names_its_column(text: str, column: int, what: str) ->
 def test_integer_arithmetic_matches_python(nums: list[int], ops: list[str]) -> None:
     text = str(nums[0]) + "".join(f" {op} ({n})" for op, n in zip(ops, nums[1:], strict=False))
     tree = compile(text, "<test>", "eval")  # the reference result only: the parser never evals
-    assert compile_expression(text)(0.0) == float(eval(tree, {"__builtins__": {}}))  # noqa: S307
+    assert compile_expression(text)(0.0) == float(eval(tree, {"__builtins__": {}}))
 
 
 

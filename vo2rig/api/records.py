@@ -4,7 +4,8 @@ The frame has one row per tick, indexed by `t_s` (seconds from the run's start),
 record's columns; all units are in `df.attrs["units"]` and each column taken from the frame
 carries its own, `df["temperature_C"].attrs["unit"] == "C"` (a `RunFrame`, a DataFrame that
 attaches the unit when a column is taken; pandas keeps `attrs` through many but not all
-operations: `Run.units` is the reference). `time_utc` is each sample's wall time (record format 2). The `flags`
+operations: `Run.units` is the reference). `time_utc` is each sample's wall time (record
+format 2). The `flags`
 column stays as recorded; `Run.flags` decodes it into one boolean column per bit.
 
 Records written before format 2 stay readable: their `t_s` (the loop's clock, the machine's
@@ -40,7 +41,7 @@ def _run_frame(pd: Any) -> Any:
     """The DataFrame subclass whose columns carry their unit (made once, on first use)."""
     global _frame_class
     if _frame_class is None:
-        class RunFrame(pd.DataFrame):  # type: ignore[misc, name-defined]
+        class RunFrame(pd.DataFrame):
             """A DataFrame whose columns carry their unit in `attrs["unit"]`."""
 
             @property

@@ -139,8 +139,8 @@ class SysidParams:
         _within_a_day("hold_s", len(self.currents_A) * (self.hold_s + self.rest_s))
 
 
-WAVEFORM_CSV_RE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}(/[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63})"
-                             r"{0,3}\.csv")
+_CSV_PART = r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}"  # a name that does not begin with a dot
+WAVEFORM_CSV_RE = re.compile(rf"{_CSV_PART}(/{_CSV_PART}){{0,3}}\.csv")
 
 
 @dataclass(frozen=True)

@@ -111,8 +111,9 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
         ax["psd"].plot(t, run[measured], lw=1, label=label, **style)
         sse = (run.metrics or {}).get("steady_state_error_um")
         steps = steps or sse is not None
-        ax["error"].plot(t[keep], err[keep], lw=0.8, **style, label=f"{label}: RMSE {rmse:.3g} {unit}" + (
-            f", steady state {sse:.2f} {unit}" if sse is not None else ""))
+        ax["error"].plot(t[keep], err[keep], lw=0.8, **style,
+                         label=f"{label}: RMSE {rmse:.3g} {unit}" + (
+                             f", steady state {sse:.2f} {unit}" if sse is not None else ""))
         if finite.any():
             err_lo, err_hi = min(err_lo, float(err[finite].min())), max(err_hi,
                                                                        float(err[finite].max()))

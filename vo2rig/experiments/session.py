@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from vo2rig import __version__
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError, to_plain
 from vo2rig.experiments import definitions as defs
@@ -40,6 +39,7 @@ from vo2rig.recording import (
 )
 from vo2rig.recording.writer import REFERENCE_UNITS
 from vo2rig.sensing.model_file import SensingModels
+from vo2rig.version import __version__
 
 _FINALISE_RETRY_S = 1.0  # a refused final meta.json is tried again this often
 

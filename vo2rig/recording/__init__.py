@@ -41,8 +41,8 @@ _WHERE = {
 
 __all__ = [
     "COLUMNS", "FLAG_BITS", "INTERRUPTED", "RECORD_FORMAT", "RecordError", "RunData",
-    "RunWriter", "atomic_write_json", "column_units", "create_run", "discard", "is_live", "list_runs", "load_run", "mark_interrupted",
-    "resolve_runs_dir",
+    "RunWriter", "atomic_write_json", "column_units", "create_run", "discard", "is_live",
+    "list_runs", "load_run", "mark_interrupted", "resolve_runs_dir",
 ]
 
 

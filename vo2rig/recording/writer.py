@@ -238,9 +238,9 @@ class RunWriter:
             self.origin_s, self.t0_unix_s = rec.t_s, now
         try:
             self._write(_ROW.format(
-                rec.t_s - self.origin_s, rec.reference, rec.deflection_self_um, rec.deflection_actual_um,
-                rec.resistance_ohm, rec.temperature_C, rec.controller_A, rec.noise_A,
-                rec.current_A, rec.lateness_s * 1e3, rec.flags, now,
+                rec.t_s - self.origin_s, rec.reference, rec.deflection_self_um,
+                rec.deflection_actual_um, rec.resistance_ohm, rec.temperature_C,
+                rec.controller_A, rec.noise_A, rec.current_A, rec.lateness_s * 1e3, rec.flags, now,
             ).encode())
         except OSError:
             self.closed = True
