@@ -67,7 +67,7 @@ ALL_SECTIONS = [("rig", RigConfig)] + [(f"experiment {k}", cls) for k, cls in de
 @pytest.mark.parametrize(("label", "cls"), ALL_SECTIONS, ids=[s[0] for s in ALL_SECTIONS])
 def test_every_numeric_key_has_a_physical_range(label: str, cls: type) -> None:
     fields = _numeric_fields(cls)
-    assert len(fields) >= 3
+    assert len(fields) >= 2  # the walker found the keys (a waveform has two numbers)
     unbounded = [key for key, _, meta in fields
                  if (meta.get("gt") is None and meta.get("ge") is None)
                  or (meta.get("lt") is None and meta.get("le") is None)]
