@@ -29,6 +29,8 @@ def test_connect_start_subscribe_stop_a_waveform(tmp_path: Path) -> None:
         samples = list(rig.subscribe(max_samples=12))
         assert len(samples) == 12 and samples[-1]["state"] == "running"
         assert {"t_s", "reference", "deflection_self_um", "temperature_C"} <= set(samples[0])
+        run_t = [s["run_t_s"] for s in samples]  # the run's own time, from 0 at its start
+        assert 0 <= run_t[0] < 30 and all(b > a for a, b in zip(run_t, run_t[1:], strict=False))
         status = rig.status()
         assert status["mode"] == "deflection" and status["reference_unit"] == "um"
         assert status["duration_s"] == pytest.approx(61.0)  # 1 s hold + the CSV's 60 s

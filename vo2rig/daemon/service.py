@@ -190,8 +190,11 @@ class Daemon:
         server = self.server
         if server is None or not server.has_subscribers:
             return
+        run = self.cycle.run
         server.publish(protocol.encode({
             "t_s": round(rec.t_s, 3), "reference": _num(rec.reference),
+            # the run's own time, as its record's t_s (null when no run is going)
+            "run_t_s": round(rec.t_s - run.t_start_s, 3) if run is not None else None,
             "deflection_self_um": _num(rec.deflection_self_um),
             "deflection_actual_um": _num(rec.deflection_actual_um),
             "temperature_C": _num(rec.temperature_C), "current_A": rec.current_A,
