@@ -41,7 +41,8 @@ def _numeric_fields(cls: type, prefix: str = "") -> list[tuple[str, Any, dict[st
     out: list[tuple[str, Any, dict[str, Any]]] = []
     hints = get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        out.extend(_numeric(hints[f.name], f"{prefix}{f.name}", dict(f.metadata)))
+        if f.init:  # a field the schema does not read (a waveform's CSV rows) is no key
+            out.extend(_numeric(hints[f.name], f"{prefix}{f.name}", dict(f.metadata)))
     return out
 
 
@@ -72,7 +73,7 @@ ALL_SECTIONS = ([("rig", RigConfig)] + [(f"driver {k}", cls) for k, cls in DRIVE
 @pytest.mark.parametrize(("label", "cls"), ALL_SECTIONS, ids=[s[0] for s in ALL_SECTIONS])
 def test_every_numeric_key_has_a_physical_range(label: str, cls: type) -> None:
     fields = _numeric_fields(cls)
-    assert len(fields) >= 3
+    assert len(fields) >= 2  # the walker found the keys (a waveform has two numbers)
     unbounded = [key for key, _, meta in fields
                  if (meta.get("gt") is None and meta.get("ge") is None)
                  or (meta.get("lt") is None and meta.get("le") is None)]

@@ -190,14 +190,17 @@ class Daemon:
         server = self.server
         if server is None or not server.has_subscribers:
             return
+        run = self.cycle.run
         server.publish(protocol.encode({
             "t_s": round(rec.t_s, 3), "reference": _num(rec.reference),
+            # the run's own time, as its record's t_s (null when no run is going)
+            "run_t_s": round(rec.t_s - run.t_start_s, 3) if run is not None else None,
             "deflection_self_um": _num(rec.deflection_self_um),
             "deflection_actual_um": _num(rec.deflection_actual_um),
             "temperature_C": _num(rec.temperature_C), "current_A": rec.current_A,
             "state": rec.state, "controller_A": _num(rec.controller_A),
             "resistance_ohm": _num(rec.resistance_ohm),
-            "mode": run.program.mode if (run := self.cycle.run) is not None else None,
+            "mode": run.program.mode if run is not None else None,
         }))
 
     # -- requests (control thread) -----------------------------------------------------------
@@ -280,6 +283,12 @@ class Daemon:
             "run_dir": str(prepared.run_dir) if prepared and running else self.last_run_dir,
             "elapsed_s": snap.elapsed_s,
             "progress": snap.progress,
+            "duration_s": snap.duration_s,
+            "remaining_s": (max(0.0, snap.duration_s - snap.elapsed_s)
+                            if snap.duration_s is not None and snap.elapsed_s is not None
+                            else None),
+            "mode": prepared.run.program.mode if prepared and running else None,
+            "reference_unit": prepared.meta["reference_unit"] if prepared and running else None,
             "last": {
                 "t_s": snap.t_s, "reference_um": _num(snap.reference),
                 "deflection_self_um": _num(snap.deflection_self_um),

@@ -110,7 +110,8 @@ class Bench:
         self.session = Session(loaded, resolve_runs_dir(loaded, runs_dir), self.models,
                                log=self.log, sim_seed=sim_seed, delta=delta,
                                background_finalise=background_finalise,
-                               model_refused=self.model_refused)
+                               model_refused=self.model_refused,
+                               clock="virtual" if isinstance(clock, VirtualClock) else "wall")
 
     @property
     def runs_dir(self) -> Path:
