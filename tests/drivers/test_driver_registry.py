@@ -94,7 +94,8 @@ def test_units_come_from_the_key_names(key: str, unit: str) -> None:
 def test_a_lab_driver_in_one_file_passes_check_config(plugin_dir: Path) -> None:
     cfg = rig_config(plugin_dir.parent, {**LAB, "options": {"start_C": 24.0}})
     code, out, err = run_cli("check-config", "--config", str(cfg))
-    assert (code, err) == (0, "")
+    # the config in a fresh directory has no self-sensing model yet: a note, not an error
+    assert code == 0 and err.startswith("vo2rig: note: no self-sensing model at "), err
     assert out == f"{cfg}: ok (rig sim-rig, driver lab_plant:LabPlant, simulated)\n"
     rig = load_config(cfg).rig
     assert rig.driver.options.start_C == 24.0 and rig.driver.options.seed == 7
