@@ -47,6 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from vo2rig.cli.progress import for_command
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.calibrate import calibrate, fit_runs
     from vo2rig.experiments.definitions import parse_overrides
@@ -60,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--from-run and --daemon exclude each other")
     loaded = load_config(args.config)
     overrides = parse_overrides(args.set)
+    progress = for_command(args.json)
     try:
         if args.from_run or args.daemon:
             if args.from_run:
@@ -67,12 +69,12 @@ def run(args: argparse.Namespace) -> int:
             else:
                 major = _through_daemon(args, loaded, overrides)
             cal = fit_runs(loaded, major, Path(args.minor_run) if args.minor_run else None,
-                           out=args.out,
+                           out=args.out, progress=progress,
                            forc=Path(args.forc_run) if getattr(args, "forc_run", None) else None)
         else:
             cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir, overrides=overrides,
                             minor_loops=not args.no_minor_loops,
-                            reversal_curves=not args.no_reversal_curves)
+                            reversal_curves=not args.no_reversal_curves, progress=progress)
     except ProgramNotFollowed as exc:
         for check in exc.checks:
             for problem in check.problems:
@@ -83,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
                        "warnings above say how); no model was written", EXIT_FAILURE) from None
     except CalibrationError as exc:
         raise CliError(f"calibration failed: {exc}", EXIT_FAILURE) from None
+    finally:
+        progress.end()
     summary = {**cal.result.summary(), "model_path": str(cal.model_path),
                "major_loop_run": str(cal.major_run),
                "minor_loop_run": str(cal.minor_run) if cal.minor_run else None,

@@ -24,6 +24,7 @@ from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.program_check import ProgramCheck, ProgramNotFollowed, check_program
+from vo2rig.experiments.progress import NO_PROGRESS, Progress, run_listener
 from vo2rig.loop.cycle import Request
 from vo2rig.recording import RunData, load_run
 from vo2rig.sensing.branches import Recording
@@ -42,10 +43,20 @@ class Calibration:
     actuation: dict[str, Any] | None = None  # the hysteresis model's error figures
 
 
-def record_cycle(bench: Bench, experiment: str, overrides: dict[str, Any] | None) -> Path:
+def record_cycle(bench: Bench, experiment: str, overrides: dict[str, Any] | None,
+                 progress: Progress = NO_PROGRESS) -> Path:
     prepared = bench.prepare(experiment, "temperature-pid", overrides)
-    bench.cycle.submit(Request("start", prepared.run))
-    bench.runner.run(until=lambda c: prepared.done)
+    run = prepared.run
+    progress.phase(f"{experiment} (recording)", run.program.duration_s, "s")
+    listener = run_listener(progress, lambda: run.t_start_s if bench.cycle.run is run else None)
+    bench.cycle.listeners.append(listener)
+    bench.cycle.submit(Request("start", run))
+    try:
+        bench.runner.run(until=lambda c: prepared.done)
+    finally:
+        bench.cycle.listeners.remove(listener)
+    progress.advance(run.program.duration_s)
+    progress.end()
     if prepared.run.outcome != "completed":
         fault = prepared.run.fault
         raise ConfigError(str(prepared.run_dir), "", f"calibration cycle {experiment} ended "
@@ -89,18 +100,20 @@ def fit_actuation(major: Recording, forc: Recording, minor: Recording | None,
 
 def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | None = None,
               overrides: dict[str, Any] | None = None, minor_loops: bool = True,
-              reversal_curves: bool = True, log: Any = None) -> Calibration:
+              reversal_curves: bool = True, log: Any = None,
+              progress: Progress = NO_PROGRESS) -> Calibration:
     simulated = loaded.rig.driver.simulated  # a simulated driver runs on the virtual clock
     clock = VirtualClock() if simulated else WallClock()
     bench = Bench(loaded, clock, runs_dir=runs_dir, log=log, self_sensing=False)
     bench.open()
     try:
-        major = record_cycle(bench, "sweep", overrides)
-        minor = record_cycle(bench, "sweep-minor", overrides) if minor_loops else None
-        forc = record_cycle(bench, "sweep-forc", overrides) if reversal_curves else None
+        major = record_cycle(bench, "sweep", overrides, progress)
+        minor = record_cycle(bench, "sweep-minor", overrides, progress) if minor_loops else None
+        forc = (record_cycle(bench, "sweep-forc", overrides, progress) if reversal_curves
+                else None)
     finally:
         bench.close()
-    return fit_runs(loaded, major, minor, out=out, forc=forc)
+    return fit_runs(loaded, major, minor, out=out, forc=forc, progress=progress)
 
 
 def _sweep_record(run_dir: Path, what: str) -> RunData:
@@ -122,7 +135,8 @@ SWEEP_KINDS = ("sweep", "calibrate")
 
 
 def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
-             out: str | None = None, forc: Path | None = None) -> Calibration:
+             out: str | None = None, forc: Path | None = None,
+             progress: Progress = NO_PROGRESS) -> Calibration:
     """Fit both models on recorded cycles (`calibrate`, or `calibrate --from-run DIR`), and
     with a reversal-curve recording `forc` the deflection-temperature model too.
 
@@ -136,6 +150,7 @@ def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
             checks.append(check_program(extra))
     if any(c.problems for c in checks):
         raise ProgramNotFollowed(checks)
+    progress.phase("fit", 1, "fit")
     major_rec = _recording(major_data)
     minor_rec = _recording(minor_data) if minor_data is not None else None
     result = fit_all(major_rec, minor_rec, config=loaded.rig.sensing, rig_id=loaded.rig.rig_id,
@@ -150,4 +165,6 @@ def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
     model_path = Path(out) if out else loaded.resolve(loaded.rig.sensing.model_file)
     model_path.parent.mkdir(parents=True, exist_ok=True)
     save_models(model_path, models)
+    progress.advance(1)
+    progress.end()
     return Calibration(result, model_path, major, minor, tuple(checks), forc, figs)
