@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "vo2rig.cli.design",
     "vo2rig.cli.simulate",
     "vo2rig.cli.reproduce",
+    "vo2rig.cli.campaign",
     "vo2rig.cli.daemon",
     "vo2rig.cli.bridge_emulator",
     "vo2rig.cli.board_sim",

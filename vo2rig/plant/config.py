@@ -128,8 +128,23 @@ class NoiseConfig:
 
 
 @dataclass(frozen=True)
+class OffsetsConfig:
+    """Static sensor errors of one rig: what each raw channel reads beyond the truth.
+
+    Zero on the nominal rig. The self-sensing calibration absorbs the film and PSD
+    offsets (it fits what the channels read); the RTD offset moves the temperature
+    the temperature controller and the safety layer see.
+    """
+
+    film_V: float = num(0.0, ge=-0.1, le=0.1)  # the divider ADC's offset
+    psd_um: float = num(0.0, ge=-20, le=20)  # PSD zero misalignment, tip-referred
+    rtd_C: float = num(0.0, ge=-5, le=5)  # the RTD's reading minus the film's temperature
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     seed: int = num(1, ge=0, le=SEED_MAX)
     thermal: ThermalConfig = field(default_factory=ThermalConfig)
     film: FilmConfig = field(default_factory=FilmConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    offsets: OffsetsConfig = field(default_factory=OffsetsConfig)

@@ -94,16 +94,19 @@ class SimRig:
         ncfg = self.plant.noise
         ch = self.channels
         flags = 0
-        v_film = divider_voltage(ch.divider, self.film.resistance_ohm) + ncfg.film_V * noise()
+        offsets = self.plant.offsets
+        v_film = (divider_voltage(ch.divider, self.film.resistance_ohm) + offsets.film_V
+                  + ncfg.film_V * noise())
         v_film, over = _quantise(v_film, ncfg.film_adc_full_scale_V, ncfg.film_adc_bits)
         flags |= FLAG_ADC_OVERRANGE if over else 0
-        y = self.film.deflection_um + ncfg.psd_um * noise()
+        y = self.film.deflection_um + offsets.psd_um + ncfg.psd_um * noise()
         v_psd, over = _quantise(psd_voltage(ch.psd, y), ch.psd.saturation_V, ncfg.psd_adc_bits)
         flags |= FLAG_ADC_OVERRANGE if over else 0
         out.t_s = self.t_s
         out.film_V = v_film
         out.psd_V = v_psd
-        out.rtd_ohm = rtd_resistance(ch.rtd, self.thermal.temperature_C) + ncfg.rtd_ohm * noise()
+        out.rtd_ohm = (rtd_resistance(ch.rtd, self.thermal.temperature_C + offsets.rtd_C)
+                       + ncfg.rtd_ohm * noise())
         out.current_A = self.thermal.current_A
         out.flags = flags
         return out

@@ -1,0 +1,146 @@
+"""What a worker computes: a draw's calibration, and one point on it.
+
+Both are plain functions of picklable task objects, so the same code runs in a local
+worker process and on a Dask worker, and the result depends on the task alone (never on
+the worker, the order or the number of workers):
+
+- `calibrate_draw`: the draw's rig calibrated as a user would on that rig: the `sweep`
+  program under the temperature PID (with the campaign's `calibration` overrides), then
+  the self-sensing fit of `vo2rig calibrate`. Returns the model file's text.
+- `run_point`: the draw's rig with that model, one experiment with one controller through
+  `simulate` (the daemon's loop on the virtual clock), scored by the experiment's metrics.
+
+Each task works in its own temporary directory (model file, run records), removed after
+unless the campaign keeps records.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vo2rig.config.rig import LoadedConfig
+from vo2rig.plant.family import Family, load_family
+
+METRICS = ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma",
+           "self_sensing_rmse_um")
+CALIBRATION_FIGURES = ("max_error_um", "hysteresis_model_max_error_um",
+                       "hysteresis_model_rms_error_um")
+
+_FAMILIES: dict[tuple[str, str], Family] = {}  # per worker process: (path, sha) -> family
+
+
+def _family(path: str, sha256: str) -> Family:
+    key = (path, sha256)
+    fam = _FAMILIES.get(key)
+    if fam is None:
+        fam = load_family(path)
+        if fam.sha256 != sha256:
+            raise RuntimeError(f"{path} changed while the campaign runs")
+        _FAMILIES[key] = fam
+    return fam
+
+
+@dataclass(frozen=True)
+class CalibrationTask:
+    family_path: str
+    family_sha256: str
+    seed: int
+    index: int
+    rate_C_per_s: float
+    hold_s: float
+    settle_s: float
+    calibration_seed: int
+
+
+@dataclass(frozen=True)
+class PointTask:
+    family_path: str
+    family_sha256: str
+    seed: int
+    index: int
+    point_id: str
+    experiment: str
+    controller: str
+    noise_seed: int
+    overrides: tuple[tuple[str, Any], ...]
+    model_text: str
+    records_dir: str | None  # keep the run record there; None: discard it
+
+
+def _draw_config(task: CalibrationTask | PointTask) -> LoadedConfig:
+    fam = _family(task.family_path, task.family_sha256)
+    return fam.loaded(fam.draw(task.seed, task.index))
+
+
+def _finite(v: Any) -> float | None:
+    return float(v) if isinstance(v, int | float) and math.isfinite(v) else None
+
+
+def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
+    """{"index", "ok", "model_text" | "error", "figures"} for the task's draw."""
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.drivers.base import DriverError
+    from vo2rig.experiments.calibrate import calibrate
+    from vo2rig.sensing.branches import CalibrationError
+
+    loaded = _draw_config(task)
+    rig = loaded.rig
+    rig = dataclasses.replace(rig, plant=dataclasses.replace(rig.plant,
+                                                             seed=task.calibration_seed))
+    loaded = dataclasses.replace(loaded, rig=rig)
+    overrides = {"rate_C_per_s": task.rate_C_per_s, "hold_s": task.hold_s,
+                 "settle_s": task.settle_s}
+    tmp = Path(tempfile.mkdtemp(prefix="vo2rig-calibration-"))
+    try:
+        cal = calibrate(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
+                        overrides=overrides, minor_loops=False)
+        s = cal.result.summary()
+        return {"index": task.index, "ok": True, "error": None,
+                "model_text": (tmp / "model.yaml").read_text(),
+                "figures": {k: _finite(s.get(k)) for k in CALIBRATION_FIGURES}}
+    except (ConfigError, CalibrationError, DriverError) as exc:
+        return {"index": task.index, "ok": False, "error": str(exc), "model_text": None,
+                "figures": dict.fromkeys(CALIBRATION_FIGURES)}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def run_point(task: PointTask) -> dict[str, Any]:
+    """One row's outcome and metrics (no parameters: the runner adds the draw's)."""
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.experiments.controllers import UnknownController
+    from vo2rig.experiments.simulate import simulate
+
+    loaded = _draw_config(task)
+    tmp = Path(tempfile.mkdtemp(prefix="vo2rig-point-"))
+    row: dict[str, Any] = {"point": task.point_id, "outcome": None, "fault_code": None,
+                           "message": None, "ticks": 0, **dict.fromkeys(METRICS)}
+    try:
+        model = tmp / "model.yaml"
+        model.write_text(task.model_text)
+        sensing = dataclasses.replace(loaded.rig.sensing, model_file=str(model))
+        loaded = dataclasses.replace(loaded, rig=dataclasses.replace(loaded.rig,
+                                                                     sensing=sensing))
+        runs = task.records_dir or str(tmp / "runs")
+        try:
+            res = simulate(loaded, task.experiment, task.controller, seed=task.noise_seed,
+                           overrides=dict(task.overrides), runs_dir=runs)
+        except (ConfigError, UnknownController) as exc:
+            # e.g. a reference outside this draw's calibrated range: the rig refuses the run
+            row.update(outcome="refused", message=str(exc))
+            return row
+        s = res.summary()
+        fault = s["fault"]
+        row.update(outcome=s["outcome"], ticks=s["ticks"],
+                   fault_code=fault["code"] if fault else None,
+                   message=(fault["message"] if fault else s["record_error"]),
+                   **{k: _finite(s["metrics"].get(k)) for k in METRICS})
+        return row
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

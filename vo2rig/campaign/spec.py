@@ -1,0 +1,176 @@
+"""Campaign files: which draws, controllers, experiments and noise seeds, and how to calibrate.
+
+A campaign (`config/campaigns/NAME.yaml`) is the product
+draws x noise seeds x experiments x controllers; every point is one run of the real
+pipeline on the draw's rig (`vo2rig.campaign.points`)::
+
+    description: ...
+    family: ../families/lab-spread.yaml   # relative to this file (or a name in ../families/)
+    seed_set: held-out                    # or an integer seed
+    draws: 500                            # indices first_draw .. first_draw + draws - 1
+    first_draw: 0
+    purpose: report                       # or tuning: held-out draws are refused
+    controllers: [pid, hinf-paper, hinf, hinf-integral]
+    baseline: pid                         # paired differences are against it
+    experiments: [step, multisine, multisine-noise]
+    overrides: {step: {hold_s: 5.0}}      # per experiment, as `--set`
+    noise_seeds: [1]                      # sensor and actuation noise: common to every draw
+    calibration: {rate_C_per_s: 0.5, hold_s: 20.0, settle_s: 30.0, seed: 1}
+    unbounded_error_um: 35.0              # a completed run with max error above is unbounded
+    keep_records: false                   # true: every run's record under OUT/records/
+
+`load_campaign(path)` checks everything a run needs before any point starts: the family,
+the experiment files with their overrides against the base rig, the controller names.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from vo2rig.config.files import read_yaml
+from vo2rig.config.schema import DAY_S, SEED_MAX, ConfigError, build, num, to_plain
+from vo2rig.plant.family import MAX_DRAWS, Family, find_family, load_family
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """The calibration sweep each draw gets (`sweep` with these overrides, no minor loops).
+
+    The default 0.5 C/s is the fastest rate whose fit errors on the nominal rig match the
+    0.05 C/s of `vo2rig calibrate` (README, "Campaigns"): the simulated film is rate
+    independent and has no heater-to-film lag, so only the sampling density and the
+    temperature loop's lag limit it.
+    """
+
+    rate_C_per_s: float = num(0.5, ge=1e-3, le=5)
+    hold_s: float = num(20.0, ge=0, le=DAY_S)
+    settle_s: float = num(30.0, ge=0, le=DAY_S)
+    seed: int = num(1, ge=0, le=SEED_MAX)  # the sensor noise during calibration
+
+
+@dataclass(frozen=True)
+class CampaignFile:
+    family: str
+    draws: int = num(ge=1, le=MAX_DRAWS)
+    controllers: tuple[str, ...] = num(min_items=1, max_items=50)
+    experiments: tuple[str, ...] = num(min_items=1, max_items=50)
+    description: str = ""
+    seed_set: str | int = "held-out"
+    first_draw: int = num(0, ge=0, lt=MAX_DRAWS)
+    purpose: Literal["report", "tuning"] = "report"
+    baseline: str | None = None
+    overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
+    noise_seeds: tuple[int, ...] = num((1,), ge=0, le=SEED_MAX, min_items=1, max_items=1000)
+    calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
+    unbounded_error_um: float = num(35.0, gt=0, le=1000)
+    keep_records: bool = False
+
+
+@dataclass(frozen=True)
+class Point:
+    """One run: (draw, noise seed, experiment, controller)."""
+
+    index: int
+    noise_seed: int
+    experiment: str
+    controller: str
+
+    @property
+    def id(self) -> str:
+        return f"{self.index}:{self.noise_seed}:{self.experiment}:{self.controller}"
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str
+    path: Path
+    spec: CampaignFile
+    family: Family
+    seed: int
+    seed_set: str | None
+    fingerprint: str
+
+    @property
+    def indices(self) -> range:
+        return range(self.spec.first_draw, self.spec.first_draw + self.spec.draws)
+
+    @property
+    def baseline(self) -> str:
+        return self.spec.baseline or self.spec.controllers[0]
+
+    def points(self) -> list[Point]:
+        """Every point, in the table's order: draw, noise seed, experiment, controller."""
+        s = self.spec
+        return [Point(i, n, e, c) for i in self.indices for n in s.noise_seeds
+                for e in s.experiments for c in s.controllers]
+
+    def points_of(self, index: int) -> list[Point]:
+        s = self.spec
+        return [Point(index, n, e, c) for n in s.noise_seeds for e in s.experiments
+                for c in s.controllers]
+
+
+def _file_sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else "missing"
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    from vo2rig.experiments import definitions as defs
+    from vo2rig.experiments.controllers import CONTROLLERS
+
+    path = Path(path)
+    data, _text = read_yaml(path)
+    spec = build(CampaignFile, data, str(path))
+    src = str(path)
+    fam_path = (find_family(spec.family, path.parent.parent)
+                if not spec.family.endswith((".yaml", ".yml")) and "/" not in spec.family
+                else path.parent / spec.family)
+    if not fam_path.exists():
+        raise ConfigError(src, "family", f"no family file {fam_path}")
+    family = load_family(fam_path)
+    seed_set, seed = family.seed_for(spec.seed_set, spec.purpose)
+    for key, names in (("controllers", spec.controllers), ("experiments", spec.experiments),
+                       ("noise_seeds", spec.noise_seeds)):
+        if len(set(names)) != len(names):
+            raise ConfigError(src, key, "each entry once")
+    for i, c in enumerate(spec.controllers):
+        if c not in CONTROLLERS or CONTROLLERS[c].mode != "deflection":
+            names = ", ".join(n for n, v in CONTROLLERS.items() if v.mode == "deflection")
+            raise ConfigError(src, f"controllers[{i}]", f"expected one of {names}, got {c!r}")
+    if spec.baseline is not None and spec.baseline not in spec.controllers:
+        raise ConfigError(src, "baseline", f"expected one of the campaign's controllers, got "
+                          f"{spec.baseline!r}")
+    for name in spec.overrides:
+        if name not in spec.experiments:
+            raise ConfigError(src, f"overrides.{name}", "not one of the campaign's experiments")
+    base = family.base
+    exp_dir = defs.experiments_dir(base.path)
+    limits = defs.rig_limits(base.rig, None)
+    exp_shas = {}
+    for i, name in enumerate(spec.experiments):
+        try:
+            defs.check_name(name)
+            exp = defs.load_experiment(exp_dir, name, dict(spec.overrides.get(name, {})), limits)
+        except ConfigError as exc:
+            raise ConfigError(src, f"experiments[{i}]", str(exc)) from None
+        if exp.kind not in ("step", "multisine"):
+            raise ConfigError(src, f"experiments[{i}]", f"expected a deflection experiment "
+                              f"(step or multisine kind), got kind {exp.kind!r}")
+        for c in spec.controllers:
+            if c not in exp.controllers:
+                raise ConfigError(src, f"experiments[{i}]",
+                                  f"{name} does not run with controller {c!r}")
+        exp_shas[name] = _file_sha(exp_dir / f"{name}.yaml")
+    ctrl_dir = base.resolve(base.rig.control.controllers_dir)
+    fingerprint_data = {
+        "campaign": to_plain(spec), "family": family.sha256, "experiments": exp_shas,
+        "controllers": {c: _file_sha(ctrl_dir / f"{c}.yaml") for c in spec.controllers},
+        "sweep": _file_sha(exp_dir / "sweep.yaml"),
+    }
+    fingerprint = hashlib.sha256(json.dumps(fingerprint_data, sort_keys=True)
+                                 .encode()).hexdigest()
+    return Campaign(path.stem, path, spec, family, seed, seed_set, fingerprint)

@@ -1,0 +1,238 @@
+"""A campaign's table, summary and figures, from its finished points.
+
+`results.csv` (schema in `results.schema.json`, `COLUMNS` here): one row per point, in the
+campaign's order (draw, noise seed, experiment, controller). Floats are written as Python's
+shortest round-trip repr, so the file is byte-identical for identical results; empty cells
+are missing values (a metric of a run that did not complete, steady-state error of a
+multisine).
+
+Summary, per experiment, controller and metric, over the completed points whose value is
+finite: n, median, p90, p95, worst (largest: every metric is lower-is-better), mean; per
+experiment and controller the outcome counts and `unbounded` (completed, but max error above
+the campaign's `unbounded_error_um`); and, against the baseline controller on the same
+(draw, noise seed): the paired difference controller - baseline, its median, p5 and p95,
+and the share of pairs where the controller is better (difference < 0).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vo2rig.campaign.points import CALIBRATION_FIGURES, METRICS
+from vo2rig.campaign.spec import Campaign
+from vo2rig.plant.family import BY_NAME, PARAMETERS
+
+BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("point", "string", "point id: draw index:noise seed:experiment:controller"),
+    ("draw_index", "integer", "the draw's index in its seed set"),
+    ("draw_seed", "integer", "the family seed the draw comes from"),
+    ("seed_set", "string", "design or held-out (empty for a plain seed)"),
+    ("noise_seed", "integer", "seed of the sensor noise and the actuation noise"),
+    ("experiment", "string", "experiment name (config/experiments)"),
+    ("controller", "string", "controller name"),
+    ("outcome", "string", "completed, faulted, stopped, refused (the rig refused the run), "
+     "calibration-failed, error"),
+    ("fault_code", "string", "the safety layer's fault code when faulted"),
+    ("message", "string", "fault, refusal or calibration message"),
+    ("unbounded", "boolean", "completed but max_error_um above the campaign's "
+     "unbounded_error_um (or a non-finite metric)"),
+    ("ticks", "integer", "recorded ticks"),
+    ("rmse_um", "number", "RMS tracking error, PSD deflection, scored part (um)"),
+    ("max_error_um", "number", "largest absolute tracking error (um)"),
+    ("steady_state_error_um", "number", "steps only: mean |mean error| over the last settle_s"),
+    ("effort_sd_ma", "number", "SD of the controller's own output (mA)"),
+    ("self_sensing_rmse_um", "number", "RMS of self-sensed minus PSD deflection (um)"),
+    ("cal_ok", "boolean", "the draw's calibration succeeded"),
+    ("cal_max_error_um", "number", "calibration: polynomial model's max error, major loop"),
+    ("cal_hysteresis_max_error_um", "number", "calibration: Preisach model's max error"),
+    ("cal_hysteresis_rms_error_um", "number", "calibration: Preisach model's RMS error"),
+)
+PARAM_PREFIX = "p_"
+COLUMNS = (*(c[0] for c in BASE_COLUMNS), *(PARAM_PREFIX + p.name for p in PARAMETERS))
+QUANTILES = (("median", 50.0), ("p90", 90.0), ("p95", 95.0))
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ""
+    return str(v)
+
+
+def table_rows(campaign: Campaign, rows: Mapping[str, dict[str, Any]],
+               cals: Mapping[int, dict[str, Any]]) -> list[dict[str, Any]]:
+    """The finished points as table rows (campaign order), with draw parameters and figures."""
+    out = []
+    draws: dict[int, dict[str, float]] = {}
+    limit = campaign.spec.unbounded_error_um
+    for p in campaign.points():
+        row = rows.get(p.id)
+        if row is None:
+            continue
+        if p.index not in draws:
+            draws[p.index] = dict(campaign.family.draw(campaign.seed, p.index).values)
+        cal = cals.get(p.index, {})
+        figs = cal.get("figures") or {}
+        completed = row["outcome"] == "completed"
+        mx = row.get("max_error_um")
+        unbounded = completed and (mx is None or mx > limit
+                                   or any(row.get(m) is None for m in METRICS
+                                          if m != "steady_state_error_um"))
+        full = {
+            "point": p.id, "draw_index": p.index, "draw_seed": campaign.seed,
+            "seed_set": campaign.seed_set, "noise_seed": p.noise_seed,
+            "experiment": p.experiment, "controller": p.controller,
+            "outcome": row["outcome"], "fault_code": row.get("fault_code"),
+            "message": row.get("message"), "unbounded": unbounded, "ticks": row.get("ticks"),
+            **{m: row.get(m) for m in METRICS},
+            "cal_ok": bool(cal.get("ok")),
+            **{f"cal_{k.replace('hysteresis_model', 'hysteresis')}": figs.get(k)
+               for k in CALIBRATION_FIGURES},
+            **{PARAM_PREFIX + k: v for k, v in draws[p.index].items()},
+        }
+        out.append(full)
+    return out
+
+
+def write_csv(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in COLUMNS])
+    return buf.getvalue()
+
+
+def schema() -> dict[str, Any]:
+    cols = [{"name": n, "type": t, "description": d} for n, t, d in BASE_COLUMNS]
+    cols += [{"name": PARAM_PREFIX + p.name, "type": "number",
+              "description": f"draw parameter: {p.doc}"} for p in PARAMETERS]
+    return {"format": "vo2rig-campaign-results", "format_version": 1, "columns": cols}
+
+
+def _stats(values: list[float]) -> dict[str, Any]:
+    if not values:
+        return {"n": 0, "median": None, "p90": None, "p95": None, "worst": None, "mean": None}
+    a = np.asarray(values, dtype=float)
+    out: dict[str, Any] = {"n": len(values)}
+    for label, q in QUANTILES:
+        out[label] = float(np.percentile(a, q))
+    out["worst"] = float(np.max(a))
+    out["mean"] = float(np.mean(a))
+    return out
+
+
+def summarise(campaign: Campaign, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    s = campaign.spec
+    base = campaign.baseline
+    by: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        by.setdefault((r["experiment"], r["controller"]), []).append(r)
+    experiments = []
+    for exp in s.experiments:
+        metrics = [m for m in METRICS if not (m == "steady_state_error_um"
+                                             and all(r.get(m) is None for r in rows
+                                                     if r["experiment"] == exp))]
+        ctrls = []
+        base_rows = {(r["draw_index"], r["noise_seed"]): r for r in by.get((exp, base), [])}
+        for ctrl in s.controllers:
+            rs = by.get((exp, ctrl), [])
+            outcomes: dict[str, int] = {}
+            for r in rs:
+                outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+            ok = [r for r in rs if r["outcome"] == "completed"]
+            entry: dict[str, Any] = {
+                "controller": ctrl, "points": len(rs), "outcomes": dict(sorted(outcomes.items())),
+                "not_completed": len(rs) - len(ok),
+                "unbounded": sum(1 for r in rs if r["unbounded"]),
+                "metrics": {m: _stats([r[m] for r in ok if r.get(m) is not None])
+                            for m in metrics},
+            }
+            if ctrl != base:
+                paired: dict[str, Any] = {}
+                for m in metrics:
+                    diffs = []
+                    for r in ok:
+                        b = base_rows.get((r["draw_index"], r["noise_seed"]))
+                        if (b is not None and b["outcome"] == "completed"
+                                and r.get(m) is not None and b.get(m) is not None):
+                            diffs.append(r[m] - b[m])
+                    if diffs:
+                        a = np.asarray(diffs)
+                        paired[m] = {"n": len(diffs), "median": float(np.median(a)),
+                                     "p5": float(np.percentile(a, 5)),
+                                     "p95": float(np.percentile(a, 95)),
+                                     "better_share": float(np.mean(a < 0))}
+                    else:
+                        paired[m] = {"n": 0}
+                entry["vs_baseline"] = paired
+            ctrls.append(entry)
+        experiments.append({"experiment": exp, "metrics": metrics, "controllers": ctrls})
+    return {"campaign": campaign.name, "family": campaign.family.name,
+            "seed_set": campaign.seed_set, "seed": campaign.seed, "draws": s.draws,
+            "first_draw": s.first_draw, "noise_seeds": list(s.noise_seeds),
+            "baseline": base, "points": len(rows), "points_expected": len(campaign.points()),
+            "unbounded_error_um": s.unbounded_error_um, "experiments": experiments}
+
+
+def _f(v: Any, spec: str = ".3f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    lines = [f"Campaign `{summary['campaign']}`: family `{summary['family']}`, seed set "
+             f"`{summary['seed_set']}`, {summary['draws']} draws, {summary['points']} of "
+             f"{summary['points_expected']} points; paired differences vs "
+             f"`{summary['baseline']}` (negative: better).", ""]
+    for e in summary["experiments"]:
+        lines.append(f"**{e['experiment']}**")
+        lines.append("")
+        lines.append("| controller | metric | median | p90 | p95 | worst | not completed | "
+                     "unbounded | vs baseline: median diff | better share |")
+        lines.append("|---" * 10 + "|")
+        for c in e["controllers"]:
+            for i, m in enumerate(e["metrics"]):
+                st = c["metrics"][m]
+                vb = c.get("vs_baseline", {}).get(m, {})
+                share = vb.get("better_share")
+                lines.append(
+                    f"| {c['controller'] if i == 0 else ''} | {m} | {_f(st['median'])} | "
+                    f"{_f(st['p90'])} | {_f(st['p95'])} | {_f(st['worst'])} | "
+                    f"{c['not_completed'] if i == 0 else ''} | "
+                    f"{c['unbounded'] if i == 0 else ''} | {_f(vb.get('median'), '+.3f')} | "
+                    f"{'-' if share is None else f'{100 * share:.0f} %'} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_outputs(campaign: Campaign, out: Path, rows: Mapping[str, dict[str, Any]],
+                  cals: Mapping[int, dict[str, Any]], figures: bool = True) -> dict[str, Any]:
+    table = table_rows(campaign, rows, cals)
+    (out / "results.csv").write_text(write_csv(table))
+    (out / "results.schema.json").write_text(json.dumps(schema(), indent=2) + "\n")
+    summary = summarise(campaign, table)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    (out / "summary.md").write_text(markdown(summary) + "\n")
+    if figures:
+        try:
+            from vo2rig.campaign.figures import write_figures
+        except ImportError:  # matplotlib is the optional `plot` extra
+            pass
+        else:
+            write_figures(campaign, table, out / "figures")
+    return summary
+
+
+def varying_parameters(campaign: Campaign) -> list[str]:
+    return [n for n in campaign.family.varying() if n in BY_NAME]
