@@ -41,6 +41,7 @@ import zlib
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from statistics import NormalDist
 from typing import Any, ClassVar
 
 from vo2rig.config.files import read_yaml
@@ -119,11 +120,11 @@ class TruncatedNormal:
         return self.low, self.high
 
     def ppf(self, u: float) -> float:
-        from scipy.special import ndtr, ndtri
-
-        pa = float(ndtr((self.low - self.mean) / self.sd))
-        pb = float(ndtr((self.high - self.mean) / self.sd))
-        x = self.mean + self.sd * float(ndtri(pa + u * (pb - pa)))
+        std = NormalDist()
+        pa = std.cdf((self.low - self.mean) / self.sd)
+        pb = std.cdf((self.high - self.mean) / self.sd)
+        p = min(max(pa + u * (pb - pa), 1e-300), 1.0 - 1e-16)  # inv_cdf wants 0 < p < 1
+        x = self.mean + self.sd * std.inv_cdf(p)
         return min(self.high, max(self.low, x))
 
 
@@ -500,11 +501,15 @@ def load_family(path: str | Path) -> Family:
 
 
 def _check_extremes(family: Family) -> None:
-    """Each parameter at its bounds (the others at base) must make a valid rig."""
+    """Each parameter at its bounds, the others at their fixed values, makes a valid rig."""
+    fixed = {n: d.value for n, d in family.distributions.items() if isinstance(d, Fixed)}
+    rig = apply_values(family.base.rig, fixed, f"{family.path}: parameters")
     for name, dist in family.distributions.items():
+        if isinstance(dist, Fixed):
+            continue
         for v in dist.bounds():
-            v = _quantise(BY_NAME[name], v, family.base.rig)
-            apply_values(family.base.rig, {name: v}, f"{family.path}: parameters.{name}")
+            v = _quantise(BY_NAME[name], v, rig)
+            apply_values(rig, {name: v}, f"{family.path}: parameters.{name}")
 
 
 def find_family(name: str, config_dir: Path | None = None) -> Path:
