@@ -12,9 +12,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from vo2rig.campaign.points import METRICS
+from vo2rig.campaign.points import METRICS, PARAM_PREFIX
 from vo2rig.campaign.spec import Campaign
-from vo2rig.campaign.summary import PARAM_PREFIX
 
 
 def write_figures(campaign: Campaign, rows: list[dict[str, Any]], out: Path) -> list[Path]:

@@ -20,6 +20,7 @@ import dataclasses
 import math
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,7 @@ from vo2rig.plant.family import Family, load_family
 
 METRICS = ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma",
            "self_sensing_rmse_um")
+PARAM_PREFIX = "p_"  # results.csv: the draw's parameters are columns p_<name>
 CALIBRATION_FIGURES = ("max_error_um", "hysteresis_model_max_error_um",
                        "hysteresis_model_rms_error_um")
 
@@ -83,7 +85,14 @@ def _finite(v: Any) -> float | None:
 
 
 def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
-    """{"index", "ok", "model_text" | "error", "figures"} for the task's draw."""
+    """{"index", "ok", "model_text" | "error", "figures", "cpu_s"} for the task's draw."""
+    cpu = time.process_time()
+    out = _calibrate(task)
+    out["cpu_s"] = time.process_time() - cpu  # timing only: never in the results table
+    return out
+
+
+def _calibrate(task: CalibrationTask) -> dict[str, Any]:
     from vo2rig.config.schema import ConfigError
     from vo2rig.drivers.base import DriverError
     from vo2rig.experiments.calibrate import calibrate
@@ -112,7 +121,14 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
 
 
 def run_point(task: PointTask) -> dict[str, Any]:
-    """One row's outcome and metrics (no parameters: the runner adds the draw's)."""
+    """One row's outcome and metrics (no parameters: the runner adds the draw's), and cpu_s."""
+    cpu = time.process_time()
+    row = _run_point(task)
+    row["cpu_s"] = time.process_time() - cpu  # timing only: never in the results table
+    return row
+
+
+def _run_point(task: PointTask) -> dict[str, Any]:
     from vo2rig.config.schema import ConfigError
     from vo2rig.experiments.controllers import UnknownController
     from vo2rig.experiments.simulate import simulate

@@ -200,6 +200,7 @@ class RunStats:
     wall_s: float
     workers: int
     scheduler: str
+    cpu_s: float = 0.0  # CPU time of the tasks computed now (the workers' process time)
 
     @property
     def points_per_s(self) -> float:
@@ -210,7 +211,10 @@ class RunStats:
                 "points_computed": self.points_computed, "points_resumed": self.points_resumed,
                 "calibrations_computed": self.calibrations_computed,
                 "wall_s": round(self.wall_s, 3), "workers": self.workers,
-                "scheduler": self.scheduler, "points_per_s": round(self.points_per_s, 4)}
+                "scheduler": self.scheduler, "points_per_s": round(self.points_per_s, 4),
+                "cpu_s": round(self.cpu_s, 3),
+                "cpu_s_per_point": (round(self.cpu_s / self.points_computed, 4)
+                                    if self.points_computed else None)}
 
 
 def _prepare_out(campaign: Campaign, out: Path) -> None:
@@ -264,15 +268,16 @@ def run_campaign(campaign: Campaign, out: Path, *, workers: int | None = None,
             pool = DaskPool(scheduler) if scheduler else LocalPool(workers or os.cpu_count() or 1)
         bar = Progress(len(campaign.points()), resumed, progress)
         n_points = n_cals = 0
+        cpu = [0.0]
         try:
             with points_path.open("a") as sink:
-                n_points, n_cals = _drive(campaign, out, pool, done, cals, sink, bar)
+                n_points, n_cals = _drive(campaign, out, pool, done, cals, sink, bar, cpu)
         finally:
             pool.close()
             bar.finish()
         stats = RunStats(out, bar.total, n_points, resumed, n_cals,
                          time.monotonic() - started, pool.slots,
-                         scheduler or "local")
+                         scheduler or "local", cpu[0])
         write_outputs(campaign, out, read_points(points_path), read_calibrations(cal_dir),
                       figures=figures)
         atomic_write_json(out / "timing.json", stats.as_dict())
@@ -302,7 +307,8 @@ def _failed_rows(points: Iterable[Point], cal: dict[str, Any]) -> list[dict[str,
 
 
 def _drive(campaign: Campaign, out: Path, pool: _Pool, done: dict[str, dict[str, Any]],
-           cals: dict[int, dict[str, Any]], sink: TextIO, bar: Progress) -> tuple[int, int]:
+           cals: dict[int, dict[str, Any]], sink: TextIO, bar: Progress,
+           cpu: list[float]) -> tuple[int, int]:
     """The scheduling loop: points first, calibrations as slots free up."""
 
     def record(row: dict[str, Any]) -> None:
@@ -349,6 +355,7 @@ def _drive(campaign: Campaign, out: Path, pool: _Pool, done: dict[str, dict[str,
         for fut in pool.wait_any(set(inflight)):
             kind, what = inflight.pop(fut)
             result = fut.result()
+            cpu[0] += float(result.get("cpu_s") or 0.0)
             if kind == "calibration":
                 atomic_write_json(out / "calibrations" / f"{what}.json", result)
                 cals[what] = result

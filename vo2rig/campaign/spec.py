@@ -133,14 +133,16 @@ def load_campaign(path: str | Path) -> Campaign:
         raise ConfigError(src, "family", f"no family file {fam_path}")
     family = load_family(fam_path)
     seed_set, seed = family.seed_for(spec.seed_set, spec.purpose)
-    for key, names in (("controllers", spec.controllers), ("experiments", spec.experiments),
-                       ("noise_seeds", spec.noise_seeds)):
-        if len(set(names)) != len(names):
+    entries: tuple[tuple[str, tuple[Any, ...]], ...] = (
+        ("controllers", spec.controllers), ("experiments", spec.experiments),
+        ("noise_seeds", spec.noise_seeds))
+    for key, items in entries:
+        if len(set(items)) != len(items):
             raise ConfigError(src, key, "each entry once")
     for i, c in enumerate(spec.controllers):
         if c not in CONTROLLERS or CONTROLLERS[c].mode != "deflection":
-            names = ", ".join(n for n, v in CONTROLLERS.items() if v.mode == "deflection")
-            raise ConfigError(src, f"controllers[{i}]", f"expected one of {names}, got {c!r}")
+            known = ", ".join(n for n, v in CONTROLLERS.items() if v.mode == "deflection")
+            raise ConfigError(src, f"controllers[{i}]", f"expected one of {known}, got {c!r}")
     if spec.baseline is not None and spec.baseline not in spec.controllers:
         raise ConfigError(src, "baseline", f"expected one of the campaign's controllers, got "
                           f"{spec.baseline!r}")

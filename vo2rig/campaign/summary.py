@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from vo2rig.campaign.points import CALIBRATION_FIGURES, METRICS
+from vo2rig.campaign.points import CALIBRATION_FIGURES, METRICS, PARAM_PREFIX
 from vo2rig.campaign.spec import Campaign
 from vo2rig.plant.family import BY_NAME, PARAMETERS
 
@@ -55,7 +55,6 @@ BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("cal_hysteresis_max_error_um", "number", "calibration: Preisach model's max error"),
     ("cal_hysteresis_rms_error_um", "number", "calibration: Preisach model's RMS error"),
 )
-PARAM_PREFIX = "p_"
 COLUMNS = (*(c[0] for c in BASE_COLUMNS), *(PARAM_PREFIX + p.name for p in PARAMETERS))
 QUANTILES = (("median", 50.0), ("p90", 90.0), ("p95", 95.0))
 
