@@ -61,8 +61,8 @@ parameters:
   precursor_dip_um: {type: uniform, low: 3.0, high: 7.0}
   precursor_lead_C: {type: uniform, low: 6.0, high: 10.0}
   # [R] 1.8-2.7 decades from 20 C to 85 C, levels set by film thickness and geometry
-  insulating_ohm_at_20C: {type: log-uniform, low: 1.5e5, high: 5.0e5}
-  metallic_ohm_at_85C: {type: log-uniform, low: 1.0e3, high: 2.5e3}
+  insulating_ohm_at_20C: {type: log-uniform, low: 150000.0, high: 500000.0}
+  metallic_ohm_at_85C: {type: log-uniform, low: 1000.0, high: 2500.0}
   # [R] films: the low end of 0.15-0.45 eV; the nominal rig's 0.08 eV kept as the lower bound
   activation_eV: {type: uniform, low: 0.08, high: 0.25}
   # -- sensors --------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ def run_cli(*argv: str) -> tuple[int, str, str]:
         ("plant: {film: {structural: []}}\ncontrol: {controller: pid}\n",
          "plant.film.structural: expected at least 1 item, got an empty list"),
         ("plant: {anything: 1}\n",
-         "plant.anything: unknown key (expected one of: film, noise, seed, thermal)"),
+         "plant.anything: unknown key (expected one of: film, noise, offsets, seed, thermal)"),
         ("# nothing\n", "empty file: no YAML document (only comments or blanks)"),
     ],
 )
