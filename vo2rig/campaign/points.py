@@ -17,10 +17,12 @@ unless the campaign keeps records.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,15 +86,22 @@ def _finite(v: Any) -> float | None:
     return float(v) if isinstance(v, int | float) and math.isfinite(v) else None
 
 
+def _timed(fn: Callable[[Any], dict[str, Any]]) -> Callable[[Any], dict[str, Any]]:
+    """The task's result with its CPU time, `cpu_s` (timing only: never in the table)."""
+
+    @functools.wraps(fn)
+    def timed(task: Any) -> dict[str, Any]:
+        cpu = time.process_time()
+        out = fn(task)
+        out["cpu_s"] = time.process_time() - cpu
+        return out
+
+    return timed
+
+
+@_timed
 def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     """{"index", "ok", "model_text" | "error", "figures", "cpu_s"} for the task's draw."""
-    cpu = time.process_time()
-    out = _calibrate(task)
-    out["cpu_s"] = time.process_time() - cpu  # timing only: never in the results table
-    return out
-
-
-def _calibrate(task: CalibrationTask) -> dict[str, Any]:
     from vo2rig.config.schema import ConfigError
     from vo2rig.drivers.base import DriverError
     from vo2rig.experiments.calibrate import calibrate
@@ -120,15 +129,9 @@ def _calibrate(task: CalibrationTask) -> dict[str, Any]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+@_timed
 def run_point(task: PointTask) -> dict[str, Any]:
     """One row's outcome and metrics (no parameters: the runner adds the draw's), and cpu_s."""
-    cpu = time.process_time()
-    row = _run_point(task)
-    row["cpu_s"] = time.process_time() - cpu  # timing only: never in the results table
-    return row
-
-
-def _run_point(task: PointTask) -> dict[str, Any]:
     from vo2rig.config.schema import ConfigError
     from vo2rig.experiments.controllers import UnknownController
     from vo2rig.experiments.simulate import simulate

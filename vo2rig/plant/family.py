@@ -66,11 +66,11 @@ class Fixed:
         return self.value
 
 
-@dataclass(frozen=True)
-class Uniform:
-    TYPE_TAG: ClassVar[str] = "uniform"
-    low: float = num(ge=-1e12, le=1e12)
-    high: float = num(ge=-1e12, le=1e12)
+class _Range:
+    """A distribution on [low, high], low < high."""
+
+    low: float
+    high: float
 
     def __post_init__(self) -> None:
         if not self.high > self.low:
@@ -78,23 +78,23 @@ class Uniform:
 
     def bounds(self) -> tuple[float, float]:
         return self.low, self.high
+
+
+@dataclass(frozen=True)
+class Uniform(_Range):
+    TYPE_TAG: ClassVar[str] = "uniform"
+    low: float = num(ge=-1e12, le=1e12)
+    high: float = num(ge=-1e12, le=1e12)
 
     def ppf(self, u: float) -> float:
         return self.low + u * (self.high - self.low)
 
 
 @dataclass(frozen=True)
-class LogUniform:
+class LogUniform(_Range):
     TYPE_TAG: ClassVar[str] = "log-uniform"
     low: float = num(gt=0, le=1e12)
     high: float = num(gt=0, le=1e12)
-
-    def __post_init__(self) -> None:
-        if not self.high > self.low:
-            raise ValueError(f"high: expected more than low = {self.low:g}, got {self.high:g}")
-
-    def bounds(self) -> tuple[float, float]:
-        return self.low, self.high
 
     def ppf(self, u: float) -> float:
         a, b = math.log(self.low), math.log(self.high)
@@ -102,7 +102,7 @@ class LogUniform:
 
 
 @dataclass(frozen=True)
-class TruncatedNormal:
+class TruncatedNormal(_Range):
     TYPE_TAG: ClassVar[str] = "normal"
     mean: float = num(ge=-1e12, le=1e12)
     sd: float = num(gt=0, le=1e12)
@@ -110,14 +110,10 @@ class TruncatedNormal:
     high: float = num(ge=-1e12, le=1e12)
 
     def __post_init__(self) -> None:
-        if not self.high > self.low:
-            raise ValueError(f"high: expected more than low = {self.low:g}, got {self.high:g}")
+        super().__post_init__()
         if not self.low <= self.mean <= self.high:
             raise ValueError(f"mean: expected within low .. high = {self.low:g} .. "
                              f"{self.high:g}, got {self.mean:g}")
-
-    def bounds(self) -> tuple[float, float]:
-        return self.low, self.high
 
     def ppf(self, u: float) -> float:
         std = NormalDist()
