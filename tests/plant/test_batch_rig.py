@@ -10,7 +10,7 @@ import pytest
 
 from vo2rig.config.rig import load_config
 from vo2rig.plant.batch import BatchRig, check_modelled
-from vo2rig.plant.config import PlantConfig, PreisachComponent
+from vo2rig.plant.config import OffsetsConfig, PlantConfig, PreisachComponent
 from vo2rig.plant.rig import SimRig
 from vo2rig.sensing.raw import RawSample
 
@@ -25,7 +25,8 @@ def _plants() -> list[PlantConfig]:
     th, fi, no = p0.thermal, p0.film, p0.noise
     p1 = replace(p0, seed=7, thermal=replace(
         th, tau_s=19.0, delta_heating=0.7, delta_cooling=-0.4, heating_gain_C_per_A=44.0,
-        ambient_C=22.0, dead_time_s=0.25 + 0.015625))  # dead time 2 ticks + 1 internal step
+        ambient_C=22.0, dead_time_s=0.25 + 0.015625),  # dead time 2 ticks + 1 internal step
+        offsets=OffsetsConfig(film_V=1e-4, psd_um=0.7, rtd_C=-0.4))  # static sensor errors
     p2 = replace(p0, seed=11, thermal=replace(th, tau_s=33.0, dead_time_s=0.5,
                                               current_limit_A=0.9, cooling_gain_C_per_A=15.0),
                  film=replace(fi, structural=(PreisachComponent(center_C=61.0,

@@ -52,7 +52,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vo2rig.plant.config import FilmConfig, NoiseConfig, PlantConfig, ThermalConfig
+from vo2rig.plant.config import (
+    FilmConfig,
+    NoiseConfig,
+    OffsetsConfig,
+    PlantConfig,
+    ThermalConfig,
+)
 from vo2rig.plant.film import _BOLTZMANN_EV_PER_K, _KELVIN, _table
 from vo2rig.plant.preisach import EverettTable
 from vo2rig.sensing.config import ChannelsConfig
@@ -64,7 +70,7 @@ _STACK0 = 8  # initial memory depth; grows when a rig needs more
 # The fields of the plant config this module models. A field added to the scalar rig's
 # config that is not listed here makes BatchRig refuse to run rather than silently ignore it.
 KNOWN_FIELDS: dict[type, frozenset[str]] = {
-    PlantConfig: frozenset({"seed", "thermal", "film", "noise"}),
+    PlantConfig: frozenset({"seed", "thermal", "film", "noise", "offsets"}),
     ThermalConfig: frozenset({
         "ambient_C", "initial_C", "tau_s", "tau_uncertainty", "delta_heating", "delta_cooling",
         "dead_time_s", "internal_step_s", "heating_gain_C_per_A", "heating_offset_C",
@@ -78,12 +84,13 @@ KNOWN_FIELDS: dict[type, frozenset[str]] = {
     NoiseConfig: frozenset({
         "film_V", "film_adc_bits", "film_adc_full_scale_V", "psd_um", "psd_adc_bits",
         "rtd_ohm"}),
+    OffsetsConfig: frozenset({"film_V", "psd_um", "rtd_C"}),
 }
 
 
 def check_modelled(plant: PlantConfig) -> None:
     """Raise NotImplementedError if the plant config has fields this batch form ignores."""
-    for obj in (plant, plant.thermal, plant.film, plant.noise):
+    for obj in (plant, plant.thermal, plant.film, plant.noise, plant.offsets):
         names = {f.name for f in dataclasses.fields(obj)}
         known = next(v for k, v in KNOWN_FIELDS.items() if isinstance(obj, k))
         extra = names - known
@@ -329,6 +336,10 @@ class BatchRig:
         self.sd_film = _col([x.film_V for x in no])
         self.sd_psd = _col([x.psd_um for x in no])
         self.sd_rtd = _col([x.rtd_ohm for x in no])
+        off = [p.offsets for p in plants]  # static sensor errors, added as SimRig adds them
+        self.off_film = _col([x.film_V for x in off])
+        self.off_psd = _col([x.psd_um for x in off])
+        self.off_rtd = _col([x.rtd_C for x in off])
         self.fs_film = _col([x.film_adc_full_scale_V for x in no])
         self.lsb_film = _col([2.0 * x.film_adc_full_scale_V / (1 << x.film_adc_bits) for x in no])
         self.fs_psd = np.full(n, channels.psd.saturation_V)
@@ -440,14 +451,14 @@ class BatchRig:
         s = self._sample
         r = self.resistance_ohm
         v_film = ch.divider.excitation_V * r / (r + ch.divider.reference_ohm)
-        v_film = v_film + self.sd_film * n_film
+        v_film = (v_film + self.off_film) + self.sd_film * n_film
         over = self._quantise(v_film, self.fs_film, self.lsb_film, s.film_V)
-        y = self.deflection_um + self.sd_psd * n_psd
+        y = (self.deflection_um + self.off_psd) + self.sd_psd * n_psd
         psd = ch.psd.offset_V + ch.psd.sensitivity_V_per_um * y
         over |= self._quantise(psd, self.fs_psd, self.lsb_psd, s.psd_V)
         s.flags[:] = np.where(over, FLAG_ADC_OVERRANGE, 0)
         rtd = ch.rtd
-        t = self.temperature_C
+        t = self.temperature_C + self.off_rtd
         poly = 1.0 + rtd.a * t + rtd.b * t * t
         poly = np.where(t < 0.0, poly + rtd.c * (t - 100.0) * t * t * t, poly)
         s.rtd_ohm[:] = rtd.r0_ohm * poly + self.sd_rtd * n_rtd
