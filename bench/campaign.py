@@ -1,6 +1,7 @@
 """Benchmark: campaign points/s on 1 and on 2 local workers, side by side (same run).
 
 Usage: python bench/campaign.py [--draws 4] [--campaign FILE] [--repeat 1] [--json]
+       python bench/campaign.py --engines [--draws 16]   # scalar vs batch engine, 1 worker
 
 Runs the campaign (default: robustness-smoke with `--draws` draws) into fresh temporary
 directories with 1 worker, then with 2, alternating when repeated, and prints points/s of
@@ -8,19 +9,28 @@ each (wall time including the draws' calibrations and the process start of the w
 their ratio (goal >= 1.6x on 2 cores) and whether both results.csv are byte-identical. On a
 shared machine the ratio is bounded by the cores the other jobs leave free: the load average
 at start and end is printed with it.
+
+`--engines`: one worker, the same draws, their calibrations computed once beforehand, then
+the points with `engine: scalar` (simulate, one point at a time) and `engine: batch`
+(numpy, all draws of an experiment x controller at once): points/s of each, side by side,
+and the largest metric difference between the two tables.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
+from vo2rig.campaign.points import METRICS
 from vo2rig.campaign.runner import run_campaign
-from vo2rig.campaign.spec import load_campaign
+from vo2rig.campaign.spec import Campaign, load_campaign
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -30,11 +40,14 @@ def main() -> int:
     parser.add_argument("--campaign", default=str(REPO / "config/campaigns/robustness-smoke.yaml"))
     parser.add_argument("--draws", type=int, default=4)
     parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--engines", action="store_true", help="scalar vs batch engine")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     campaign = load_campaign(args.campaign)
     campaign = dataclasses.replace(campaign, spec=dataclasses.replace(campaign.spec,
                                                                       draws=args.draws))
+    if args.engines:
+        return engines(campaign, args.json)
     load_start = os.getloadavg()
     runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
     csv: dict[int, bytes] = {}
@@ -66,6 +79,45 @@ def main() -> int:
             print(f"  {w} worker{'s' if w > 1 else ' '}: {best[w]:.3f} points/s (wall {walls} s)")
         print(f"  2 vs 1 workers: {result['speedup_2_vs_1']:.2f}x (goal >= 1.6x); "
               f"results identical: {result['identical_results']}")
+    return 0
+
+
+def engines(campaign: Campaign, as_json: bool) -> int:
+    load_start = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="vo2rig-bench-engines-") as tmp:
+        first = Path(tmp) / "calibrate"
+        run_campaign(campaign, first, workers=2, figures=False)  # calibrations (and points)
+        res: dict[str, dict[str, Any]] = {}
+        for engine in ("scalar", "batch"):
+            c = dataclasses.replace(campaign, spec=dataclasses.replace(campaign.spec,
+                                                                       engine=engine))
+            out = Path(tmp) / engine
+            shutil.copytree(first / "calibrations", out / "calibrations")
+            stats = run_campaign(c, out, workers=1, figures=False)
+            res[engine] = {"wall_s": stats.wall_s, "points": stats.points_computed,
+                           "points_per_s": stats.points_per_s,
+                           "cpu_s_per_point": stats.cpu_s / max(1, stats.points_computed),
+                           "rows": list(csv.DictReader((out / "results.csv").open()))}
+    diff = 0.0
+    for a, b in zip(res["scalar"].pop("rows"), res["batch"].pop("rows"), strict=True):
+        for m in METRICS:
+            if a[m] and b[m]:
+                diff = max(diff, abs(float(a[m]) - float(b[m])))
+    ratio = res["batch"]["points_per_s"] / res["scalar"]["points_per_s"]
+    result = {"campaign": campaign.name, "draws": campaign.spec.draws,
+              "load_average_start": load_start, "load_average_end": os.getloadavg(),
+              "engines": res, "batch_vs_scalar": ratio, "max_metric_difference": diff}
+    if as_json:
+        print(json.dumps(result))
+        return 0
+    print(f"{campaign.name}, {campaign.spec.draws} draws, points only (calibrations reused), "
+          f"1 worker, load average {load_start[0]:.1f} at start, "
+          f"{result['load_average_end'][0]:.1f} at end")
+    for e, r in res.items():
+        print(f"  {e:6s}: {r['points_per_s']:.3f} points/s (wall {r['wall_s']:.1f} s, CPU "
+              f"{r['cpu_s_per_point']:.3f} s per point)")
+    print(f"  batch vs scalar: {ratio:.1f}x; largest metric difference {diff:.2g} "
+          f"(the scalar metrics come from the record's 4-decimal CSV)")
     return 0
 
 

@@ -163,3 +163,46 @@ def run_point(task: PointTask) -> dict[str, Any]:
         return row
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class BatchTask:
+    """One experiment x controller x noise seed on several calibrated draws (`engine: batch`)."""
+
+    family_path: str
+    family_sha256: str
+    seed: int
+    indices: tuple[int, ...]
+    point_ids: tuple[str, ...]
+    experiment: str
+    controller: str
+    noise_seed: int
+    overrides: tuple[tuple[str, Any], ...]
+    model_texts: tuple[str, ...]
+
+
+@_timed
+def run_batch_points(task: BatchTask) -> dict[str, Any]:
+    """{"rows": one row per point, as `run_point`'s} from `vo2rig.experiments.batch`."""
+    from vo2rig.config.files import parse_yaml_text
+    from vo2rig.experiments.batch import prepare_batch, run_batch
+    from vo2rig.sensing.model_file import models_from_data
+
+    fam = _family(task.family_path, task.family_sha256)
+    plants = [fam.apply(fam.draw(task.seed, i)).plant for i in task.indices]
+    models = [models_from_data(parse_yaml_text(text, f"calibration of draw {i}"),
+                               f"calibration of draw {i}")
+              for i, text in zip(task.indices, task.model_texts, strict=True)]
+    n = len(plants)
+    points = prepare_batch(fam.base, task.experiment, task.controller, plants,
+                           seeds=[task.noise_seed] * n, models=models,
+                           program_seeds=[task.noise_seed] * n, overrides=dict(task.overrides))
+    res = run_batch(fam.base.rig, points)
+    rows = []
+    for k, pid in enumerate(task.point_ids):
+        code, t = res.fault_code[k], res.fault_t_s[k]
+        rows.append({"point": pid, "outcome": res.outcome[k], "fault_code": code,
+                     "message": f"{code} at t = {t:.3f} s" if code else None,
+                     "ticks": int(res.ticks[k]),
+                     **{m: _finite(res.metrics[k].get(m)) for m in METRICS}})
+    return {"rows": rows}

@@ -38,7 +38,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from vo2rig.campaign.points import CalibrationTask, PointTask, calibrate_draw, run_point
+from vo2rig.campaign.points import (
+    BatchTask,
+    CalibrationTask,
+    PointTask,
+    calibrate_draw,
+    run_batch_points,
+    run_point,
+)
 from vo2rig.campaign.spec import Campaign, Point
 from vo2rig.config.schema import ConfigError, to_plain
 from vo2rig.recording.writer import atomic_write_json, reserve_name
@@ -299,6 +306,31 @@ def _point_task(campaign: Campaign, p: Point, model_text: str, out: Path) -> Poi
                      model_text, str(records) if records else None)
 
 
+def _take_group(queue: deque[Point], cals: dict[int, dict[str, Any]], size: int) -> list[Point]:
+    """The first queued point and up to size - 1 others of its experiment, controller, seed."""
+    first = queue.popleft()
+    group, rest = [first], deque[Point]()
+    while queue:
+        p = queue.popleft()
+        if (len(group) < size and (p.experiment, p.controller, p.noise_seed)
+                == (first.experiment, first.controller, first.noise_seed)):
+            group.append(p)
+        else:
+            rest.append(p)
+    queue.extend(rest)
+    return group
+
+
+def _batch_task(campaign: Campaign, points: list[Point], models: list[str]) -> BatchTask:
+    s = campaign.spec
+    p0 = points[0]
+    return BatchTask(str(campaign.family.path), campaign.family.sha256, campaign.seed,
+                     tuple(p.index for p in points), tuple(p.id for p in points),
+                     p0.experiment, p0.controller, p0.noise_seed,
+                     tuple(sorted(dict(s.overrides.get(p0.experiment, {})).items())),
+                     tuple(models))
+
+
 def _failed_rows(points: Iterable[Point], cal: dict[str, Any]) -> list[dict[str, Any]]:
     from vo2rig.campaign.points import METRICS
 
@@ -331,10 +363,28 @@ def _drive(campaign: Campaign, out: Path, pool: _Pool, done: dict[str, dict[str,
             cal_queue.append(index)
     inflight: dict[Any, tuple[str, Any]] = {}
     n_points = n_cals = 0
+    batch = campaign.spec.engine == "batch"
     depth = 2 * pool.slots  # keep every worker busy with one task queued behind it
     while point_queue or cal_queue or inflight:
         while len(inflight) < depth and (point_queue or cal_queue):
-            if point_queue:
+            if point_queue and batch:
+                if cal_queue or any(k == "calibration" for k, _ in inflight.values()):
+                    # batches gather many draws: calibrate them all first
+                    if not cal_queue:
+                        break
+                else:
+                    group = _take_group(point_queue, cals, campaign.spec.batch_size)
+                    ok = [p for p in group if cals[p.index]["ok"]]
+                    for p in group:
+                        if not cals[p.index]["ok"]:
+                            record(_failed_rows([p], cals[p.index])[0])
+                            n_points += 1
+                    if ok:
+                        inflight[pool.submit(run_batch_points, _batch_task(
+                            campaign, ok, [cals[p.index]["model_text"] for p in ok]))] = (
+                            "batch", ok)
+                    continue
+            if point_queue and not batch:
                 p = point_queue.popleft()
                 cal = cals[p.index]
                 if not cal["ok"]:
@@ -364,6 +414,10 @@ def _drive(campaign: Campaign, out: Path, pool: _Pool, done: dict[str, dict[str,
                 # this draw's points go to the front: its model is fresh, finish it first
                 point_queue.extendleft(reversed([p for p in campaign.points_of(what)
                                                  if p.id not in done]))
+            elif kind == "batch":
+                for row in result["rows"]:
+                    record(row)
+                    n_points += 1
             else:
                 record(result)
                 n_points += 1

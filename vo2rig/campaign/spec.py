@@ -18,6 +18,7 @@ pipeline on the draw's rig (`vo2rig.campaign.points`)::
     calibration: {rate_C_per_s: 0.5, hold_s: 20.0, settle_s: 30.0, seed: 1}
     unbounded_error_um: 35.0              # a completed run with max error above is unbounded
     keep_records: false                   # true: every run's record under OUT/records/
+    engine: scalar                        # or batch (numpy, N draws at once; batch_size: 50)
 
 `load_campaign(path)` checks everything a run needs before any point starts: the family,
 the experiment files with their overrides against the base rig, the controller names.
@@ -68,6 +69,15 @@ class CampaignFile:
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     unbounded_error_um: float = num(35.0, gt=0, le=1000)
     keep_records: bool = False
+    # scalar: every point through `simulate` (the daemon's loop, run records); batch: the
+    # points of one experiment x controller x noise seed on up to batch_size draws at once
+    # through `vo2rig.experiments.batch` (numpy, no records; metrics equal to rounding)
+    engine: Literal["scalar", "batch"] = "scalar"
+    batch_size: int = num(50, ge=1, le=10000)
+
+    def __post_init__(self) -> None:
+        if self.engine == "batch" and self.keep_records:
+            raise ValueError("keep_records: the batch engine writes no run records")
 
 
 @dataclass(frozen=True)
