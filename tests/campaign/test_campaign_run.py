@@ -142,3 +142,28 @@ def test_a_truncated_last_line_is_dropped(tmp_path: Path) -> None:
     p = tmp_path / "points.jsonl"
     p.write_text('{"point": "0:1:step:pid", "outcome": "completed"}\n{"point": "0:1:st')
     assert list(read_points(p)) == ["0:1:step:pid"]
+
+
+def test_batch_engine_agrees_with_the_scalar_pipeline(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import csv
+
+    ref, _ = reference
+    text = SMOKE.read_text().replace("../families/", f"{SMOKE.parent.parent}/families/")
+    spec = tmp_path / "robustness-smoke-batch.yaml"
+    spec.write_text(text + "engine: batch\n")
+    out = tmp_path / "batch"
+    subprocess.run([sys.executable, "-m", "vo2rig", "campaign", str(spec), "--json", "--out",
+                    str(out), "--workers", "2", "--no-figures"], capture_output=True,
+                   text=True, timeout=900, cwd=REPO, check=True)
+    a = list(csv.DictReader((ref / "results.csv").open()))
+    b = list(csv.DictReader((out / "results.csv").open()))
+    assert [r["point"] for r in a] == [r["point"] for r in b]
+    for x, y in zip(a, b, strict=True):
+        assert (x["outcome"], x["ticks"], x["fault_code"]) == (y["outcome"], y["ticks"],
+                                                               y["fault_code"])
+        for m in ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma",
+                  "self_sensing_rmse_um"):
+            assert (x[m] == "") == (y[m] == ""), m
+            if x[m]:
+                # the scalar metrics come from the record's CSV, written to 4 decimals
+                assert abs(float(x[m]) - float(y[m])) <= 1e-3, (x["point"], m)
