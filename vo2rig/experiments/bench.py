@@ -1,7 +1,7 @@
 """The composition root: one rig config made runnable.
 
 `Bench` is the application's assembly. It opens the configured driver
-(`driver: {type: sim | serial}`) on an injected clock, builds the self-sensing
+(`driver: {type: ...}`, any registered driver) on an injected clock, builds the self-sensing
 estimator, the safety layer, the cycle, the scheduler and the runner, and a
 `Session` that turns (experiment, controller, overrides) into runs bound to
 their records. The daemon, `vo2rig simulate` and `vo2rig calibrate` each
@@ -12,23 +12,23 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from vo2rig.clock import Clock, VirtualClock
 from vo2rig.config.rig import LoadedConfig, RigConfig
+from vo2rig.config.schema import ConfigError
 from vo2rig.drivers.base import Driver
-from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.drivers.faults import FaultInjectingDriver
-from vo2rig.drivers.sim import SimDriver
+from vo2rig.drivers.registry import create
 from vo2rig.experiments.session import PreparedRun, Session, resolve_runs_dir
 from vo2rig.loop.cycle import ControlCycle, Estimator
 from vo2rig.loop.runner import LoopRunner
 from vo2rig.loop.safety import OutputLimiter, Safety
 from vo2rig.loop.scheduler import Scheduler
 from vo2rig.sensing.estimator import Estimator as SelfSensingEstimator
-from vo2rig.sensing.model_file import SensingModels, load_models
+from vo2rig.sensing.model_file import SensingModels, load_models, rig_id_refusal
+from vo2rig.sensing.psd_calibration import calibrated_channels
 
 
 class NoEstimator:
@@ -46,27 +46,19 @@ class NoEstimator:
 
 def make_driver(rig: RigConfig, clock: Clock, seed: int | None = None,
                 delta: float | None = None) -> Driver:
-    """The configured driver. `seed` and `delta` apply to the simulated rig only."""
-    cfg = rig.driver
-    if isinstance(cfg, SimDriverConfig):
-        plant = rig.plant
-        if delta is not None:
-            thermal = replace(plant.thermal, delta_heating=delta, delta_cooling=delta)
-            plant = replace(plant, thermal=thermal)
-        if seed is not None:
-            cfg = replace(cfg, seed=seed)
-        driver: Driver = SimDriver(cfg, plant, rig.channels, clock)
-        if cfg.faults:
-            sleep = clock.advance if isinstance(clock, VirtualClock) else time.sleep
-            driver = FaultInjectingDriver(driver, cfg.faults, sleep=sleep,
-                                          excitation_V=rig.channels.divider.excitation_V)
-        return driver
-    from vo2rig.bridge.config import SerialDriverConfig
-    from vo2rig.bridge.serial_driver import SerialDriver
+    """The configured driver, through the registry (`vo2rig.drivers.registry`).
 
-    if isinstance(cfg, SerialDriverConfig):
-        return SerialDriver(cfg)  # the board keeps its own time; the loop's clock paces reads
-    raise TypeError(f"no driver for {type(cfg).__name__}")
+    `seed` and `delta` reach simulated drivers only; a driver whose options have
+    `faults` entries is wrapped in the fault-injection driver.
+    """
+    driver = create(rig.driver, channels=rig.channels, clock=clock, seed=seed, delta=delta,
+                    plant=rig.plant)
+    faults = getattr(rig.driver.options, "faults", ())
+    if faults:
+        sleep = clock.advance if isinstance(clock, VirtualClock) else time.sleep
+        driver = FaultInjectingDriver(driver, faults, sleep=sleep,
+                                      excitation_V=rig.channels.divider.excitation_V)
+    return driver
 
 
 def load_sensing_models(loaded: LoadedConfig) -> SensingModels | None:
@@ -75,6 +67,19 @@ def load_sensing_models(loaded: LoadedConfig) -> SensingModels | None:
     if not path.exists():
         return None
     return load_models(path)
+
+
+def usable_sensing_models(loaded: LoadedConfig) -> tuple[SensingModels | None,
+                                                         ConfigError | None]:
+    """The rig's models if they were made on this rig (or are accepted explicitly); else
+    (None, why): the loop then runs without self-sensing and refuses deflection programs."""
+    models = load_sensing_models(loaded)
+    if models is None:
+        return None, None
+    sensing = loaded.rig.sensing
+    refusal = rig_id_refusal(models, loaded.rig.rig_id, sensing.accept_model_rig_id,
+                             str(loaded.resolve(sensing.model_file)))
+    return (None, refusal) if refusal else (models, None)
 
 
 class Bench:
@@ -87,19 +92,25 @@ class Bench:
         self.clock = clock
         self.log = log or (lambda event, **kw: None)
         # Without self-sensing (calibration) the loop runs on the PSD and RTD alone.
-        self.models = load_sensing_models(loaded) if self_sensing else None
+        self.models, self.model_refused = (usable_sensing_models(loaded) if self_sensing
+                                           else (None, None))
+        if self.model_refused is not None:
+            self.log("model_refused", reason=str(self.model_refused))
         self.estimator: Estimator = (
             SelfSensingEstimator(self.models, rig.sensing) if self.models else NoEstimator()
         )
         self.driver = driver or make_driver(rig, clock, seed=sim_seed, delta=delta)
-        self.cycle = ControlCycle(self.driver, rig.channels, self.estimator,
+        # the conversions the loop applies: the config's, with the PSD calibration file's
+        self.channels = calibrated_channels(rig.channels, loaded.resolve)
+        self.cycle = ControlCycle(self.driver, self.channels, self.estimator,
                                   Safety(rig.safety, self_sensing=self.models is not None),
                                   OutputLimiter(rig.safety, rig.loop.period_s), log=self.log)
         self.scheduler = Scheduler(clock, rig.loop.period_s, rig.loop.scheduler)
         self.runner = LoopRunner(self.cycle, self.scheduler, log=self.log)
         self.session = Session(loaded, resolve_runs_dir(loaded, runs_dir), self.models,
                                log=self.log, sim_seed=sim_seed, delta=delta,
-                               background_finalise=background_finalise)
+                               background_finalise=background_finalise,
+                               model_refused=self.model_refused)
 
     @property
     def runs_dir(self) -> Path:
