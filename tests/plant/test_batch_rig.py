@@ -40,7 +40,8 @@ def _plants() -> list[PlantConfig]:
                                                                 half_width_C=4.0),),
                               precursor_dip_um=3.0, insulating_ohm_at_20C=180e3),
                  noise=replace(no, psd_um=0.3, film_V=2e-4, rtd_ohm=0.02))
-    p3 = replace(p0, seed=3, thermal=replace(th, dead_time_s=0.0, initial_C=40.0),
+    p3 = replace(p0, seed=3, thermal=replace(th, dead_time_s=0.0, initial_C=40.0,
+                                             reversed_wiring=True),
                  noise=replace(no, psd_um=0.0, film_V=0.0, rtd_ohm=0.0))
     return [p0, p1, p2, p3]
 
@@ -110,7 +111,8 @@ def _compare(plants: list[PlantConfig], n_ticks: int, through_transition: bool) 
         assert np.max(np.abs(batch["film_V"][i] - ref["film_V"])) <= 1e-12
         assert np.max(np.abs(batch["rtd_ohm"][i] - ref["rtd_ohm"])) <= 1e-9
         assert np.array_equal(batch["flags"][i], ref["flags"])
-        if through_transition:  # the run went through the transition, both ways
+        # the run went through the transition, both ways (a rig wired backwards cools instead)
+        if through_transition and not plant.thermal.reversed_wiring:
             assert ref["deflection_um"].max() > 50.0 and ref["deflection_um"][-200:].min() < 40.0
 
 

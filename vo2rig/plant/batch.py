@@ -74,7 +74,7 @@ KNOWN_FIELDS: dict[type, frozenset[str]] = {
     ThermalConfig: frozenset({
         "ambient_C", "initial_C", "tau_s", "tau_uncertainty", "delta_heating", "delta_cooling",
         "dead_time_s", "internal_step_s", "heating_gain_C_per_A", "heating_offset_C",
-        "heating_knee_A", "cooling_gain_C_per_A", "current_limit_A"}),
+        "heating_knee_A", "cooling_gain_C_per_A", "current_limit_A", "reversed_wiring"}),
     FilmConfig: frozenset({
         "structural", "electronic", "grid_step_C", "grid_min_C", "grid_max_C", "reference_C",
         "full_C", "transition_deflection_um", "insulating_slope_um_per_C",
@@ -302,6 +302,8 @@ class BatchRig:
         self.knee_h = _col([t.heating_knee_A for t in th])
         self.gain_c = _col([t.cooling_gain_C_per_A for t in th])
         self.limit = _col([t.current_limit_A for t in th])
+        # a Peltier wired backwards sees the negated current (exact in IEEE arithmetic)
+        self.wiring_sign = _col([-1.0 if t.reversed_wiring else 1.0 for t in th])
         dh = [math.exp(-t.internal_step_s / (t.tau_s * (1.0 + t.tau_uncertainty
                                                           * t.delta_heating))) for t in th]
         dc = [math.exp(-t.internal_step_s / (t.tau_s * (1.0 + t.tau_uncertainty
@@ -389,7 +391,7 @@ class BatchRig:
         return np.where(current_A < 0.0, heat, cool)
 
     def _segment(self, delayed: np.ndarray, seg: int) -> None:
-        target = self.static_temperature(delayed)
+        target = self.static_temperature(delayed * self.wiring_sign)
         t = self.temperature_C
         decay = np.where(target > t, self.decay_h[seg], self.decay_c[seg])
         self.temperature_C[:] = target + (t - target) * decay
