@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import re
 import shutil
 import tempfile
 import time
@@ -36,6 +37,7 @@ PARAM_PREFIX = "p_"  # results.csv: the draw's parameters are columns p_<name>
 CALIBRATION_FIGURES = ("max_error_um", "hysteresis_model_max_error_um",
                        "hysteresis_model_rms_error_um")
 
+_RUN_ID = re.compile(r"\b\d{8}T\d{6}-[A-Za-z0-9_-]+?(-\d+)?: ")
 _FAMILIES: dict[tuple[str, str], Family] = {}  # per worker process: (path, sha) -> family
 
 
@@ -123,7 +125,9 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
                 "model_text": (tmp / "model.yaml").read_text(),
                 "figures": {k: _finite(s.get(k)) for k in CALIBRATION_FIGURES}}
     except (ConfigError, CalibrationError, DriverError) as exc:
-        return {"index": task.index, "ok": False, "error": str(exc), "model_text": None,
+        # run ids carry the wall-clock start: dropped, so the table depends on the draw alone
+        error = _RUN_ID.sub("", str(exc))
+        return {"index": task.index, "ok": False, "error": error, "model_text": None,
                 "figures": dict.fromkeys(CALIBRATION_FIGURES)}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -15,7 +15,7 @@ pipeline on the draw's rig (`vo2rig.campaign.points`)::
     experiments: [step, multisine, multisine-noise]
     overrides: {step: {hold_s: 5.0}}      # per experiment, as `--set`
     noise_seeds: [1]                      # sensor and actuation noise: common to every draw
-    calibration: {rate_C_per_s: 0.5, hold_s: 20.0, settle_s: 30.0, seed: 1}
+    calibration: {rate_C_per_s: 0.2, hold_s: 20.0, settle_s: 30.0, seed: 1}
     unbounded_error_um: 35.0              # a completed run with max error above is unbounded
     keep_records: false                   # true: every run's record under OUT/records/
     engine: scalar                        # or batch (numpy, N draws at once; batch_size: 50)
@@ -41,13 +41,13 @@ from vo2rig.plant.family import MAX_DRAWS, Family, find_family, load_family
 class CalibrationSettings:
     """The calibration sweep each draw gets (`sweep` with these overrides, no minor loops).
 
-    The default 0.5 C/s is the fastest rate whose fit errors on the nominal rig match the
-    0.05 C/s of `vo2rig calibrate` (README, "Campaigns"): the simulated film is rate
-    independent and has no heater-to-film lag, so only the sampling density and the
-    temperature loop's lag limit it.
+    The default 0.2 C/s: on the nominal rig its fit errors match the 0.05 C/s of `vo2rig
+    calibrate` (the simulated film is rate independent, with no heater-to-film lag), and
+    slow lab-spread stages still follow it; 0.5 C/s fits as well on the nominal rig but
+    clamps the current of slow stages, which the calibration refuses (README, "Campaigns").
     """
 
-    rate_C_per_s: float = num(0.5, ge=1e-3, le=5)
+    rate_C_per_s: float = num(0.2, ge=1e-3, le=5)
     hold_s: float = num(20.0, ge=0, le=DAY_S)
     settle_s: float = num(30.0, ge=0, le=DAY_S)
     seed: int = num(1, ge=0, le=SEED_MAX)  # the sensor noise during calibration
