@@ -67,12 +67,16 @@ def lan_emulator(**extra: object) -> Iterator[tuple[LanServer, VisaOptions]]:
 
 
 def visa_config(tmp: Path, port: int) -> Path:
-    """config/rig-visa.yaml with its instruments on port .. port + 3, repo paths absolute."""
+    """config/rig-visa.yaml with its instruments on port .. port + 3, repo paths absolute.
+
+    The emulated instruments are backed by the simulated rig, so the config accepts the shipped
+    model made on it (`sensing.accept_model_rig_id: sim-rig`); rig-visa.yaml itself does not."""
     data = yaml.safe_load((REPO / "config" / "rig-visa.yaml").read_text())
     for role, spec in data["driver"]["options"].items():
         if isinstance(spec, dict) and "resource" in spec:
             spec["resource"] = emulator_roles(port)[role]["resource"]
     data["sensing"]["model_file"] = str(REPO / "config" / "models" / "self_sensing.yaml")
+    data["sensing"]["accept_model_rig_id"] = "sim-rig"
     data["control"]["controllers_dir"] = str(REPO / "config" / "controllers")
     cfg_dir = tmp / "etc"
     cfg_dir.mkdir(exist_ok=True)
