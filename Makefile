@@ -27,8 +27,14 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 # everything: lint and every test tier
+# Bytecode is cached even where the environment says PYTHONDONTWRITEBYTECODE (as some
+# containers and CI images do): without the cache every run recompiles vo2rig and pytest
+# rewrites the asserts of every test module again, about half of `make test-fast`'s time,
+# and every `vo2rig` process a test starts compiles the package from source.
+PYTEST := env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest
+
 test: $(STAMP) lint service-deps board web-deps
-	$(BIN)/python -m pytest
+	$(PYTEST)
 	@$(MAKE) --no-print-directory firmware-report
 	@$(MAKE) --no-print-directory web-report
 
@@ -86,13 +92,10 @@ web-report:
 	else echo "browser tests ran in $$(command -v chromium)"; fi
 
 # the inner loop: in-process tests on the virtual clock that compute for less than a second
-# (no wall-clock, subprocess, hardware-in-the-loop or slow tests), spread over the cores by
-# pytest-xdist: half the suite's time is importing numpy, scipy and python-control, which each
-# worker does in parallel with the others. FAST_WORKERS=0 runs it in this one process.
+# (no wall-clock, subprocess, hardware-in-the-loop or slow tests)
 FAST := not wallclock and not subprocess and not hil and not slow and not service
-FAST_WORKERS ?= auto
 test-fast: $(STAMP)
-	VO2RIG_HYPOTHESIS_PROFILE=fast $(BIN)/python -m pytest -m "$(FAST)" --timeout 60 -n $(FAST_WORKERS)
+	VO2RIG_HYPOTHESIS_PROFILE=fast $(PYTEST) -m "$(FAST)" --timeout 60
 
 # The service tier (tests/service) boots the unit under systemd in a container: it needs root,
 # debootstrap and systemd-nspawn (package systemd-container). As root they are installed here;
