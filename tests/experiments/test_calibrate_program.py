@@ -69,7 +69,9 @@ def test_calibrate_with_a_limit_that_cannot_reach_85C_exits_non_zero(
     assert "clamped for" in err and "no model was written" in err
     assert not out.exists()
     # the same record refitted: the same verdict
-    run = next((tmp_path / "runs").iterdir())
+    # the major loop's record (calibrate also records the reversal curves)
+    run = next(d for d in (tmp_path / "runs").iterdir()
+               if json.loads((d / "meta.json").read_text())["experiment"]["name"] == "sweep")
     rc = main(["calibrate", "--config", str(cfg), "--from-run", str(run), "--out", str(out)])
     assert rc == 1 and "the 85 C peak was not reached" in capsys.readouterr().err
     assert not out.exists()

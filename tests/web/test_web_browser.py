@@ -201,6 +201,12 @@ def test_temperature_mode_plots_the_reference_in_C_and_abort_ends_the_run(
     run_id = Path(d.status()["run_dir"]).name
     page.click("[data-testid=abort]")
     assert _wait_daemon(d, ("idle",))["state"] == "idle"
+    # the daemon finalises a record off the loop thread: its outcome follows the idle state,
+    # and the page's run list shows it once it is on disk
+    page.wait_for_function(
+        f"(document.querySelector(\"#runs tr[data-run='{run_id}']\") || "
+        "{children: [0, 0, 0, {textContent: ''}]}).children[3].textContent === 'aborted'",
+        timeout=20000)
     meta = json.loads((d.runs / run_id / "meta.json").read_text())
     assert meta["outcome"] == "aborted"
     assert page.errors == []
