@@ -98,17 +98,41 @@ def _mutate(models: SensingModels, edit: Any) -> dict[str, Any]:
     return data
 
 
+V3_STATISTICS = ("minor_loop_rms_error_um", "reversal_curves_max_error_um",
+                 "reversal_curves_rms_error_um")
+
+
+def _as_v2(d: dict[str, Any]) -> None:
+    """A format_version 2 file: without the identification and the version-3 figures."""
+    d["format_version"] = 2
+    d["hysteresis"].pop("identification", None)
+    for name in ("polynomial", "hysteresis"):
+        for key in V3_STATISTICS:
+            d[name]["statistics"].pop(key, None)
+
+
+def test_version_2_files_still_load(models: SensingModels, tmp_path: Path) -> None:
+    back = load_models(_write(tmp_path, _mutate(models, _as_v2)))
+    assert back.format_version == 2 and back.hysteresis.identification == "level-set"
+    assert back.hysteresis.relay_weight_um == models.hysteresis.relay_weight_um
+
+
 CASES = [
     (lambda d: d.update(format="rig-config"), "format",
      f"expected {FORMAT!r} (a vo2rig self-sensing model file), got 'rig-config'"),
-    (lambda d: d.update(format_version=3), "format_version",
-     "expected one of 1, 2 (the versions this vo2rig reads), got 3"),
+    (lambda d: d.update(format_version=4), "format_version",
+     "expected one of 1, 2, 3 (the versions this vo2rig reads), got 4"),
     (lambda d: d.pop("format_version"), "format_version",
-     "expected one of 1, 2 (the versions this vo2rig reads), got nothing"),
+     "expected one of 1, 2, 3 (the versions this vo2rig reads), got nothing"),
     (lambda d: d.update(format_version=True), "format_version",
-     "expected one of 1, 2 (the versions this vo2rig reads), got True"),
+     "expected one of 1, 2, 3 (the versions this vo2rig reads), got True"),
     (lambda d: d.update(format_version=1, actuation={}), "actuation",
      "not part of format_version 1 (expected format_version 2)"),
+    (lambda d: (_as_v2(d), d["hysteresis"].update(identification="level-set")),
+     "hysteresis.identification", "not part of format_version 2 (expected format_version 3)"),
+    (lambda d: (_as_v2(d), d["polynomial"]["statistics"].update(reversal_curves_rms_error_um=0.1)),
+     "polynomial.statistics.reversal_curves_rms_error_um",
+     "not part of format_version 2 (expected format_version 3)"),
     (lambda d: d.update(extra=1), "extra", "unknown key (expected one of: actuation, created, "
      "deflection_range_um, feedforward, format, format_version, hysteresis, polynomial, "
      "recording, rig_id, valid_resistance_ohm)"),

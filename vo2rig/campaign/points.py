@@ -4,9 +4,11 @@ Both are plain functions of picklable task objects, so the same code runs in a l
 worker process and on a Dask worker, and the result depends on the task alone (never on
 the worker, the order or the number of workers):
 
-- `calibrate_draw`: the draw's rig calibrated as a user would on that rig: the `sweep`
-  program under the temperature PID (with the campaign's `calibration` overrides), then
-  the self-sensing fit of `vo2rig calibrate`. Returns the model file's text.
+- `calibrate_draw`: the draw's rig calibrated as a user would on that rig: the `sweep`,
+  `sweep-minor` and `sweep-forc` programs under the temperature PID (with the campaign's
+  `calibration` overrides), then the fits of `vo2rig calibrate` (the Preisach weights on
+  the major loop and the reversal curves; the minor loops only validate). Returns the
+  model file's text and the figures (`CALIBRATION_FIGURES`).
 - `run_point`: the draw's rig with that model, one experiment with one controller through
   `simulate` (the daemon's loop on the virtual clock), scored by the experiment's metrics.
 
@@ -35,7 +37,12 @@ METRICS = ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma",
            "self_sensing_rmse_um")
 PARAM_PREFIX = "p_"  # results.csv: the draw's parameters are columns p_<name>
 CALIBRATION_FIGURES = ("max_error_um", "hysteresis_model_max_error_um",
-                       "hysteresis_model_rms_error_um")
+                       "hysteresis_model_rms_error_um",
+                       # both models on the minor loops (`sweep-minor`), never fitted on
+                       "polynomial_minor_loop_rms_error_um",
+                       "polynomial_minor_loop_max_error_um",
+                       "hysteresis_model_minor_loop_rms_error_um",
+                       "hysteresis_model_minor_loop_max_error_um")
 
 _RUN_ID = re.compile(r"\b\d{8}T\d{6}-[A-Za-z0-9_-]+?(-\d+)?: ")
 _FAMILIES: dict[tuple[str, str], Family] = {}  # per worker process: (path, sha) -> family
@@ -119,7 +126,7 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp(prefix="vo2rig-calibration-"))
     try:
         cal = calibrate(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
-                        overrides=overrides, minor_loops=False)
+                        overrides=overrides, minor_loops=True)
         s = cal.result.summary()
         return {"index": task.index, "ok": True, "error": None,
                 "model_text": (tmp / "model.yaml").read_text(),

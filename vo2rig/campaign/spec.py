@@ -39,7 +39,7 @@ from vo2rig.plant.family import MAX_DRAWS, Family, find_family, load_family
 
 @dataclass(frozen=True)
 class CalibrationSettings:
-    """The calibration sweep each draw gets (`sweep` with these overrides, no minor loops).
+    """The calibration each draw gets: `sweep`, `sweep-minor`, `sweep-forc`, these overrides.
 
     The default 0.2 C/s: on the nominal rig its fit errors match the 0.05 C/s of `vo2rig
     calibrate` (the simulated film is rate independent, with no heater-to-film lag), and

@@ -54,6 +54,14 @@ BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("cal_max_error_um", "number", "calibration: polynomial model's max error, major loop"),
     ("cal_hysteresis_max_error_um", "number", "calibration: Preisach model's max error"),
     ("cal_hysteresis_rms_error_um", "number", "calibration: Preisach model's RMS error"),
+    ("cal_polynomial_minor_loop_rms_error_um", "number",
+     "calibration: polynomial model's RMS error on the minor loops (validation, not fitted)"),
+    ("cal_polynomial_minor_loop_max_error_um", "number",
+     "calibration: polynomial model's max error on the minor loops"),
+    ("cal_hysteresis_minor_loop_rms_error_um", "number",
+     "calibration: Preisach model's RMS error on the minor loops (validation, not fitted)"),
+    ("cal_hysteresis_minor_loop_max_error_um", "number",
+     "calibration: Preisach model's max error on the minor loops"),
 )
 COLUMNS = (*(c[0] for c in BASE_COLUMNS), *(PARAM_PREFIX + p.name for p in PARAMETERS))
 QUANTILES = (("median", 50.0), ("p90", 90.0), ("p95", 95.0))

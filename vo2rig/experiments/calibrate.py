@@ -4,7 +4,8 @@ Three recordings, all through the configured driver and the same loop as every
 experiment, with the temperature PID on the RTD (the paper's DAQ mode 1): the
 major loop (`sweep`) that both self-sensing models are fitted on, minor loops
 (`sweep-minor`) used only to validate them, and first-order reversal curves
-(`sweep-forc`). The deflection-temperature hysteresis model that the `cascade`
+(`sweep-forc`), on which (with the major loop) the self-sensing Preisach model's weights
+are identified. The deflection-temperature hysteresis model that the `cascade`
 controller inverts (`vo2rig.control.hysteresis`) is fitted on the major loop and the
 reversal curves and validated on the minor loops; it goes into the same model file.
 """
@@ -153,12 +154,14 @@ def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
     progress.phase("fit", 1, "fit")
     major_rec = _recording(major_data)
     minor_rec = _recording(minor_data) if minor_data is not None else None
-    result = fit_all(major_rec, minor_rec, config=loaded.rig.sensing, rig_id=loaded.rig.rig_id,
-                     recording_id=major.name)
+    forc_rec = _recording(forc_data) if forc_data is not None else None
+    # The minor loops validate only: neither fit below sees them.
+    result = fit_all(major_rec, minor_rec, reversal_curves=forc_rec, config=loaded.rig.sensing,
+                     rig_id=loaded.rig.rig_id, recording_id=major.name)
     models = result.models
     figs = None
-    if forc_data is not None:
-        act, figs = fit_actuation(major_rec, _recording(forc_data), minor_rec,
+    if forc_rec is not None:
+        act, figs = fit_actuation(major_rec, forc_rec, minor_rec,
                                   loaded.rig.sensing.error_smoothing_s)
         models = dataclasses.replace(models, actuation=act)
         result = dataclasses.replace(result, models=models)

@@ -49,7 +49,12 @@ from vo2rig.sensing.branches import (
 )
 from vo2rig.sensing.config import SensingConfig
 from vo2rig.sensing.estimator import make_evaluator
-from vo2rig.sensing.hysteresis import fit_preisach
+from vo2rig.sensing.hysteresis import (
+    PlaneSettings,
+    fit_preisach,
+    fit_preisach_plane,
+    run_evaluator,
+)
 from vo2rig.sensing.model_file import (
     FORMAT,
     FORMAT_VERSION,
@@ -130,7 +135,12 @@ def _binned_extreme(x: np.ndarray, e: np.ndarray, edges: np.ndarray) -> np.ndarr
 
 
 def run_model(evaluator: PolynomialEvaluator | PreisachEvaluator, x: np.ndarray) -> np.ndarray:
-    """The evaluator's output along x, from a reset, exactly as the estimator runs it."""
+    """The evaluator's output along x, from a reset, exactly as the estimator runs it.
+
+    The Preisach evaluator runs vectorised (`run_evaluator`, equal to it sample by sample)."""
+    if isinstance(evaluator, PreisachEvaluator):
+        evaluator.reset()
+        return run_evaluator(evaluator, x)
     evaluator.reset()
     update = evaluator.update
     return np.fromiter((update(v) for v in x.tolist()), dtype=float, count=len(x))
@@ -213,6 +223,14 @@ class CalibrationResult:
     hysteresis_major: ErrorFigures
     polynomial_minor: ErrorFigures | None
     hysteresis_minor: ErrorFigures | None
+    reversal_curves: Recording | None = None
+    # "reversal-curves": the file's Preisach weights were fitted on the major loop and the
+    # FORCs; "level-set": assumed from the major loop (no reversal-curve recording).
+    identification: str = "level-set"
+    # model -> figure -> value: major loop, reversal curves (fit set), minor loops
+    # (validation set), RMS and max (um), for the polynomial, the level-set Preisach and,
+    # with reversal curves, the fitted Preisach (the one in the file).
+    errors_by_model: dict[str, dict[str, float | None]] | None = None
 
     def summary(self) -> dict[str, Any]:
         """One flat JSON-ready dict: the figures `vo2rig calibrate --json` prints."""
@@ -260,14 +278,37 @@ class CalibrationResult:
             "minor_loop_samples": len(self.minor_loop) if self.minor_loop is not None else None,
             "recording": self.models.recording,
             "rig_id": self.models.rig_id,
+            "hysteresis_model_identification": self.identification,
+            "reversal_curves_samples": (len(self.reversal_curves)
+                                        if self.reversal_curves is not None else None),
+            "polynomial_minor_loop_rms_error_um": num(pm.rms_um) if pm else None,
+            "hysteresis_model_minor_loop_rms_error_um": num(hm.rms_um) if hm else None,
+            "self_sensing_errors": {
+                model: {k: num(v) for k, v in figs.items()}
+                for model, figs in (self.errors_by_model or {}).items()
+            },
         }
         return out
+
+
+ERROR_SETS = ("major_loop", "reversal_curves", "minor_loop")
+
+
+def _error_table(figures: dict[str, ErrorFigures | None]) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for label in ERROR_SETS:
+        f = figures.get(label)
+        out[f"{label}_rms_error_um"] = f.rms_um if f else None
+        out[f"{label}_max_error_um"] = f.max_um if f else None
+    return out
 
 
 def fit_all(
     recording: Any,
     minor_loop_recording: Any | None = None,
     *,
+    reversal_curves: Any | None = None,
+    plane: PlaneSettings | None = None,
     config: SensingConfig | None = None,
     rig_id: str = "unknown",
     recording_id: str | None = None,
@@ -314,7 +355,8 @@ def fit_all(
                        smooth_samples=n_s, min_width=cfg.deadband_decades)
     r_range = (float(10.0**x_lo), float(10.0**x_hi))
 
-    def models_with(poly_stats: FitStatistics, hyst_stats: FitStatistics) -> SensingModels:
+    def models_with(poly_stats: FitStatistics, hyst_stats: FitStatistics,
+                    identification: str = "level-set") -> SensingModels:
         return SensingModels(
             format=FORMAT,
             format_version=FORMAT_VERSION,
@@ -334,7 +376,7 @@ def fit_all(
                 relay_low=tuple(float(v) for v in pre.relay_low),
                 relay_high=tuple(float(v) for v in pre.relay_high),
                 relay_weight_um=tuple(float(v) for v in pre.relay_weight_um),
-                statistics=hyst_stats,
+                statistics=hyst_stats, identification=identification,  # type: ignore[arg-type]
             ),
             feedforward=_monotone_feedforward(
                 0.5 * (hb.temperature_C + cb.temperature_C), avg
@@ -345,27 +387,52 @@ def fit_all(
     placeholder = FitStatistics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     draft = models_with(placeholder, placeholder)
     poly_ev = make_evaluator(draft, "polynomial")
-    hyst_ev = make_evaluator(draft, "preisach", cfg.deadband_decades)
-    p_major = evaluate_model(poly_ev, rec, edges, cfg)
-    h_major = evaluate_model(hyst_ev, rec, edges, cfg)
-    minor = None
-    p_minor = h_minor = None
+    level_ev = make_evaluator(draft, "preisach", cfg.deadband_decades)
+    minor = forc = None
     if minor_loop_recording is not None:
         minor, _ = Recording.from_any(minor_loop_recording).valid()
-        p_minor = evaluate_model(poly_ev, minor, edges, cfg)
-        h_minor = evaluate_model(hyst_ev, minor, edges, cfg)
+    if reversal_curves is not None:
+        forc, _ = Recording.from_any(reversal_curves).valid()
+    sets = {"major_loop": rec, "reversal_curves": forc, "minor_loop": minor}
+
+    def figures(ev: PolynomialEvaluator | PreisachEvaluator) -> dict[str, ErrorFigures | None]:
+        return {k: (evaluate_model(ev, r, edges, cfg) if r is not None else None)
+                for k, r in sets.items()}
+
+    poly_figs = figures(poly_ev)
+    level_figs = figures(level_ev)
+    errors = {"polynomial": _error_table(poly_figs), "preisach_assumed": _error_table(level_figs)}
+    hyst_figs, identification = level_figs, "level-set"
+    if forc is not None:
+        # Fit set: the major loop and the reversal curves. The minor loops are not passed.
+        pre = fit_preisach_plane([(x, rec.deflection_um), (forc.log10_r, forc.deflection_um)],
+                                 x_lo, x_hi, plane)
+        draft = models_with(placeholder, placeholder)
+        hyst_figs = figures(make_evaluator(draft, "preisach", cfg.deadband_decades))
+        errors["preisach_fitted"] = _error_table(hyst_figs)
+        identification = "reversal-curves"
+    p_major, h_major = poly_figs["major_loop"], hyst_figs["major_loop"]
+    p_minor, h_minor = poly_figs["minor_loop"], hyst_figs["minor_loop"]
+    assert p_major is not None and h_major is not None
+
+    def extra(figs: dict[str, ErrorFigures | None]) -> dict[str, float | None]:
+        mn, fc = figs["minor_loop"], figs["reversal_curves"]
+        return {"minor_loop_max_error_um": mn.max_um if mn else None,
+                "minor_loop_rms_error_um": mn.rms_um if mn else None,
+                "reversal_curves_max_error_um": fc.max_um if fc else None,
+                "reversal_curves_rms_error_um": fc.rms_um if fc else None}
+
     models = models_with(
-        p_major.statistics(
-            minor_loop_max_error_um=p_minor.max_um if p_minor else None,
-            linear_r_input_max_error_um=comparison["R"],
-        ),
-        h_major.statistics(minor_loop_max_error_um=h_minor.max_um if h_minor else None),
+        p_major.statistics(**extra(poly_figs), linear_r_input_max_error_um=comparison["R"]),
+        h_major.statistics(**extra(hyst_figs)),
+        identification,
     )
     return CalibrationResult(
         models=models, config=cfg, recording=rec, minor_loop=minor, dropped_samples=dropped,
         edges=edges, centres=centres, heating=hb, cooling=cb, average_um=avg,
         polynomial=poly, input_comparison=comparison, polynomial_major=p_major,
         hysteresis_major=h_major, polynomial_minor=p_minor, hysteresis_minor=h_minor,
+        reversal_curves=forc, identification=identification, errors_by_model=errors,
     )
 
 

@@ -25,6 +25,7 @@ least any single value can.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -148,3 +149,159 @@ def fit_preisach(
     mid = np.interp(centres, centres[ok], mid[ok]) if ok.any() else np.zeros(nb)
     table = baseline + mid
     return PreisachParams(float(centres[0]), step, table, low, high, weight)
+
+
+# -- identified weights: a discretised Preisach plane fitted on major loop + FORCs ----------
+
+
+@dataclass(frozen=True)
+class PlaneSettings:
+    """How the Preisach plane of the identified model is discretised and regularised.
+
+    Relays sit on the pairs (low, high) = (u_j, u_i), i > j, of a uniform grid of
+    `cells` + 1 nodes over the calibrated log10 R range (so the narrowest relay is one cell
+    wide); the table r(x) is piecewise linear on `table_nodes` nodes. Weights are fitted
+    by least squares with a first-difference smoothness penalty between neighbouring cells
+    (`smoothness`, relative to the data) and a small ridge; `nonnegative` bounds the
+    weights at zero (NNLS: on the lab-spread design draws as accurate on the minor loops as
+    signed weights, with a third of the relays; the table takes the precursor dip).
+    """
+
+    cells: int = 24
+    table_nodes: int = 80
+    smoothness: float = 1e-3
+    ridge: float = 1e-5
+    nonnegative: bool = True
+    decimate: int = 4
+    prune_um: float = 1e-4  # relays lighter than this are dropped from the model
+
+
+def relay_states(x: np.ndarray, low: np.ndarray, high: np.ndarray, x_lo: float, x_hi: float,
+                 rows: np.ndarray | None = None, chunk: int = 64) -> np.ndarray:
+    """Relay states (0/1) along x, exactly as `PreisachEvaluator` runs them from a reset.
+
+    x is clamped to [x_lo, x_hi] as the evaluator does; the first sample sets each relay
+    by the fresh-start rule (between its thresholds: the state of the nearer one). Returns
+    an array of shape (len(rows), len(low)) for the sample indices `rows` (default all).
+    """
+    xc = np.clip(np.asarray(x, dtype=float), x_lo, x_hi)
+    n, m = len(xc), len(low)
+    sel = np.arange(n) if rows is None else np.asarray(rows)
+    out = np.zeros((len(sel), m))
+    if n == 0 or m == 0:
+        return out
+    t = np.arange(n, dtype=np.int32)[:, None]
+    for a in range(0, m, chunk):
+        lo = np.asarray(low[a:a + chunk])[None, :]
+        hi = np.asarray(high[a:a + chunk])[None, :]
+        x0 = xc[0]
+        init = (x0 >= hi) | ((x0 > lo) & (hi - x0 < x0 - lo))
+        on = xc[:, None] >= hi
+        off = xc[:, None] <= lo
+        on[0], off[0] = init[0], ~init[0]  # the first sample is the fresh start
+        last = np.maximum.accumulate(np.where(on | off, t, -1), axis=0)[sel]
+        cols = np.arange(last.shape[1])[None, :]
+        out[:, a:a + chunk] = on[last, cols]
+    return out
+
+
+def plane_relays(x_lo: float, x_hi: float, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of every relay of the plane: node pairs u_j < u_i."""
+    u = np.linspace(x_lo, x_hi, cells + 1)
+    i, j = np.tril_indices(cells + 1, -1)
+    return u[j], u[i]
+
+
+def _hat_matrix(x: np.ndarray, start: float, step: float, nodes: int) -> np.ndarray:
+    f = np.clip((x - start) / step, 0.0, nodes - 1 - 1e-12)
+    i = f.astype(int)
+    w = f - i
+    out = np.zeros((len(x), nodes))
+    r = np.arange(len(x))
+    out[r, i] += 1.0 - w
+    out[r, i + 1] += w
+    return out
+
+
+def fit_preisach_plane(
+    recordings: list[tuple[np.ndarray, np.ndarray]],
+    x_lo: float,
+    x_hi: float,
+    settings: PlaneSettings | None = None,
+) -> PreisachParams:
+    """Identify the table and the relay weights on (log10 R, deflection) recordings.
+
+    Each recording is run from a reset, as the estimator runs a session; the model is
+    linear in its parameters (table nodes and weights), so this is one regularised
+    least-squares problem (bounded, if `nonnegative`). Only the recordings passed here
+    are used: the calibration passes the major loop and the reversal curves, never the
+    minor loops it validates on.
+    """
+    s = settings or PlaneSettings()
+    low, high = plane_relays(x_lo, x_hi, s.cells)
+    nodes = max(2, s.table_nodes)
+    tstep = (x_hi - x_lo) / (nodes - 1)
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    for x, y in recordings:
+        x = np.asarray(x, dtype=float)
+        rows = np.arange(0, len(x), max(1, s.decimate))
+        feats = relay_states(x, low, high, x_lo, x_hi, rows)
+        xs.append(np.hstack([_hat_matrix(np.clip(x[rows], x_lo, x_hi), x_lo, tstep, nodes),
+                             feats]))
+        ys.append(np.asarray(y, dtype=float)[rows])
+    X = np.vstack(xs)
+    Y = np.concatenate(ys)
+    m = len(low)
+    # smoothness: neighbouring cells of the plane, along high and along low
+    index = -np.ones((s.cells + 1, s.cells + 1), dtype=int)
+    ii, jj = np.tril_indices(s.cells + 1, -1)
+    index[ii, jj] = np.arange(m)
+    pairs = [(index[i, j], index[i + 1, j]) for i, j in zip(ii, jj, strict=True)
+             if i + 1 <= s.cells]
+    pairs += [(index[i, j], index[i, j + 1]) for i, j in zip(ii, jj, strict=True)
+              if j + 1 < i]
+    D = np.zeros((len(pairs), nodes + m))
+    for r, (a, b) in enumerate(pairs):
+        D[r, nodes + a], D[r, nodes + b] = 1.0, -1.0
+    R = np.zeros((m, nodes + m))
+    R[np.arange(m), nodes + np.arange(m)] = 1.0
+    scale = math.sqrt(len(Y))
+    A = np.vstack([X, scale * math.sqrt(s.smoothness) * D, scale * math.sqrt(s.ridge) * R])
+    B = np.concatenate([Y, np.zeros(len(pairs) + m)])
+    if s.nonnegative:
+        from scipy.optimize import lsq_linear
+
+        # The same problem on the triangular factor of A (a few hundred rows, not thousands):
+        # ||A p - B||^2 = ||R p - Q^T B||^2 + const, so the bounded solver works on R.
+        q_f, r_f = np.linalg.qr(A, mode="reduced")
+        lb = np.concatenate([np.full(nodes, -np.inf), np.zeros(m)])
+        sol = lsq_linear(r_f, q_f.T @ B, bounds=(lb, np.full(nodes + m, np.inf)),
+                         method="bvls").x
+    else:
+        sol, *_ = np.linalg.lstsq(A, B, rcond=None)
+    w = sol[nodes:]
+    keep = np.abs(w) >= s.prune_um
+    return PreisachParams(float(x_lo), float(tstep), sol[:nodes], low[keep], high[keep],
+                          w[keep])
+
+
+def run_evaluator(ev: PreisachEvaluator, x: np.ndarray) -> np.ndarray:
+    """`ev`'s output along x from a reset, vectorised (equal to running `ev.update` per sample).
+
+    For offline evaluation of whole recordings; the online estimator runs the evaluator.
+    """
+    table, low, high, weight, x0, step = ev.parameters()
+    xc = np.clip(np.asarray(x, dtype=float), ev.x_lo, ev.x_hi)
+    w = np.asarray(weight, dtype=float)
+    hyst = np.zeros(len(xc))
+    for a in range(0, len(w), 64):
+        states = relay_states(xc, np.asarray(low[a:a + 64]), np.asarray(high[a:a + 64]),
+                              ev.x_lo, ev.x_hi)
+        hyst += states @ w[a:a + 64]
+    nodes = np.asarray(table, dtype=float)
+    last = len(nodes) - 1
+    f = (xc - x0) / step
+    i = np.minimum(f.astype(int), last - 1)
+    r = nodes[i] + (f - i) * (nodes[i + 1] - nodes[i])
+    return np.clip(r + hyst, ev.d_lo, ev.d_hi)

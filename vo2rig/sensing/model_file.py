@@ -30,8 +30,12 @@ from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num, to_plain
 
 FORMAT: Final = "vo2rig-self-sensing-models"
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)  # 1: without the deflection-temperature (actuation) model
+FORMAT_VERSION = 3
+# 1: without the deflection-temperature (actuation) model; 2: without the identified
+# Preisach weights (`hysteresis.identification`) and the reversal-curve / minor-loop RMS figures
+READABLE_VERSIONS = (1, 2, 3)
+_V3_STATISTICS = ("minor_loop_rms_error_um", "reversal_curves_max_error_um",
+                  "reversal_curves_rms_error_um")
 INPUT: Final = "log10_R"  # x = log10(R / ohm)
 
 _HEADER = (
@@ -51,6 +55,9 @@ class FitStatistics:
     within_2um_fraction: float = num(ge=0, le=1)
     rms_error_um: float = num(ge=0)
     minor_loop_max_error_um: float | None = None  # on minor loops not used for the fit
+    minor_loop_rms_error_um: float | None = None  # format_version 3
+    reversal_curves_max_error_um: float | None = None  # the FORCs (fit set), version 3
+    reversal_curves_rms_error_um: float | None = None
     # Polynomial only: the same fit with x = R instead of log10 R, for the record.
     linear_r_input_max_error_um: float | None = None
 
@@ -69,7 +76,12 @@ class PolynomialModel:
 
 @dataclass(frozen=True)
 class PreisachModel:
-    """d = r(x) + sum_k w_k s_k: a table on a uniform grid plus relays on x."""
+    """d = r(x) + sum_k w_k s_k: a table on a uniform grid plus relays on x.
+
+    `identification` says where the weights come from: "level-set", assumed from the major
+    loop's branch difference (`vo2rig.sensing.hysteresis.fit_preisach`); "reversal-curves",
+    fitted on the major loop and first-order reversal curves (`fit_preisach_plane`).
+    """
 
     kind: Literal["preisach"]
     input: Literal["log10_R"]
@@ -80,6 +92,7 @@ class PreisachModel:
     relay_high: tuple[float, ...] = num()
     relay_weight_um: tuple[float, ...] = num()
     statistics: FitStatistics = num()
+    identification: Literal["level-set", "reversal-curves"] = "level-set"  # version 3
 
     @property
     def grid_end(self) -> float:
@@ -241,6 +254,19 @@ def models_from_data(data: Any, source: str) -> SensingModels:
               f"vo2rig reads), got {'nothing' if version is None else repr(version)}")
     if version == 1 and "actuation" in data:
         _fail(source, "actuation", "not part of format_version 1 (expected format_version 2)")
+    if version in (1, 2):
+        hyst = data.get("hysteresis")
+        sections = [("hysteresis", hyst)] if isinstance(hyst, dict) else []
+        for name in ("polynomial", "hysteresis"):
+            sec = data.get(name)
+            stats = sec.get("statistics") if isinstance(sec, dict) else None
+            if isinstance(stats, dict):
+                sections.append((f"{name}.statistics", stats))
+        for path, sec in sections:
+            for key in ("identification", *_V3_STATISTICS):
+                if key in sec:
+                    _fail(source, f"{path}.{key}", f"not part of format_version {version} "
+                          f"(expected format_version {FORMAT_VERSION})")
     models = build(SensingModels, data, source)
     check_models(models, source)
     return models

@@ -99,6 +99,13 @@ class PreisachEvaluator:
         """Forget the history; the next sample sets every relay from its position alone."""
         self._fresh = True
 
+    def parameters(self) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...],
+                                  tuple[float, ...], float, float]:
+        """(table, relay lows, highs, weights, grid start, grid step) as the evaluator uses them
+        (after any deadband widening): for the batch evaluation of a whole recording."""
+        return (self._table, self._low, self._high, self._weight, self._x0,
+                1.0 / self._inv_step)
+
     @property
     def hysteretic_um(self) -> float:
         """The relays' current contribution (diagnostics and fitting)."""
