@@ -102,3 +102,35 @@ def test_from_run_refits_a_recorded_sweep(tmp_path: Path,
     assert main(["calibrate", "--config", str(cfg), "--from-run", str(sysid)]) == 2
     err = capsys.readouterr().err
     assert "expected the record of a temperature sweep" in err and "got kind 'sysid'" in err
+
+
+@pytest.mark.slow
+def test_calibrate_json_reports_every_model_on_fit_and_validation_sets(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _config(tmp_path)
+    out = tmp_path / "m.yaml"
+    assert main(["calibrate", "--config", str(cfg), "--set", "rate_C_per_s=0.5", "--out",
+                 str(out), "--json", "--runs-dir", str(tmp_path / "runs")]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["hysteresis_model_identification"] == "reversal-curves"
+    errors = s["self_sensing_errors"]
+    assert set(errors) == {"polynomial", "preisach_assumed", "preisach_fitted"}
+    for model in errors.values():
+        for part in ("major_loop", "reversal_curves", "minor_loop"):
+            for fig in ("rms", "max"):
+                assert model[f"{part}_{fig}_error_um"] > 0
+    fitted = errors["preisach_fitted"]
+    assert s["hysteresis_model_minor_loop_rms_error_um"] == fitted["minor_loop_rms_error_um"]
+    assert s["polynomial_minor_loop_rms_error_um"] == errors["polynomial"][
+        "minor_loop_rms_error_um"]
+    # The file holds the fitted model, with its figures; a refit from the records is the same.
+    saved = yaml.safe_load(out.read_text())
+    assert saved["format_version"] == 3
+    assert saved["hysteresis"]["identification"] == "reversal-curves"
+    assert saved["hysteresis"]["statistics"]["reversal_curves_rms_error_um"] == pytest.approx(
+        fitted["reversal_curves_rms_error_um"], abs=1e-4)
+    again = tmp_path / "again.yaml"
+    assert main(["calibrate", "--config", str(cfg), "--from-run", s["major_loop_run"],
+                 "--minor-run", s["minor_loop_run"], "--forc-run", s["reversal_curves_run"],
+                 "--out", str(again), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["self_sensing_errors"] == errors

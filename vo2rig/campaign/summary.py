@@ -125,7 +125,7 @@ def schema() -> dict[str, Any]:
     cols = [{"name": n, "type": t, "description": d} for n, t, d in BASE_COLUMNS]
     cols += [{"name": PARAM_PREFIX + p.name, "type": "number",
               "description": f"draw parameter: {p.doc}"} for p in PARAMETERS]
-    return {"format": "vo2rig-campaign-results", "format_version": 1, "columns": cols}
+    return {"format": "vo2rig-campaign-results", "format_version": 2, "columns": cols}
 
 
 def _stats(values: list[float]) -> dict[str, Any]:

@@ -27,14 +27,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override a sweep parameter, e.g. rate_C_per_s=0.1")
     p.add_argument("--no-minor-loops", action="store_true", help="skip the validation cycle")
     p.add_argument("--no-reversal-curves", action="store_true",
-                   help="skip the FORC cycle (no deflection-temperature model: no `cascade`)")
+                   help="skip the FORC cycle (Preisach weights assumed, not fitted; no "
+                        "deflection-temperature model: no `cascade`)")
     p.add_argument("--from-run", metavar="DIR",
                    help="refit from this major-loop record (a sweep run) instead of running it")
     p.add_argument("--minor-run", metavar="DIR",
                    help="with --from-run: the minor-loop record to validate on")
     p.add_argument("--forc-run", metavar="DIR",
                    help="with --from-run: the reversal-curve record (`sweep-forc`) to fit the "
-                        "deflection-temperature model on")
+                        "self-sensing Preisach weights and the deflection-temperature model on")
     p.add_argument("--daemon", action="store_true",
                    help="run the major loop through the running daemon (`start calibrate`), "
                         "wait for it, then fit on its record")
@@ -106,8 +107,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     keys = ("degree", "input", "max_error_um", "max_error_heating_um", "max_error_cooling_um",
             "mid_range_max_error_um", "within_2um_fraction", "hysteresis_model",
-            "hysteresis_model_max_error_um", "polynomial_minor_loop_max_error_um",
-            "hysteresis_model_minor_loop_max_error_um", "actuation_model", "model_path")
+            "hysteresis_model_identification", "hysteresis_model_max_error_um",
+            "polynomial_minor_loop_max_error_um", "hysteresis_model_minor_loop_max_error_um",
+            "polynomial_minor_loop_rms_error_um", "hysteresis_model_minor_loop_rms_error_um",
+            "self_sensing_errors", "actuation_model", "model_path")
     for k in keys:
         print(f"  {k:42s} {summary[k]}")
     return 0
