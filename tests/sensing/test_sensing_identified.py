@@ -63,6 +63,7 @@ def test_fit_recovers_known_weights_of_an_exact_preisach() -> None:
     forcs = _path([X_HI] + [p for m in mids for p in (m, X_HI)])
     data = [(x, _run(truth, x)) for x in (major, forcs)]
     settings = PlaneSettings(cells=cells, table_nodes=nodes, smoothness=0.0, ridge=1e-14,
+                             spacing="uniform",
                              decimate=1, prune_um=0.0)
     fitted = fit_preisach_plane(data, X_LO, X_HI, settings)
     assert np.allclose(fitted.relay_weight_um, weights, atol=1e-6)

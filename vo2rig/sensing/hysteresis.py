@@ -158,22 +158,27 @@ def fit_preisach(
 class PlaneSettings:
     """How the Preisach plane of the identified model is discretised and regularised.
 
-    Relays sit on the pairs (low, high) = (u_j, u_i), i > j, of a uniform grid of
-    `cells` + 1 nodes over the calibrated log10 R range (so the narrowest relay is one cell
-    wide); the table r(x) is piecewise linear on `table_nodes` nodes. Weights are fitted
+    Relays sit on the pairs (low, high) = (u_j, u_i), i > j, of a grid of `cells` + 1
+    nodes over the calibrated log10 R range (so the narrowest relay is one cell wide): at
+    the quantiles of the major loop's x (`spacing: quantile`, about uniform in temperature)
+    or uniform in x. Chosen on 7 lab-spread design draws: 40 quantile cells gave a mean
+    minor-loop RMS error of 0.13 um against 0.15 um for 24 uniform cells (the insulating
+    side, where log10 R moves little per degree, otherwise gets one or two cells). The
+    table r(x) is piecewise linear on `table_nodes` uniform nodes. Weights are fitted
     by least squares with a first-difference smoothness penalty between neighbouring cells
     (`smoothness`, relative to the data) and a small ridge; `nonnegative` bounds the
     weights at zero (NNLS: on the lab-spread design draws as accurate on the minor loops as
     signed weights, with a third of the relays; the table takes the precursor dip).
     """
 
-    cells: int = 24
+    cells: int = 40
     table_nodes: int = 80
     smoothness: float = 1e-3
     ridge: float = 1e-5
     nonnegative: bool = True
     decimate: int = 4
     prune_um: float = 1e-4  # relays lighter than this are dropped from the model
+    spacing: str = "quantile"  # or "uniform" in x (quantile: of the major loop's x)
 
 
 def relay_states(x: np.ndarray, low: np.ndarray, high: np.ndarray, x_lo: float, x_hi: float,
@@ -205,10 +210,23 @@ def relay_states(x: np.ndarray, low: np.ndarray, high: np.ndarray, x_lo: float, 
     return out
 
 
-def plane_relays(x_lo: float, x_hi: float, cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) of every relay of the plane: node pairs u_j < u_i."""
-    u = np.linspace(x_lo, x_hi, cells + 1)
-    i, j = np.tril_indices(cells + 1, -1)
+def plane_relays(x_lo: float, x_hi: float, cells: int, samples: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of every relay of the plane: node pairs u_j < u_i.
+
+    Nodes uniform in x, or with `samples` (the major loop's x, swept at a constant rate in
+    temperature) at their quantiles: about uniform in temperature, so the insulating side,
+    where log10 R moves little per degree, gets as many cells as the transition.
+    """
+    if samples is None:
+        u = np.linspace(x_lo, x_hi, cells + 1)
+    else:
+        u = np.quantile(np.clip(samples, x_lo, x_hi), np.linspace(0.0, 1.0, cells + 1))
+        u[0], u[-1] = x_lo, x_hi
+        u = np.maximum.accumulate(u)
+        u = u[np.concatenate(([True], np.diff(u) > 1e-9))]
+    n = len(u) - 1
+    i, j = np.tril_indices(n + 1, -1)
     return u[j], u[i]
 
 
@@ -238,7 +256,9 @@ def fit_preisach_plane(
     minor loops it validates on.
     """
     s = settings or PlaneSettings()
-    low, high = plane_relays(x_lo, x_hi, s.cells)
+    samples = np.asarray(recordings[0][0], dtype=float) if s.spacing == "quantile" else None
+    low, high = plane_relays(x_lo, x_hi, s.cells, samples)
+    cells = len(np.unique(np.concatenate([low, high]))) - 1
     nodes = max(2, s.table_nodes)
     tstep = (x_hi - x_lo) / (nodes - 1)
     xs: list[np.ndarray] = []
@@ -254,11 +274,11 @@ def fit_preisach_plane(
     Y = np.concatenate(ys)
     m = len(low)
     # smoothness: neighbouring cells of the plane, along high and along low
-    index = -np.ones((s.cells + 1, s.cells + 1), dtype=int)
-    ii, jj = np.tril_indices(s.cells + 1, -1)
+    index = -np.ones((cells + 1, cells + 1), dtype=int)
+    ii, jj = np.tril_indices(cells + 1, -1)
     index[ii, jj] = np.arange(m)
     pairs = [(index[i, j], index[i + 1, j]) for i, j in zip(ii, jj, strict=True)
-             if i + 1 <= s.cells]
+             if i + 1 <= cells]
     pairs += [(index[i, j], index[i, j + 1]) for i, j in zip(ii, jj, strict=True)
               if j + 1 < i]
     D = np.zeros((len(pairs), nodes + m))
