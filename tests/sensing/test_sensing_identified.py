@@ -166,3 +166,13 @@ def test_identified_model_file_round_trips(identified: CalibrationResult, tmp_pa
     est = calibration.run_model(ev, x)
     assert np.array_equal(est, identified.hysteresis_minor.estimate_um
                           if identified.hysteresis_minor else None)
+
+
+def test_quantile_nodes_follow_the_major_loop_samples() -> None:
+    samples = np.concatenate([np.full(900, 4.9), np.linspace(X_LO, X_HI, 100)])
+    low, high = plane_relays(X_LO, X_HI, 10, samples)
+    nodes = np.unique(np.concatenate([low, high]))
+    assert nodes[0] == X_LO and nodes[-1] == X_HI
+    assert np.all(np.diff(nodes) > 0)
+    assert len(nodes) < 11  # the crowded samples at 4.9 collapse to one node
+    assert np.all(low < high)
