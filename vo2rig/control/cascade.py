@@ -58,6 +58,8 @@ class CascadeGains:
     temperature_max_C: float
     tracking_band_C: float = 0.3  # the outer loop integrates while |T - T_ref| <= this
     correction_max_um: float = 10.0  # |c| at most this
+    inverse_tolerance_um: float = 0.0  # the inverse holds its temperature within this
+    integrand_max_um: float = math.inf  # the outer integrator takes the error clipped to this
 
     @property
     def preview_ticks(self) -> int:
@@ -183,8 +185,13 @@ class CascadeLaw:
         r = prog(tick * self.gains.sample_time_s) if prog is not None else present
         if not math.isfinite(r):
             r = present
-        t = self._clamp_t(self.model.inverse(r + self._c))
-        self.model.update(t)
+        m = self.model
+        want = r + self._c
+        if abs(want - m.output()) <= self.gains.inverse_tolerance_um:
+            t = m.input_C  # close enough: no reversal for what is within the tolerance
+        else:
+            t = self._clamp_t(m.inverse(want))
+        m.update(t)
         return t
 
     # -- tick --------------------------------------------------------------------------------
@@ -204,7 +211,8 @@ class CascadeLaw:
         t_meas = self._temperature
         if abs(t_meas - self._tref[0]) <= g.tracking_band_C and not (
                 self._limited != 0.0 and self._limited * e > 0.0):
-            self._c += g.outer_ki * e
+            lim_e = g.integrand_max_um
+            self._c += g.outer_ki * (-lim_e if e < -lim_e else (lim_e if e > lim_e else e))
             lim = g.correction_max_um
             self._c = -lim if self._c < -lim else (lim if self._c > lim else self._c)
         self._tref.pop(0)

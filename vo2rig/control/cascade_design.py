@@ -53,6 +53,7 @@ def gains_for(cfg: ControlConfig, dt_s: float, outer_ki: float) -> CascadeGains:
         outer_ki=float(outer_ki),
         temperature_min_C=c.temperature_min_C, temperature_max_C=c.temperature_max_C,
         tracking_band_C=c.tracking_band_C, correction_max_um=c.correction_max_um,
+        inverse_tolerance_um=c.inverse_tolerance_um, integrand_max_um=c.integrand_max_um,
     )
 
 

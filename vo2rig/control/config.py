@@ -161,7 +161,9 @@ class CascadeConfig:
     # extra preview ticks; null: round(closed_loop_s / sample_time_s), which cancels the
     # approach's lag on a ramp
     preview_extra_ticks: int | None = num(None, ge=0, le=400)
-    bias_time_s: float = num(2.0, gt=0, le=600, doc="temperature bias (integral) time constant")
+    # 0.5 s: 2 s let the inner loop lag its reference on the stage at delta +1 (tau 30 s),
+    # and the steps' 15 s holds ended 0.5 um short; 0.4 s and below gained nothing more
+    bias_time_s: float = num(0.5, gt=0, le=600, doc="temperature bias (integral) time constant")
     outer_ki_grid: tuple[float, ...] = num(
         (0.005, 0.01, 0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2), gt=0, le=1, min_items=1,
         max_items=100, doc="outer integral gains per tick tried, um per um")
@@ -174,6 +176,15 @@ class CascadeConfig:
     tracking_band_C: float = num(0.3, gt=0, le=50,
                                  doc="the outer loop integrates while |T - T_ref| <= this")
     correction_max_um: float = num(10.0, gt=0, le=100, doc="bound of the outer correction")
+    # Within this of the model's present output the inverse keeps its temperature: the
+    # fitted model's branch just after a reversal is flat (or, fitted, even slightly the
+    # wrong way), so a reversal of the wanted deflection by a few hundredths of a um would
+    # swing the temperature reference across the gap and back (a limit cycle at a hold).
+    inverse_tolerance_um: float = num(0.05, ge=0, le=5)
+    # The outer integrator takes the error clipped to this: a lag of the deflection while
+    # the film crosses a minor loop is not the model's error, and integrating it in full
+    # overshoots once the film has crossed (a sector [0, 1] scaling of the gain)
+    integrand_max_um: float = num(0.3, gt=0, le=100)
     temperature_min_C: float = num(20.0, ge=STAGE_MIN_C, le=STAGE_MAX_C)
     temperature_max_C: float = num(88.0, ge=STAGE_MIN_C, le=STAGE_MAX_C)
 

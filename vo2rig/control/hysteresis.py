@@ -304,6 +304,12 @@ class FitSettings:
     decimate: int = 8  # fit on every n-th sample
     margin_C: float = 4.0  # the threshold grid: where the major loop is open, widened by this
     open_um: float = 0.5  # "open": heating and cooling branches this far apart
+    # minor loops start flat: at every threshold of the grid, the output's change over the
+    # first `reversal_C` after a reversal (from the major loop's heating branch down, and
+    # from its cooling branch up) is pulled towards zero with this weight (relative to the
+    # data); 0 leaves the split between the table and the diagonal cells to the ridge
+    reversal_weight: float = 0.3
+    reversal_C: float = 1.0
 
 
 def hysteretic_range(temperature_C: np.ndarray, deflection_um: np.ndarray,
@@ -363,6 +369,8 @@ def fit_hysteresis(recordings: Sequence[tuple[np.ndarray, np.ndarray]],
         blocks_y.append(y[:: s.decimate])
     X = np.vstack(blocks_x)
     Y = np.concatenate(blocks_y)
+    if s.reversal_weight > 0:
+        X, Y = _with_reversal_rows(X, Y, s, lo, h, n, t_lo, t_hi, tstep, nodes)
     m = X.shape[1] - nodes
     tri = np.tril_indices(n)
     index = -np.ones((n, n), dtype=int)
@@ -389,6 +397,23 @@ def fit_hysteresis(recordings: Sequence[tuple[np.ndarray, np.ndarray]],
         table_start_C=float(t_lo), table_step_C=float(tstep),
         table_um=tuple(float(v) for v in sol[:nodes]),
     )
+
+
+def _with_reversal_rows(X: np.ndarray, Y: np.ndarray, s: FitSettings, lo: float, h: float,
+                        n: int, t_lo: float, t_hi: float, tstep: float,
+                        nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """X, Y with the rows of FitSettings.reversal_weight: zero change just after reversals."""
+    rows = []
+    d = s.reversal_C
+    for k in range(1, n):
+        a = lo + k * h
+        for path in ([t_lo, a, a - d], [t_lo, t_hi, a, a + d]):
+            tt = np.array(path, float)
+            f = np.hstack([_hats(tt, t_lo, tstep, nodes), _features(tt, lo, h, n)])
+            rows.append(f[-1] - f[-2])
+    w = math.sqrt(s.reversal_weight * len(Y) / max(1, len(rows)))
+    R = w * np.array(rows)
+    return np.vstack([X, R]), np.concatenate([Y, np.zeros(len(rows))])
 
 
 def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray:
