@@ -14,7 +14,7 @@ from vo2rig.config.rig import load_config
 from vo2rig.config.schema import ConfigError
 from vo2rig.control.base import Limits
 from vo2rig.control.cascade import CascadeLaw
-from vo2rig.control.cascade_design import analyse_cascade, gains_for
+from vo2rig.control.cascade_design import _hinf_discrete, _loop, analyse_cascade, gains_for
 from vo2rig.control.config import ControlConfig, PeltierMapConfig
 from vo2rig.control.hysteresis import (
     FitSettings,
@@ -81,6 +81,40 @@ def test_inverse_reaches_the_target_and_crosses_the_gap_at_a_reversal(
     assert t_up - t_down > 2.0 / 9.0 * 3
     m.update(t_down)
     assert m.inverse(m.output()) == pytest.approx(t_down, abs=1e-9)
+
+
+@pytest.mark.slow
+def test_fitted_minor_loops_start_flat_as_the_film_s_do(fitted: HysteresisParams) -> None:
+    """Cooling 1 C from the heating branch: the film's deflection falls a little (its
+    thermoelastic slope); without the reversal rows the fit *rose* there by up to 0.5 um,
+    and the inverse then swung the temperature across the gap for a 0.05 um correction."""
+
+    def after_reversal(params: HysteresisParams) -> list[float]:
+        m = HysteresisModel(params)
+        out = []
+        for t0 in range(58, 75):
+            m.reset(20.0)
+            m.update(float(t0))
+            out.append(m.trial(t0 - 1.0) - m.output())
+        return out
+
+    assert max(after_reversal(fitted)) < 0.1
+    major = _film_recording([20.0, 85.0, 20.0])
+    forcs = _film_recording([20.0, 62.0, 30.0, 66.0, 30.0, 69.0, 30.0, 72.0, 30.0, 76.0, 20.0])
+    unpulled = fit_hysteresis([major, forcs], FitSettings(decimate=1, reversal_weight=0.0))
+    assert max(after_reversal(unpulled)) > 0.2
+
+
+def test_batched_frequency_sweep_is_the_pointwise_one() -> None:
+    g = gains_for(ControlConfig(), 0.125, 0.07)
+    A, B, C = _loop(g, 0.2, 1.0, -0.3, 0.0)
+    peak, where = _hinf_discrete(A, B, C, 0.125)
+    w = np.concatenate([[0.0], np.logspace(-4, math.log10(math.pi / 0.125), 300)])
+    eye = np.eye(A.shape[0])
+    pointwise = [abs((C @ np.linalg.solve(complex(math.cos(x * 0.125), math.sin(x * 0.125))
+                                          * eye - A, B))[0, 0]) for x in w]
+    assert peak == pytest.approx(max(pointwise), rel=1e-12)
+    assert where == w[int(np.argmax(pointwise))]
 
 
 def _law(params: HysteresisParams, **kw: float) -> CascadeLaw:
@@ -157,6 +191,12 @@ def test_shipped_cascade_is_robustly_stable_over_the_delta_grid() -> None:
         assert row["closed_loop_max_pole_abs"] < 1.0
         assert row["robust_stability_bound"] < 1.0
     assert an.max_pole_abs < 1.0 and an.stable
+    # the outer integrator takes its error clipped (`integrand_max_um`): a factor in (0, 1]
+    # on its gain; the loop stays stable, within the bound, for such factors too
+    for factor in (0.1, 0.3, 0.6):
+        scaled = analyse_cascade(cfg, dataclasses.replace(  # type: ignore[type-var]
+            gains, outer_ki=gains.outer_ki * factor))  # type: ignore[attr-defined]
+        assert scaled.stable and scaled.robust_bound <= an.robust_bound + 1e-9
 
 
 @pytest.mark.slow
@@ -179,3 +219,27 @@ def test_cascade_tracks_the_multisine_on_the_simulated_rig(tmp_path: Path) -> No
     assert s["outcome"] == "completed"
     assert s["metrics"]["rmse_um"] < 0.5
     assert s["metrics"]["max_error_um"] < 2.0
+
+
+@pytest.mark.slow
+def test_cascade_settles_on_steps_without_a_limit_cycle(tmp_path: Path) -> None:
+    """The step experiment (three 15 s holds) at delta 0: the goals of issue 17, and a
+    quiet current at the end of each hold (it chattered over 0.8 A at a 6-tick period
+    while the inverse swung across the gap and back)."""
+    from vo2rig.experiments.simulate import simulate
+    from vo2rig.recording.reader import load_run
+
+    rig = tmp_path / "config"
+    shutil.copytree(ROOT / "config", rig)
+    res = simulate(load_config(rig / "rig.yaml"), "step", "cascade", seed=1, delta=0.0,
+                   runs_dir=str(tmp_path / "runs"))
+    s = res.summary()
+    assert s["outcome"] == "completed"
+    assert s["metrics"]["steady_state_error_um"] <= 0.2
+    assert s["metrics"]["overshoot_um"] <= 1.0
+    data = load_run(Path(s["run_dir"]))
+    t = np.asarray(data["t_s"])
+    u = np.asarray(data["controller_A"])
+    for end in (135.0, 150.0, 165.0):
+        hold = (t >= end - 5.0) & (t < end - 1.5)  # before the next step's preview
+        assert np.std(u[hold]) < 0.15  # the chatter had an SD of about 0.4 A

@@ -3,16 +3,22 @@
 Per tick k (period dt, plant dead time d ticks, preview N = d + 1 + m ticks):
 
 outer (deflection, um)
-    e = r - y_self;  c += ki e  only while |T_meas - T_ref(k)| <= the tracking band (what
-                                is left while the stage is still on its way is lag, not
-                                model error) and not against a clamp; |c| bounded
+    e = r - y_self;  c += ki clip(e, +-e_max)  only while |T_meas - T_ref(k)| <= the
+                                tracking band (what is left while the stage is still on its
+                                way is lag, not model error) and not against a clamp; |c|
+                                bounded. The clip: while the film crosses a minor loop the
+                                deflection lags by many um for a tick or two, which is not
+                                model error either
     r' = r(k + N) + c           the reference N ticks ahead (programs are known ahead;
                                 without a program, the present reference)
 inverse hysteresis (memory)
     T_ref(k + N) = H^-1(r'): the fitted Preisach model of deflection vs temperature,
     inverted from its present memory and then driven with that temperature, so its
     memory follows the temperature the stage is asked for. At a reversal of r' the
-    temperature reference crosses the hysteresis gap at once.
+    temperature reference crosses the hysteresis gap at once. Within the inverse
+    tolerance of the model's present output the temperature is kept: just after a
+    reversal the model's branch is flat, so a correction of a few hundredths of a um
+    that reverses would otherwise swing the temperature across the gap and back.
 inner (temperature, C): model following with a predictor
     P(k + d + 1) = a P(k + d) + (1 - a) S(u(k))       nominal stage: lag a = exp(-dt/tau),
                                                         static map S (Table I), dead time d
@@ -268,6 +274,8 @@ class CascadeLaw:
             "temperature_range_C": [g.temperature_min_C, g.temperature_max_C],
             "tracking_band_C": g.tracking_band_C,
             "correction_max_um": g.correction_max_um,
+            "inverse_tolerance_um": g.inverse_tolerance_um,
+            "integrand_max_um": g.integrand_max_um if math.isfinite(g.integrand_max_um) else None,
             "hysteresis_cells": self.hysteresis.cells,
             "hysteresis_grid_C": [self.hysteresis.grid_start_C, self.hysteresis.grid_end_C],
             "limits": self.limits.describe(),

@@ -99,16 +99,19 @@ def _loop(g: CascadeGains, tau_uncertainty: float, delta: float, eps_g: float,
 
 def _hinf_discrete(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float,
                    points: int = 300) -> tuple[float, float]:
-    """(peak |C (zI - A)^-1 B| on the unit circle, its frequency in rad/s), gridded."""
+    """(peak |C (zI - A)^-1 B| on the unit circle, its frequency in rad/s), gridded.
+
+    One batched solve over the whole frequency grid (the same grid and the same numbers
+    as solving point by point, at a fraction of the time).
+    """
     w = np.concatenate([[0.0], np.logspace(-4, math.log10(math.pi / dt), points)])
-    eye = np.eye(A.shape[0])
-    best, where = 0.0, 0.0
-    for wk in w:
-        z = complex(math.cos(wk * dt), math.sin(wk * dt))
-        v = abs((C @ np.linalg.solve(z * eye - A, B))[0, 0])
-        if v > best:
-            best, where = float(v), float(wk)
-    return best, where
+    n = A.shape[0]
+    z = np.exp(1j * w * dt)
+    M = z[:, None, None] * np.eye(n)[None, :, :] - A[None, :, :]
+    rhs = np.broadcast_to(B.astype(complex), (len(w), n, 1))
+    v = np.abs(np.einsum("j,fjk->f", C[0], np.linalg.solve(M, rhs)))
+    k = int(np.argmax(v))
+    return float(v[k]), float(w[k])
 
 
 @dataclass
