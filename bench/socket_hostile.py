@@ -21,9 +21,9 @@ and, for each scenario, starts a run, lets it settle, unleashes the hostile clie
 Per scenario it prints: the stop reply time, the slowest status probe, the time of a whole
 `vo2rig status` command (interpreter start included) during the attack, the loop's wake-up
 lateness p99 and max over the attack (from the run record's per-tick `lateness_ms`, i.e. the
-daemon's own figure), the overruns, the daemon's RSS growth (peak VmRSS during the scenario
-minus VmRSS before it) and how much the hostile client got sent. Over each attack window
-cyclictest (rt-tests, when installed) runs at the loop's interval and priority beside the
+daemon's own figure), the overruns, the daemon's RSS growth (peak VmRSS of the daemon and its
+control server process during the scenario minus the same before it) and how much the
+hostile client got sent. Over each attack window cyclictest (rt-tests, when installed) runs at the loop's interval and priority beside the
 daemon: its p99 and max (`ct p99`, `ct max`) are the machine's own wake-up tail in that window,
 the figure the loop's lateness is judged against.
 """
@@ -61,10 +61,18 @@ STATUS = b'{"cmd":"status"}\n'
 
 
 def rss_kb(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    return 0
+    """VmRSS of the daemon plus its children (the control server process)."""
+    total = 0
+    pids = [pid]
+    with contextlib.suppress(OSError):
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            pids += [int(p) for p in (task / "children").read_text().split()]
+    for p in pids:
+        with contextlib.suppress(OSError):
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+    return total
 
 
 def ask(path: Path, data: bytes, timeout: float = 5.0) -> tuple[float, dict[str, Any]]:

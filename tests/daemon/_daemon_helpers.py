@@ -46,6 +46,19 @@ def cli(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
                           text=True, env=env(), timeout=timeout)
 
 
+def server_pid(daemon_pid: int, timeout: float = 10.0) -> int:
+    """The daemon's control server process (its one child)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        children = [int(p) for task in Path(f"/proc/{daemon_pid}/task").iterdir()
+                    for p in (task / "children").read_text().split()]
+        if len(children) == 1:
+            return children[0]
+        if time.monotonic() > deadline:
+            raise AssertionError(f"daemon {daemon_pid} has children {children}")
+        time.sleep(0.05)
+
+
 @dataclass
 class Daemon:
     proc: subprocess.Popen[str]

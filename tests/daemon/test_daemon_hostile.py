@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_USAGE
 
-from _daemon_helpers import Daemon, cli, env, make_config, running_daemon
+from _daemon_helpers import Daemon, cli, env, make_config, running_daemon, server_pid
 from _hypothesis_budget import examples
 
 # tier: see "Tests and checks" in the README
@@ -139,9 +139,10 @@ def test_runs_is_paged(daemon: Daemon) -> None:
 
 def test_daemon_survives_running_out_of_file_descriptors(tmp_path: Path) -> None:
     with running_daemon(tmp_path) as d:
-        soft, hard = resource.prlimit(d.proc.pid, resource.RLIMIT_NOFILE)
-        used = len(os.listdir(f"/proc/{d.proc.pid}/fd"))
-        resource.prlimit(d.proc.pid, resource.RLIMIT_NOFILE, (used + 2, hard))
+        server = server_pid(d.proc.pid)  # the control server process accepts the clients
+        soft, hard = resource.prlimit(server, resource.RLIMIT_NOFILE)
+        used = len(os.listdir(f"/proc/{server}/fd"))
+        resource.prlimit(server, resource.RLIMIT_NOFILE, (used + 2, hard))
         held = []
         try:
             for _ in range(10):
@@ -156,7 +157,7 @@ def test_daemon_survives_running_out_of_file_descriptors(tmp_path: Path) -> None
         finally:
             for s in held:
                 s.close()
-            resource.prlimit(d.proc.pid, resource.RLIMIT_NOFILE, (soft, hard))
+            resource.prlimit(server, resource.RLIMIT_NOFILE, (soft, hard))
         time.sleep(0.3)
         elapsed, reply = timed_stop(d)
         assert elapsed < 1.0 and reply["error"]["code"] == "not_running"

@@ -24,12 +24,13 @@ Nothing a client sends or fails to read can take `stop` away from the others:
   The reply comes back through the selector in request order (one request in flight per client).
 - `accept()` failing (EMFILE when file descriptors run out) is logged and retried; one spare
   descriptor is kept to accept and refuse a connection politely meanwhile.
-- Near each of the loop's wake-ups (`quiet`) the thread keeps off the interpreter, so the loop
-  thread never waits for the interpreter lock held by a busy control thread.
-- If the thread dies anyway, `on_crash` tells the daemon, which treats it like a crash of the
-  loop thread (ramp to zero, stop feeding the systemd watchdog, exit non-zero).
+- If the thread dies anyway, `on_crash` is told (the server process then exits non-zero, and
+  the daemon treats that like a crash of the loop thread: ramp to zero, stop feeding the
+  systemd watchdog, exit non-zero).
 
-The loop thread's only contact is `publish(line)`, a deque append.
+The daemon runs this server in a process of its own (`control_process`): nothing a client
+sends takes the loop's interpreter lock. Samples arrive through `publish(line)`, a deque
+append.
 """
 
 from __future__ import annotations
@@ -209,16 +210,13 @@ _WAKER = "waker"
 class ControlServer:
     def __init__(self, path: Path, handler: Handler, log: Callable[..., None],
                  on_crash: Callable[[BaseException], None] | None = None,
-                 quiet: Callable[[float], float] | None = None) -> None:
-        """`quiet(now)`: how long from `now` to keep off the interpreter (0: go ahead); the
-        daemon answers "until just after the loop's next wake-up" near a tick, so the loop
-        thread never waits for this one to let go of the interpreter lock."""
+                 listener: socket.socket | None = None) -> None:
+        """`listener`: the socket already bound at `path` (by `bind_socket`), else bound here."""
         self.path = path
         self.handler = handler
         self.log = log
         self.on_crash = on_crash
-        self.quiet = quiet
-        self._listener = bind_socket(path)
+        self._listener = listener if listener is not None else bind_socket(path)
         self._inode = os.stat(path).st_ino
         self._sel = selectors.DefaultSelector()
         self._clients: dict[int, _Client] = {}
@@ -316,15 +314,7 @@ class ControlServer:
             if self.on_crash is not None:
                 self.on_crash(exc)
 
-    def _hush(self) -> bool:
-        """True if the loop is about to wake: the rest of this pass waits for the next one."""
-        return self.quiet is not None and self.quiet(time.monotonic()) > 0.0
-
     def _pass(self) -> None:
-        if self.quiet is not None:
-            wait = self.quiet(time.monotonic())
-            if wait > 0.0:
-                time.sleep(wait)  # sleeping releases the interpreter to the loop thread
         if self._ready:
             timeout = 0.0
         elif self._waiting:
@@ -335,8 +325,6 @@ class ControlServer:
         now = time.monotonic()
         accept = False
         for key, mask in events:
-            if self._hush():
-                break  # level-triggered: whatever is left is reported again next pass
             if key.data is _LISTENER:
                 accept = True  # after the reads: a request that arrived is read before
             elif key.data is _WAKER:  # any new connection can take its slot
@@ -355,8 +343,6 @@ class ControlServer:
             self._guard(c, self._check_waiting, c, now)
         # round robin; the reserve (a new client's stop) first
         for c in sorted(self._ready.values(), key=lambda c: not c.reserve):
-            if self._hush():
-                break
             if self._clients.get(c.fd) is c:
                 self._guard(c, self._process, c)
         if now - self._last_sweep >= _SWEEP_S:
@@ -400,8 +386,6 @@ class ControlServer:
     def _accept(self, now: float) -> None:
         self._evicted = 0
         for _ in range(_ACCEPT_PER_PASS):
-            if self._hush():
-                return
             if self._evicted >= RESERVE_CLIENTS // 2:
                 return  # the reserve turns over at most half per pass: a stop that came in
                 # during the last pass is read before it could be evicted

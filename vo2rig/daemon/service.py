@@ -1,22 +1,27 @@
-"""`vo2rig daemon`: the 8 Hz loop in its own thread, the control socket, systemd integration.
+"""`vo2rig daemon`: the 8 Hz loop in its own thread, the control socket in its own process,
+systemd integration.
 
-Threads: the loop thread runs `LoopRunner.run` for the daemon's whole life
-(idle = zero current with the interlocks live); the control thread serves the
-socket; the main thread handles signals, sd_notify (READY, STATUS and
-WATCHDOG, the latter only while ticks advance) and shutdown. Other threads
-only queue requests to the loop; they never touch the driver.
+Processes: the daemon forks the control server process (`control_process`) first, before any
+thread starts and before the driver is opened; it serves every client (framing, bounds,
+fairness, the client limit, `runs`) and forwards only validated, coalesced commands, a few a
+second at most, over a socketpair. Nothing a client sends is parsed in this process, so no
+client work holds the interpreter lock the loop thread needs (see `control_process` for why
+a thread was not enough).
 
-Shutdown (SIGTERM, SIGINT): stop the experiment (ramp to zero within the slew
-limit, finalise the record), end the loop, leave the driver safe, exit 0. A
-crash of the loop thread: safe state, the fault recorded, exit 1 so systemd
-restarts the service. A death of the control thread (which the server is built
-never to suffer) is treated the same way: the watchdog pings stop at once, the
-run is stopped (ramp to zero), exit 1.
+Threads of this process: the loop thread runs `LoopRunner.run` for the daemon's whole life
+(idle = zero current with the interlocks live); the link thread answers the forwarded
+commands (`stop`/`abort`/`reset` are queued to the loop, `start` prepared, each waited for
+on a short-lived thread); the main thread handles signals, sd_notify (READY, STATUS and
+WATCHDOG, the latter only while ticks advance) and shutdown. Other threads only queue
+requests to the loop; they never touch the driver.
 
-The control thread never blocks on the loop or the disk: `stop`/`abort`/`reset`
-are queued to the loop and their reply is polled (`Waiting`); `start` (loading
-and preparing the run) and `runs` (reading the records) run on the server's
-worker thread (`Offload`).
+Shutdown (SIGTERM, SIGINT; the server process ignores both): stop the experiment (ramp to
+zero within the slew limit, finalise the record), end the loop, leave the driver safe, end
+the server process (it removes the socket), exit 0. A crash of the loop thread: safe state,
+the fault recorded, exit 1 so systemd restarts the service. A death of the server process
+(killed, or its thread died, which the server is built never to suffer) is treated the same
+way: the watchdog pings stop at once, `control_lost` is logged with the reason, the run is
+stopped (ramp to zero), exit 1. The server process dies with this one (PR_SET_PDEATHSIG).
 """
 
 from __future__ import annotations
@@ -34,22 +39,23 @@ from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon import protocol
 from vo2rig.daemon.notify import Notifier, watchdog_interval_s
-from vo2rig.daemon.server import ControlServer, Offload, Reply, Waiting
+from vo2rig.daemon.control_process import ControlLink
+from vo2rig.daemon.server import Offload, Reply, Waiting
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.controllers import UnknownController
 from vo2rig.experiments.session import PreparedRun
 from vo2rig.loop.cycle import FAULTED, IDLE, RUNNING, STOPPING, Request, TickRecord
 from vo2rig.loop.realtime import realtime_setup
 from vo2rig.loop.status import StatusPublisher
-from vo2rig.recording import RecordError, discard, list_runs, mark_interrupted
+from vo2rig.recording import RecordError, discard, mark_interrupted
 
 _REQUEST_TIMEOUT_S = 5.0
 _STOP_TIMEOUT_S = 30.0
 _READY_TICKS = 3
 # How long a thread may hold the interpreter while another wants it (CPython's default is
-# 5 ms): the loop thread waking for its tick waits at most this for the control thread.
+# 5 ms): the loop thread waking for its tick waits at most this for another thread.
 _SWITCH_INTERVAL_S = 0.001
-# The control thread keeps off the interpreter from this long before each tick's deadline to
+# The link thread keeps off the interpreter from this long before each tick's deadline to
 # this long after it: the loop wakes to a free interpreter lock (a `status` costs up to ~4 ms
 # of interpreter time on a loaded machine; a tick's compute is under 1 ms).
 _QUIET_BEFORE_S = 0.005
@@ -72,7 +78,7 @@ class Daemon:
         self.loop_status = StatusPublisher(self.cycle)
         self.socket_path = socket_path
         self.notifier = Notifier()
-        self.server: ControlServer | None = None
+        self.control: ControlLink | None = None
         self.loop_error: BaseException | None = None
         self.control_error: BaseException | None = None
         self._status_key: tuple[Any, ...] | None = None
@@ -88,9 +94,9 @@ class Daemon:
             signal.signal(sig, lambda signum, frame: self.shutdown.set())
         sys.setswitchinterval(_SWITCH_INTERVAL_S)
         # the socket first: a path that is not ours to take refuses the start before the
-        # driver is touched (SocketPathError, nothing removed)
-        self.server = ControlServer(self.socket_path, self.handle, self.log,
-                                    on_crash=self._control_died, quiet=self._quiet_s)
+        # driver is touched (SocketPathError, nothing removed); then the server process,
+        # forked while this process has one thread and no driver, nor real-time settings
+        self.control = ControlLink(self.socket_path, self.bench.runs_dir, self.log)
         # records of runs whose process died (SIGKILL, crash, power cut) say so from now on
         mark_interrupted(self.bench.runs_dir, self.log)
         try:
@@ -101,7 +107,7 @@ class Daemon:
             self._loop_thread.start()
             if not self._wait_ticks(_READY_TICKS, timeout_s=10.0):
                 raise RuntimeError("the loop did not start ticking")
-            self.server.start()
+            self.control.start(self.handle, self._control_died, quiet=self._quiet_s)
             self.log("ready", socket=str(self.socket_path), runs_dir=str(self.bench.runs_dir))
             self.notifier.ready(self._status_line())
             self._supervise()
@@ -121,7 +127,7 @@ class Daemon:
                 self.shutdown.set()
 
     def _quiet_s(self, now: float) -> float:
-        """Seconds the control thread should stay off the interpreter from `now` (0: none)."""
+        """Seconds the link thread should stay off the interpreter from `now` (0: none)."""
         sched = self.runner.scheduler
         deadline = sched.t0 + sched.k * sched.period_s  # the tick running or slept for
         if deadline - _QUIET_BEFORE_S <= now < deadline + _QUIET_AFTER_S:
@@ -144,8 +150,9 @@ class Daemon:
         interval = watchdog_interval_s()
         last_tick, last_ping, last_status = -1, 0.0, ""
         while not self.shutdown.wait(min(0.1, interval or 0.1)):
-            if self.server is not None and not self.server.alive and self.control_error is None:
-                self.control_error = self.server.error or RuntimeError("control thread ended")
+            if self.control is not None and not self.control.alive and \
+                    self.control_error is None:
+                self.control_error = self.control.error or RuntimeError("control link ended")
                 break
             now = time.monotonic()
             status = self._status_line()
@@ -177,8 +184,8 @@ class Daemon:
         if self._loop_thread is not None:
             self._loop_thread.join(timeout=5.0)
         self.bench.close()
-        if self.server is not None:
-            self.server.close()
+        if self.control is not None:
+            self.control.close()
         self.notifier.close()
         error = self.loop_error or self.control_error
         self.log("exit", error=repr(error) if error else None)
@@ -187,11 +194,11 @@ class Daemon:
     # -- live samples ------------------------------------------------------------------------
 
     def _publish(self, rec: TickRecord) -> None:
-        server = self.server
-        if server is None or not server.has_subscribers:
+        control = self.control
+        if control is None or not control.subscribed:
             return
         run = self.cycle.run
-        server.publish(protocol.encode({
+        control.publish(protocol.encode({
             "t_s": round(rec.t_s, 3), "reference": _num(rec.reference),
             # the run's own time, as its record's t_s (null when no run is going)
             "run_t_s": round(rec.t_s - run.t_start_s, 3) if run is not None else None,
@@ -203,18 +210,18 @@ class Daemon:
             "mode": run.program.mode if run is not None else None,
         }))
 
-    # -- requests (control thread) -----------------------------------------------------------
+    # -- requests (link thread; validated and bounded by the server process) ------------------
 
     def handle(self, req: dict[str, Any], uid: int) -> Reply:
+        """A command the server process forwarded (it has logged it, with `uid`)."""
         cmd = req["cmd"]
         if cmd == "status":  # computed once per tick however many clients ask
             key = (self.runner.ticks, self.cycle.state, self.last_run_dir, id(self.bench.current))
             if key != self._status_key:
                 self._status_reply, self._status_key = protocol.ok(**self.status()), key
             return self._status_reply
-        if cmd == "runs":
-            return Offload(lambda: self._runs_page(req.get("limit"), req.get("offset")))
-        self.log("command", cmd=cmd, uid=uid, args={k: v for k, v in req.items() if k != "cmd"})
+        if cmd == "pending":  # for `runs`, which the server process lists itself
+            return protocol.encode({"ok": True, "pending": dict(self.bench.session.pending)})
         if cmd == "start":
             return Offload(lambda: self._start(req))
         request = self.cycle.submit(Request(cmd))
@@ -227,17 +234,6 @@ class Daemon:
             return protocol.ok(state=self.cycle.state)
 
         return Waiting(request.done, reply, _REQUEST_TIMEOUT_S)
-
-    def _runs_page(self, limit: int | None, offset: int | None) -> bytes:
-        """One page of the run list, newest first (worker thread)."""
-        limit = limit or protocol.RUNS_PAGE_DEFAULT
-        offset = offset or 0
-        # one more than the page tells whether another page follows; outcomes the disk has
-        # not taken yet (full disk) come from the session
-        runs = list_runs(self.bench.runs_dir, limit + 1, offset, self.bench.session.pending)
-        more = len(runs) > limit
-        return protocol.ok(runs=runs[:limit], offset=offset,
-                           next_offset=offset + limit if more else None)
 
     def _start(self, req: dict[str, Any]) -> bytes:
         if self.cycle.state == FAULTED:
