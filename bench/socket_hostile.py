@@ -23,9 +23,10 @@ Per scenario it prints: the stop reply time, the slowest status probe, the time 
 lateness p99 and max over the attack (from the run record's per-tick `lateness_ms`, i.e. the
 daemon's own figure), the overruns, the daemon's RSS growth (peak VmRSS of the daemon and its
 control server process during the scenario minus the same before it) and how much the
-hostile client got sent. Over each attack window cyclictest (rt-tests, when installed) runs at the loop's interval and priority beside the
-daemon: its p99 and max (`ct p99`, `ct max`) are the machine's own wake-up tail in that window,
-the figure the loop's lateness is judged against.
+hostile client got sent. Over each attack window cyclictest (rt-tests, when installed) runs
+at the loop's interval and priority beside the daemon: its p99 and max (`ct p99`, `ct max`)
+are the machine's own wake-up tail in that window, the figure the loop's lateness is judged
+against.
 """
 
 from __future__ import annotations

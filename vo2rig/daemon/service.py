@@ -38,8 +38,8 @@ from vo2rig.clock import WallClock
 from vo2rig.config.rig import LoadedConfig
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon import protocol
-from vo2rig.daemon.notify import Notifier, watchdog_interval_s
 from vo2rig.daemon.control_process import ControlLink
+from vo2rig.daemon.notify import Notifier, watchdog_interval_s
 from vo2rig.daemon.server import Offload, Reply, Waiting
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.controllers import UnknownController
