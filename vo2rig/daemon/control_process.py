@@ -284,7 +284,15 @@ class ControlLink:
                                          socket.SOCK_SEQPACKET | socket.SOCK_CLOEXEC)
         sys.stdout.flush()
         sys.stderr.flush()
-        pid = os.fork()
+        try:
+            pid = os.fork()
+        except OSError:  # no process to be had: leave nothing behind
+            for s in (listener, ours, theirs):
+                s.close()
+            with contextlib.suppress(OSError):
+                if os.lstat(path).st_ino == self._inode:
+                    path.unlink()
+            raise
         if pid == 0:  # the server process: never returns into the daemon's code
             code = 1
             try:
