@@ -19,6 +19,8 @@ import numpy as np
 
 from vo2rig.config.rig import load_config
 from vo2rig.control import cascade_design
+from vo2rig.control.cascade import CascadeGains
+from vo2rig.control.config import ControlConfig
 
 
 def _pointwise(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float,
@@ -34,11 +36,15 @@ def _pointwise(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float,
     return best, where
 
 
-def _timed(cfg: object, dt: float, repeat: int) -> tuple[float, object]:
-    best, result = math.inf, None
+Design = tuple[CascadeGains, cascade_design.CascadeAnalysis, list[dict[str, float]]]
+
+
+def _timed(cfg: ControlConfig, dt: float, repeat: int) -> tuple[float, Design]:
+    best = math.inf
+    result = cascade_design.design_cascade(cfg, dt)
     for _ in range(repeat):
         t0 = time.process_time()
-        result = cascade_design.design_cascade(cfg, dt)  # type: ignore[arg-type]
+        result = cascade_design.design_cascade(cfg, dt)
         best = min(best, time.process_time() - t0)
     return best, result
 
@@ -51,9 +57,9 @@ def main() -> int:
     args = parser.parse_args()
     rig = load_config(args.config).rig
     dt = rig.loop.period_s
-    batched_s, (g1, a1, _) = _timed(rig.control, dt, args.repeat)  # type: ignore[misc]
+    batched_s, (g1, a1, _) = _timed(rig.control, dt, args.repeat)
     with mock.patch.object(cascade_design, "_hinf_discrete", _pointwise):
-        pointwise_s, (g0, a0, _) = _timed(rig.control, dt, args.repeat)  # type: ignore[misc]
+        pointwise_s, (g0, a0, _) = _timed(rig.control, dt, args.repeat)
     result = {
         "batched_cpu_s": batched_s, "pointwise_cpu_s": pointwise_s,
         "speedup": pointwise_s / batched_s,
