@@ -69,7 +69,9 @@ safety:                      # any trip: zero current at once, run ends "faulted
   film_open_ohm: 2000000.0
   film_short_ohm: 100.0
   psd_saturation_V: 9.9
-  stuck_s: 5.0
+  stuck_s: 5.0               # with evidence: all channels, or the current / RTD moved meanwhile
+  stuck_current_A: 0.1
+  stuck_temperature_C: 2.0
 
 sensing:
   model_file: models/self_sensing.yaml   # written by `vo2rig calibrate`, relative to this file

@@ -33,6 +33,7 @@ class FaultKind(enum.StrEnum):
     OPEN = "open"  # the film reads as an open circuit (divider at its excitation)
     SHORT = "short"  # the film reads as a short (0 V)
     STUCK = "stuck"  # every channel repeats the last good sample bit for bit
+    STUCK_FILM = "stuck-film"  # the film voltage alone repeats its last good value (one ADC)
     ERROR = "error"  # the read raises DriverError("injected driver error")
     DISCONNECT = "disconnect"  # every read and write from then on raises DriverError
     HOT = "hot"  # the RTD reads as `value` ohms (e.g. an over-temperature)

@@ -60,9 +60,12 @@ class FaultInjectingDriver:
         if FaultKind.STUCK in kinds:
             self._copy(self._last_good, out)
             return out
+        film_V = self._last_good.film_V
         self._copy(sample, out)
         self._copy(sample, self._last_good)
         for inj in active:
+            if inj.kind == FaultKind.STUCK_FILM:
+                out.film_V = self._last_good.film_V = film_V
             if inj.kind == FaultKind.NAN:
                 out.film_V = float("nan")
             elif inj.kind == FaultKind.OPEN:

@@ -695,6 +695,9 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     last_applied = np.zeros(n)  # the output limiter's memory
     stuck_last = np.full((3, n), np.nan)
     stuck_since = np.zeros((3, n))
+    stuck_i0 = np.zeros((3, n))
+    stuck_t0 = np.zeros((3, n))
+    stuck_moved = np.full((3, n), math.inf)
     zeros = np.zeros(n)
     law.reset(zeros)
 
@@ -726,15 +729,24 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
         trip(~((saf.deflection_min_um <= actual) & (actual <= saf.deflection_max_um))
              | ~((saf.deflection_min_um <= y_self) & (y_self <= saf.deflection_max_um)),
              sf.DEFLECTION_RANGE)
+        # loop.safety.Stuck: all channels frozen together, or one frozen stuck_s after the
+        # current (applied while the sample was taken) or the RTD temperature left its value
         reached = code == 0
         for c, v in enumerate((film_V, psd_V, rtd_ohm)):
             changed = v != stuck_last[c]
             upd = reached & changed
             stuck_last[c] = np.where(upd, v, stuck_last[c])
             stuck_since[c] = np.where(upd, t, stuck_since[c])
-            stuck = reached & ~changed & (t - stuck_since[c] >= saf.stuck_s)
-            trip(stuck, sf.SENSOR_STUCK)
-            reached &= ~stuck
+            stuck_i0[c] = np.where(upd, last_applied, stuck_i0[c])
+            stuck_t0[c] = np.where(upd, temperature, stuck_t0[c])
+            evidence = np.abs(last_applied - stuck_i0[c]) > saf.stuck_current_A
+            if c != 2:  # the RTD witnesses the film and the PSD
+                evidence |= np.abs(temperature - stuck_t0[c]) > saf.stuck_temperature_C
+            moved = reached & ~changed & np.isinf(stuck_moved[c]) & evidence
+            stuck_moved[c] = np.where(upd, math.inf, np.where(moved, t, stuck_moved[c]))
+        stuck = (t - stuck_since.max(axis=0) >= saf.stuck_s) | (
+            t - stuck_moved >= saf.stuck_s).any(axis=0)
+        trip(reached & stuck, sf.SENSOR_STUCK)
         trip(est.fault, sf.SENSING)
         tripped = active & (code != 0)
         ended = active & (t_run_all[k] >= durations) & ~tripped

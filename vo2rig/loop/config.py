@@ -46,6 +46,10 @@ class SafetyConfig:
     film_short_ohm: float = num(100.0, ge=0, le=1e6)  # below: shorted
     psd_saturation_V: float = num(9.9, gt=0, le=10.24)  # the PSD amplifier's +-10 V
     stuck_s: float = num(5.0, ge=0.1, le=3600)  # a raw channel bit-identical this long is dead
+    # ... when all channels are, or once the plant must have moved it: the current moved this
+    # much, or the RTD temperature this much (see vo2rig.loop.safety.Stuck)
+    stuck_current_A: float = num(0.1, gt=0, le=SOURCE_MAX_A)
+    stuck_temperature_C: float = num(2.0, gt=0, le=50)
 
     def __post_init__(self) -> None:
         if self.temperature_min_C >= self.temperature_max_C:

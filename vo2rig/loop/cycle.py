@@ -269,6 +269,7 @@ class ControlCycle:
 
         # 2. raw channels -> engineering units
         s.t_s = t_s
+        s.current_A = self.limiter.last  # being applied while this sample was taken
         s.film_V, s.psd_V, s.rtd_ohm = raw.film_V, raw.psd_V, raw.rtd_ohm
         s.resistance_ohm = divider_resistance(self.ch.divider, raw.film_V)
         s.temperature_C = rtd_temperature(self.ch.rtd, raw.rtd_ohm)

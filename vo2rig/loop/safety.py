@@ -54,13 +54,14 @@ class SampleView:
     """The converted sample the checks look at (filled in place each tick)."""
 
     __slots__ = ("t_s", "film_V", "psd_V", "rtd_ohm", "resistance_ohm", "temperature_C",
-                 "deflection_actual_um", "deflection_self_um")
+                 "deflection_actual_um", "deflection_self_um", "current_A")
 
     def __init__(self) -> None:
         self.t_s = 0.0
         self.film_V = self.psd_V = self.rtd_ohm = 0.0
         self.resistance_ohm = self.temperature_C = 0.0
         self.deflection_actual_um = self.deflection_self_um = 0.0
+        self.current_A = 0.0  # the Peltier current applied while the sample was taken
 
 
 class NotANumber(Check):
@@ -138,27 +139,70 @@ class DeflectionRange(Check):
 
 
 class Stuck(Check):
-    """A raw channel that repeats bit for bit for `stuck_s`: a frozen ADC or a dead link."""
+    """A frozen ADC or a dead link: raw channels that repeat bit for bit when they must not.
+
+    A repeat alone is not evidence. A quantised channel legitimately repeats at a steady
+    state: the simulated film ADC's noise (30-100 uV) is below its LSB (125 uV), so near a
+    steady state its code can stay put for seconds (about 1 campaign point in 1000 repeated
+    it for 5 s), and a real 16-bit ADC on a quiet divider does the same. A longer window
+    only makes that rarer, and trips later on a real freeze. So a channel is stuck only
+    with evidence that something froze it:
+
+    - every raw channel bit-identical together for `stuck_s`: a dead link, a frozen
+      acquisition or a driver returning its last sample (the fault injector's `stuck`).
+      Three converters with noise of their own do not repeat together.
+    - one channel bit-identical for `stuck_s` after the plant must have moved it: the
+      Peltier current (the one applied while the sample was taken) left its value at the
+      freeze by more than `stuck_current_A`, or (film and PSD) the RTD temperature left its
+      value by more than `stuck_temperature_C`. 2 C moves the film by 5 LSB or more even on
+      the metallic branch, where it is flattest (about 0.4 C per LSB); 0.1 A moves the stage
+      by 2-5 C at steady state, 0.3-1 C within 5 s on the slowest lab-spread stage. A
+      heater held at its current limit with a frozen film therefore trips on the
+      temperature it makes.
+
+    A single channel frozen while the current and the temperature stay put is not flagged:
+    the plant is then at its operating point and the frozen value is the true one to within
+    its noise; the moment either moves (a new reference, integral action on a frozen input,
+    a drifting stage) the second rule runs.
+    """
 
     name = SENSOR_STUCK
+    LABELS = ("film voltage", "PSD voltage", "RTD resistance")
 
     def __init__(self, cfg: SafetyConfig) -> None:
         self.stuck_s = cfg.stuck_s
+        self.current_A = cfg.stuck_current_A
+        self.temperature_C = cfg.stuck_temperature_C
         self.reset()
 
     def reset(self) -> None:
         self._last = [math.nan, math.nan, math.nan]
-        self._since = [0.0, 0.0, 0.0]
+        self._since = [0.0, 0.0, 0.0]  # when each channel took its current value
+        self._i0 = [0.0, 0.0, 0.0]  # the current then
+        self._t0 = [0.0, 0.0, 0.0]  # the RTD temperature then
+        self._moved = [math.inf, math.inf, math.inf]  # when the plant must have moved it
 
     def test(self, s: SampleView) -> str | None:
-        values = (s.film_V, s.psd_V, s.rtd_ohm)
-        for i, v in enumerate(values):
-            if v != self._last[i]:
-                self._last[i] = v
-                self._since[i] = s.t_s
-            elif s.t_s - self._since[i] >= self.stuck_s:
-                label = ("film voltage", "PSD voltage", "RTD resistance")[i]
-                return f"{label} stuck at {v:.6g} for {s.t_s - self._since[i]:.1f} s"
+        t, i, temp = s.t_s, s.current_A, s.temperature_C
+        for c, v in enumerate((s.film_V, s.psd_V, s.rtd_ohm)):
+            if v != self._last[c]:
+                self._last[c], self._since[c], self._i0[c], self._t0[c] = v, t, i, temp
+                self._moved[c] = math.inf
+            elif self._moved[c] == math.inf and (
+                    abs(i - self._i0[c]) > self.current_A
+                    or (c != 2 and abs(temp - self._t0[c]) > self.temperature_C)):
+                self._moved[c] = t
+        frozen = min(t - since for since in self._since)
+        if frozen >= self.stuck_s:
+            return (f"every raw channel unchanged for {frozen:.1f} s (film {self._last[0]:.6g} V, "
+                    f"PSD {self._last[1]:.6g} V, RTD {self._last[2]:.6g} ohm): "
+                    "a dead link or a frozen acquisition")
+        for c in range(3):
+            if t - self._moved[c] >= self.stuck_s:
+                return (f"{self.LABELS[c]} stuck at {self._last[c]:.6g} for "
+                        f"{t - self._since[c]:.1f} s while the Peltier current "
+                        f"({self._i0[c]:.3f} -> {i:.3f} A) or the RTD temperature "
+                        f"({self._t0[c]:.2f} -> {temp:.2f} C) moved")
         return None
 
 
