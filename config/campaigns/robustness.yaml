@@ -15,3 +15,10 @@ controllers: [pid, hinf-paper, hinf, hinf-integral]
 baseline: pid
 experiments: [step, multisine, multisine-noise]
 noise_seeds: [1]
+# None of these controllers uses the hysteresis model of the reversal curves (only cascade
+# does): each draw is calibrated on its major loop alone, as `vo2rig calibrate
+# --no-reversal-curves` (the same self-sensing fit, 1/9 of the calibration's CPU time).
+calibration: {reversal_curves: false}
+# The points through the batch closed loops (numpy, 50 draws at once; checked against the
+# scalar engine on draws of this campaign: README, "Campaigns").
+engine: batch

@@ -62,6 +62,7 @@ class CalibrationTask:
     hold_s: float
     settle_s: float
     calibration_seed: int
+    reversal_curves: bool = True
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,8 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp(prefix="vo2rig-calibration-"))
     try:
         cal = calibrate(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
-                        overrides=overrides, minor_loops=False)
+                        overrides=overrides, minor_loops=False,
+                        reversal_curves=task.reversal_curves)
         s = cal.result.summary()
         return {"index": task.index, "ok": True, "error": None,
                 "model_text": (tmp / "model.yaml").read_text(),
@@ -185,17 +187,24 @@ class BatchTask:
     model_texts: tuple[str, ...]
 
 
+@functools.lru_cache(maxsize=256)
+def _models(text: str, where: str) -> Any:
+    """A calibration's models, parsed once per worker: a batch worker runs the same draws
+    through every experiment x controller in turn (the models are frozen)."""
+    from vo2rig.config.files import parse_yaml_text
+    from vo2rig.sensing.model_file import models_from_data
+
+    return models_from_data(parse_yaml_text(text, where), where)
+
+
 @_timed
 def run_batch_points(task: BatchTask) -> dict[str, Any]:
     """{"rows": one row per point, as `run_point`'s} from `vo2rig.experiments.batch`."""
-    from vo2rig.config.files import parse_yaml_text
     from vo2rig.experiments.batch import prepare_batch, run_batch
-    from vo2rig.sensing.model_file import models_from_data
 
     fam = _family(task.family_path, task.family_sha256)
     plants = [fam.apply(fam.draw(task.seed, i)).plant for i in task.indices]
-    models = [models_from_data(parse_yaml_text(text, f"calibration of draw {i}"),
-                               f"calibration of draw {i}")
+    models = [_models(text, f"calibration of draw {i}")
               for i, text in zip(task.indices, task.model_texts, strict=True)]
     n = len(plants)
     points = prepare_batch(fam.base, task.experiment, task.controller, plants,

@@ -294,7 +294,8 @@ def run_campaign(campaign: Campaign, out: Path, *, workers: int | None = None,
 def _calibration_task(campaign: Campaign, index: int) -> CalibrationTask:
     c = campaign.spec.calibration
     return CalibrationTask(str(campaign.family.path), campaign.family.sha256, campaign.seed,
-                           index, c.rate_C_per_s, c.hold_s, c.settle_s, c.seed)
+                           index, c.rate_C_per_s, c.hold_s, c.settle_s, c.seed,
+                           c.reversal_curves)
 
 
 def _point_task(campaign: Campaign, p: Point, model_text: str, out: Path) -> PointTask:

@@ -15,7 +15,8 @@ pipeline on the draw's rig (`vo2rig.campaign.points`)::
     experiments: [step, multisine, multisine-noise]
     overrides: {step: {hold_s: 5.0}}      # per experiment, as `--set`
     noise_seeds: [1]                      # sensor and actuation noise: common to every draw
-    calibration: {rate_C_per_s: 0.2, hold_s: 20.0, settle_s: 30.0, seed: 1}
+    calibration: {rate_C_per_s: 0.2, hold_s: 20.0, settle_s: 30.0, seed: 1,
+                  reversal_curves: true}
     unbounded_error_um: 35.0              # a completed run with max error above is unbounded
     keep_records: false                   # true: every run's record under OUT/records/
     engine: scalar                        # or batch (numpy, N draws at once; batch_size: 50)
@@ -51,6 +52,11 @@ class CalibrationSettings:
     hold_s: float = num(20.0, ge=0, le=DAY_S)
     settle_s: float = num(30.0, ge=0, le=DAY_S)
     seed: int = num(1, ge=0, le=SEED_MAX)  # the sensor noise during calibration
+    # the reversal curves (`sweep-forc`) and the hysteresis model fitted on them, as `vo2rig
+    # calibrate` records them: only `cascade` uses that model. false: the major loop alone
+    # (`calibrate --no-reversal-curves`); the self-sensing fit is the same (it is fitted on the
+    # major loop, recorded first), at about 1/9 of the CPU time (README, "Campaigns")
+    reversal_curves: bool = True
 
 
 @dataclass(frozen=True)

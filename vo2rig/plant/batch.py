@@ -46,6 +46,7 @@ the default 0.2 C grid over 0..130 C.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -59,7 +60,8 @@ from vo2rig.plant.config import (
     PlantConfig,
     ThermalConfig,
 )
-from vo2rig.plant.film import _BOLTZMANN_EV_PER_K, _KELVIN, _table
+from vo2rig.plant.film import _BOLTZMANN_EV_PER_K, _KELVIN
+from vo2rig.plant.film import _table as _scalar_table
 from vo2rig.plant.preisach import EverettTable
 from vo2rig.sensing.config import ChannelsConfig
 from vo2rig.sensing.raw import FLAG_ADC_OVERRANGE
@@ -104,6 +106,21 @@ def _col(values: Sequence[float]) -> np.ndarray:
     return np.asarray(values, dtype=float)
 
 
+# The Everett tables of the films, as the scalar rig's `film._table` builds them (the same
+# pure function of the frozen config), in a cache large enough for a batch of distinct
+# films (two tables each, 1.7 MB on the default grid): a campaign worker runs the same 50
+# draws through every experiment x controller in turn, and would otherwise rebuild each
+# draw's tables (about 0.3 s) for every one of them.
+_table = functools.lru_cache(maxsize=128)(_scalar_table.__wrapped__)
+
+
+@functools.lru_cache(maxsize=128)
+def _packed(t: EverettTable) -> np.ndarray:
+    """The table's lower triangle, row by row (a table is immutable once built)."""
+    rows, cols = np.tril_indices(t.n_nodes)
+    return t.table[rows, cols]
+
+
 class _Everett:
     """The Everett tables of several films, packed, evaluated for one point per rig."""
 
@@ -115,8 +132,7 @@ class _Everett:
         for t in tables:
             key = id(t)
             if key not in distinct:
-                rows, cols = np.tril_indices(t.n_nodes)
-                packed.append(t.table[rows, cols])
+                packed.append(_packed(t))
                 distinct[key] = start
                 start += packed[-1].size
             offsets.append(distinct[key])
