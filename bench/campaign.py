@@ -1,6 +1,7 @@
 """Benchmark: campaign points/s on 1 and on 2 local workers, side by side (same run).
 
 Usage: python bench/campaign.py [--draws 4] [--campaign FILE] [--repeat 1] [--json]
+       python bench/campaign.py --calibrations [--draws 3]   # with / without reversal curves
        python bench/campaign.py --engines [--draws 16]   # scalar vs batch engine, 1 worker
 
 Runs the campaign (default: robustness-smoke with `--draws` draws) into fresh temporary
@@ -9,6 +10,11 @@ each (wall time including the draws' calibrations and the process start of the w
 their ratio (goal >= 1.6x on 2 cores) and whether both results.csv are byte-identical. On a
 shared machine the ratio is bounded by the cores the other jobs leave free: the load average
 at start and end is printed with it.
+
+`--calibrations`: the draws' calibrations (`calibrate_draw`, one process, one after the
+other), with the reversal curves and without them (`calibration.reversal_curves`),
+alternating draw by draw: CPU seconds of each, their ratio, and whether the self-sensing
+models are the same (the model files without their `actuation` section and time stamps).
 
 `--engines`: one worker, the same draws, their calibrations computed once beforehand, then
 the points with `engine: scalar` (simulate, one point at a time) and `engine: batch`
@@ -41,6 +47,8 @@ def main() -> int:
     parser.add_argument("--draws", type=int, default=4)
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--engines", action="store_true", help="scalar vs batch engine")
+    parser.add_argument("--calibrations", action="store_true",
+                        help="calibration CPU time with and without the reversal curves")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     campaign = load_campaign(args.campaign)
@@ -48,6 +56,8 @@ def main() -> int:
                                                                       draws=args.draws))
     if args.engines:
         return engines(campaign, args.json)
+    if args.calibrations:
+        return calibrations(campaign, args.json)
     load_start = os.getloadavg()
     runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
     csv: dict[int, bytes] = {}
@@ -79,6 +89,49 @@ def main() -> int:
             print(f"  {w} worker{'s' if w > 1 else ' '}: {best[w]:.3f} points/s (wall {walls} s)")
         print(f"  2 vs 1 workers: {result['speedup_2_vs_1']:.2f}x (goal >= 1.6x); "
               f"results identical: {result['identical_results']}")
+    return 0
+
+
+def _sensing_part(model_text: str) -> str:
+    """The model file without its hysteresis (actuation) model and its time stamps."""
+    keep = model_text.split("\nactuation:")[0].splitlines()
+    return "\n".join(x for x in keep if not x.startswith(("created:", "recording:")))
+
+
+def calibrations(campaign: Campaign, as_json: bool) -> int:
+    from vo2rig.campaign.points import calibrate_draw
+    from vo2rig.campaign.runner import _calibration_task
+
+    load_start = os.getloadavg()
+    rows = []
+    for index in range(campaign.spec.first_draw, campaign.spec.first_draw + campaign.spec.draws):
+        task = _calibration_task(campaign, index)
+        res = {flag: calibrate_draw(dataclasses.replace(task, reversal_curves=flag))
+               for flag in (True, False)}
+        rows.append({"draw": index, "ok": [res[True]["ok"], res[False]["ok"]],
+                     "cpu_s_with": res[True]["cpu_s"], "cpu_s_without": res[False]["cpu_s"],
+                     "same_self_sensing_model": res[True]["ok"] and res[False]["ok"]
+                     and _sensing_part(res[True]["model_text"])
+                     == _sensing_part(res[False]["model_text"])})
+    with_s = sum(r["cpu_s_with"] for r in rows)
+    without_s = sum(r["cpu_s_without"] for r in rows)
+    result = {"campaign": campaign.name, "draws": len(rows), "load_average_start": load_start,
+              "load_average_end": os.getloadavg(), "draws_detail": rows,
+              "cpu_s_per_draw_with": with_s / len(rows),
+              "cpu_s_per_draw_without": without_s / len(rows),
+              "with_vs_without": with_s / without_s,
+              "same_self_sensing_models": all(r["same_self_sensing_model"] for r in rows)}
+    if as_json:
+        print(json.dumps(result))
+        return 0
+    print(f"{campaign.name}: {len(rows)} calibrations each way, one process, load average "
+          f"{load_start[0]:.1f} at start, {result['load_average_end'][0]:.1f} at end")
+    for r in rows:
+        print(f"  draw {r['draw']}: with reversal curves {r['cpu_s_with']:.2f} s CPU, without "
+              f"{r['cpu_s_without']:.2f} s; same self-sensing model: "
+              f"{r['same_self_sensing_model']}")
+    print(f"  per draw: {result['cpu_s_per_draw_with']:.2f} vs "
+          f"{result['cpu_s_per_draw_without']:.2f} s CPU: {result['with_vs_without']:.1f}x")
     return 0
 
 

@@ -37,6 +37,33 @@ def test_shipped_campaigns_load() -> None:
     assert len(full.points()) == 500 * 4 * 3
     assert len(smoke.points()) == len(set(p.id for p in smoke.points()))
     assert smoke.fingerprint != full.fingerprint
+    # none of its controllers uses the hysteresis model: no reversal curves; batch points
+    assert full.spec.calibration.reversal_curves is False and full.spec.engine == "batch"
+    assert smoke.spec.calibration.reversal_curves is True  # the default: as `calibrate`
+
+
+@pytest.mark.timeout(1200)  # two calibrations, one with the hysteresis fit: ~25 s CPU
+def test_a_calibration_without_reversal_curves_fits_the_same_self_sensing_model() -> None:
+    import dataclasses
+
+    from vo2rig.campaign.points import calibrate_draw
+    from vo2rig.campaign.runner import _calibration_task
+
+    full = load_campaign(CAMPAIGNS / "robustness.yaml")
+    task = _calibration_task(full, 0)
+    assert task.reversal_curves is False
+    without, with_ = (calibrate_draw(dataclasses.replace(task, reversal_curves=flag))
+                      for flag in (False, True))
+    assert without["ok"] and with_["ok"] and without["figures"] == with_["figures"]
+
+    def sensing(text: str) -> list[str]:
+        head = text.split("\nactuation:")[0].splitlines()
+        return [x for x in head if not x.startswith(("created:", "recording:"))]
+
+    assert sensing(without["model_text"]) == sensing(with_["model_text"])
+    assert "\nactuation: null" in without["model_text"]
+    assert "kind: preisach-temperature" in with_["model_text"]
+    assert without["cpu_s"] < with_["cpu_s"] / 3
 
 
 @pytest.mark.parametrize(("body", "where", "what"), [
@@ -56,6 +83,8 @@ def test_shipped_campaigns_load() -> None:
      "seed_sets.held-out", "never used for tuning"),
     ("controllers: [pid]\nexperiments: [step]\ncalibration: {rate_C_per_s: 0}\n",
      "calibration.rate_C_per_s", "expected a number >= 0.001"),
+    ("controllers: [pid]\nexperiments: [step]\ncalibration: {reversal_curves: 1}\n",
+     "calibration.reversal_curves", "expected"),
 ])
 def test_bad_campaigns(make, body: str, where: str, what: str) -> None:  # type: ignore[no-untyped-def]
     p = make(body)

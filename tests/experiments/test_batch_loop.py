@@ -132,3 +132,22 @@ def test_laws_without_a_batch_form_are_refused() -> None:
     points.laws = [object()]  # type: ignore[list-item]
     with pytest.raises(NotImplementedError, match="no batch form"):
         run_batch(LOADED.rig, points)
+
+
+@pytest.mark.slow
+def test_a_quantised_steady_film_does_not_trip_in_either_loop(tmp_path: Path) -> None:
+    """A noise-free film ADC (125 uV LSB) repeats its code at the step's steady states for
+    longer than stuck_s: neither loop calls it stuck (loop.safety.Stuck), and they agree."""
+    p0 = LOADED.rig.plant
+    quiet = replace(p0, noise=replace(p0.noise, film_V=0.0))
+    hold = {**SHORT_STEP, "hold_s": 20.0}
+    _check("step", "hinf", [quiet], [3], hold, tmp_path)
+    points = prepare_batch(LOADED, "step", "hinf", [quiet], seeds=[3], program_seeds=[3],
+                           overrides=hold)
+    r = run_batch(LOADED.rig, points, keep=["resistance_ohm"]).samples["resistance_ohm"][0]
+    r = r[~np.isnan(r)]
+    runs, longest = 0, 0
+    for a, b in zip(r, r[1:], strict=False):
+        runs = runs + 1 if a == b else 0
+        longest = max(longest, runs)
+    assert longest * LOADED.rig.loop.period_s > LOADED.rig.safety.stuck_s

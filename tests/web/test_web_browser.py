@@ -133,6 +133,12 @@ def test_start_and_stop_from_the_page_with_the_token(rig: tuple[Daemon, Web, Pat
     page.wait_for_function("window.vo2rig.charts.deflection.data[1].some(v => v === 10)",
                            timeout=10000)
     page.wait_for_timeout(8000)  # a few seconds of the run for the screenshot
+    # the chart's time axis is the run's (run_t_s), not the daemon's clock: a new run clears
+    # the chart and starts it at 0
+    x = page.evaluate("window.vo2rig.charts.deflection.data[0]")
+    last = page.evaluate("window.vo2rig.last")
+    assert 0.0 <= x[0] < 1.0 and x[-1] == pytest.approx(last["run_t_s"], abs=1.0)  # redraws lag
+    assert last["t_s"] - last["run_t_s"] > 1.0  # the daemon ran idle first
     times = page.text_content("[data-testid=times]")
     assert "elapsed" in times and "remaining" in times
     OUT.mkdir(parents=True, exist_ok=True)

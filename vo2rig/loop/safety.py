@@ -156,7 +156,7 @@ class Stuck(Check):
       freeze by more than `stuck_current_A`, or (film and PSD) the RTD temperature left its
       value by more than `stuck_temperature_C`. 2 C moves the film by 5 LSB or more even on
       the metallic branch, where it is flattest (about 0.4 C per LSB); 0.1 A moves the stage
-      by 2-5 C at steady state, 0.3-1 C within 5 s on the slowest lab-spread stage. A
+      by 2-6 C at steady state, 0.2-1.4 C within 5 s on lab-spread stages. A
       heater held at its current limit with a frozen film therefore trips on the
       temperature it makes.
 

@@ -15,15 +15,17 @@ const hms = (s) => {
 const COLS = ["t", "ref_um", "self_um", "psd_um", "ctrl_mA", "cur_mA", "ref_mA", "temp_C",
               "ref_C", "res_ohm"];
 const buf = Object.fromEntries(COLS.map((c) => [c, []]));
-const state = { ticks: 0, last: null, mode: null, keep_s: 600, follow: true, dirty: false,
+const state = { ticks: 0, last: null, t0: 0, mode: null, keep_s: 600, follow: true, dirty: false,
                 status: null, canAct: false, experiments: [] };
 window.vo2rig = state;  // read by the browser tests
 
 function push(tick) {
   const mode = tick.mode || state.mode || "deflection";
   const ref = tick.reference;
+  // x axis: the run's own time (run_t_s); between runs it goes on from the last run's start
+  if (tick.run_t_s !== null && tick.run_t_s !== undefined) state.t0 = tick.t_s - tick.run_t_s;
   const row = {
-    t: tick.t_s,
+    t: tick.t_s - state.t0,
     ref_um: mode === "deflection" ? ref : null,
     self_um: tick.deflection_self_um, psd_um: tick.deflection_actual_um,
     ctrl_mA: tick.controller_A === null || tick.controller_A === undefined ? null
