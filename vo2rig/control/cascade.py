@@ -3,16 +3,22 @@
 Per tick k (period dt, plant dead time d ticks, preview N = d + 1 + m ticks):
 
 outer (deflection, um)
-    e = r - y_self;  c += ki e  only while |T_meas - T_ref(k)| <= the tracking band (what
-                                is left while the stage is still on its way is lag, not
-                                model error) and not against a clamp; |c| bounded
+    e = r - y_self;  c += ki clip(e, +-e_max)  only while |T_meas - T_ref(k)| <= the
+                                tracking band (what is left while the stage is still on its
+                                way is lag, not model error) and not against a clamp; |c|
+                                bounded. The clip: while the film crosses a minor loop the
+                                deflection lags by many um for a tick or two, which is not
+                                model error either
     r' = r(k + N) + c           the reference N ticks ahead (programs are known ahead;
                                 without a program, the present reference)
 inverse hysteresis (memory)
     T_ref(k + N) = H^-1(r'): the fitted Preisach model of deflection vs temperature,
     inverted from its present memory and then driven with that temperature, so its
     memory follows the temperature the stage is asked for. At a reversal of r' the
-    temperature reference crosses the hysteresis gap at once.
+    temperature reference crosses the hysteresis gap at once. Within the inverse
+    tolerance of the model's present output the temperature is kept: just after a
+    reversal the model's branch is flat, so a correction of a few hundredths of a um
+    that reverses would otherwise swing the temperature across the gap and back.
 inner (temperature, C): model following with a predictor
     P(k + d + 1) = a P(k + d) + (1 - a) S(u(k))       nominal stage: lag a = exp(-dt/tau),
                                                         static map S (Table I), dead time d
@@ -58,6 +64,8 @@ class CascadeGains:
     temperature_max_C: float
     tracking_band_C: float = 0.3  # the outer loop integrates while |T - T_ref| <= this
     correction_max_um: float = 10.0  # |c| at most this
+    inverse_tolerance_um: float = 0.0  # the inverse holds its temperature within this
+    integrand_max_um: float = math.inf  # the outer integrator takes the error clipped to this
 
     @property
     def preview_ticks(self) -> int:
@@ -183,8 +191,13 @@ class CascadeLaw:
         r = prog(tick * self.gains.sample_time_s) if prog is not None else present
         if not math.isfinite(r):
             r = present
-        t = self._clamp_t(self.model.inverse(r + self._c))
-        self.model.update(t)
+        m = self.model
+        want = r + self._c
+        if abs(want - m.output()) <= self.gains.inverse_tolerance_um:
+            t = m.input_C  # close enough: no reversal for what is within the tolerance
+        else:
+            t = self._clamp_t(m.inverse(want))
+        m.update(t)
         return t
 
     # -- tick --------------------------------------------------------------------------------
@@ -204,7 +217,8 @@ class CascadeLaw:
         t_meas = self._temperature
         if abs(t_meas - self._tref[0]) <= g.tracking_band_C and not (
                 self._limited != 0.0 and self._limited * e > 0.0):
-            self._c += g.outer_ki * e
+            lim_e = g.integrand_max_um
+            self._c += g.outer_ki * (-lim_e if e < -lim_e else (lim_e if e > lim_e else e))
             lim = g.correction_max_um
             self._c = -lim if self._c < -lim else (lim if self._c > lim else self._c)
         self._tref.pop(0)
@@ -260,6 +274,8 @@ class CascadeLaw:
             "temperature_range_C": [g.temperature_min_C, g.temperature_max_C],
             "tracking_band_C": g.tracking_band_C,
             "correction_max_um": g.correction_max_um,
+            "inverse_tolerance_um": g.inverse_tolerance_um,
+            "integrand_max_um": g.integrand_max_um if math.isfinite(g.integrand_max_um) else None,
             "hysteresis_cells": self.hysteresis.cells,
             "hysteresis_grid_C": [self.hysteresis.grid_start_C, self.hysteresis.grid_end_C],
             "limits": self.limits.describe(),
