@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -117,6 +118,7 @@ def test_a_frozen_film_adc_trips_once_the_loop_moves_the_current() -> None:
     assert h.driver.writes[-1] == 0.0
 
 
+@pytest.mark.slow  # 1780 ticks of the simulated rig
 def test_a_quiet_quantised_film_does_not_trip_idle_or_running() -> None:
     # the simulated 16-bit film ADC (125 uV LSB) without noise: idle at ambient its code
     # repeats for as long as it stays idle, while the PSD and the RTD keep their noise
