@@ -63,3 +63,76 @@ def test_bad_campaigns(make, body: str, where: str, what: str) -> None:  # type:
         load_campaign(p)
     msg = str(exc.value)
     assert where in msg and what in msg, msg
+
+
+def _legacy_meta(campaign, spec_plain: dict) -> dict:  # type: ignore[no-untyped-def,type-arg]
+    """campaign.json as the runner wrote it before `depends`: one fingerprint of everything."""
+    import hashlib
+    import json
+
+    def sha(p: Path) -> str:
+        return hashlib.sha256(p.read_bytes()).hexdigest() if p.exists() else "missing"
+
+    exp_dir = REPO / "config" / "experiments"
+    ctrl_dir = REPO / "config" / "controllers"
+    data = {"campaign": spec_plain, "family": campaign.family.sha256,
+            "experiments": {e: sha(exp_dir / f"{e}.yaml") for e in spec_plain["experiments"]},
+            "controllers": {c: sha(ctrl_dir / f"{c}.yaml") for c in spec_plain["controllers"]},
+            "sweep": sha(exp_dir / "sweep.yaml")}
+    fp = hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+    return {"fingerprint": fp, "seed": campaign.seed, "seed_set": campaign.seed_set,
+            "spec": spec_plain}
+
+
+def test_depends_extend_keeps_and_change_refuses(make) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from vo2rig.campaign.spec import merge_depends
+    from vo2rig.config.schema import to_plain
+
+    small = load_campaign(make("controllers: [pid]\nexperiments: [step]\n"))
+    old = {"depends": small.depends}
+    grown = load_campaign(make("controllers: [pid, hinf, cascade]\nexperiments: [step, "
+                               "multisine]\nnoise_seeds: [1, 2]\nbaselines: [pid]\n"))
+    merged = merge_depends(grown, old, "out")
+    assert set(merged["controllers"]) == {"pid", "hinf", "cascade"}
+    assert merged["controllers"]["cascade"]["file"] == "designed per draw"
+    # shrinking keeps what the finished points used, so adding it back is checked too
+    assert set(merge_depends(small, {"depends": merged}, "out")["controllers"]) == {
+        "pid", "hinf", "cascade"}
+    for body, what in [
+        ("controllers: [pid]\nexperiments: [step]\noverrides: {step: {hold_s: 5.0}}\n",
+         r"experiment step \(file, overrides\)"),
+        ("controllers: [pid]\nexperiments: [step]\nengine: batch\n",
+         r"controller pid \(file, engine\)"),
+        ("controllers: [pid]\nexperiments: [step]\nseed_set: 7\n", "the draws' seed"),
+        ("controllers: [pid]\nexperiments: [step]\ncalibration: {hold_s: 1.0}\n",
+         "calibration settings"),
+    ]:
+        with pytest.raises(ConfigError, match=what):
+            merge_depends(load_campaign(make(body)), old, "out")
+    # cascade has no batch form: switching the engine keeps its points
+    batch = load_campaign(make("controllers: [cascade]\nexperiments: [step]\nengine: batch\n"))
+    merge_depends(batch, {"depends": load_campaign(
+        make("controllers: [cascade]\nexperiments: [step]\n")).depends}, "out")
+    # a directory of the former format (one fingerprint of the whole file) is taken over
+    legacy = json.loads(json.dumps(to_plain(small.spec)))
+    del legacy["baselines"]
+    meta = _legacy_meta(small, legacy)
+    assert set(merge_depends(grown, meta, "out")["controllers"]) == {"pid", "hinf", "cascade"}
+    meta["fingerprint"] = "0" * 64  # its files changed since: refused
+    with pytest.raises(ConfigError, match="holds another campaign"):
+        merge_depends(grown, meta, "out")
+
+
+def test_baselines(make) -> None:  # type: ignore[no-untyped-def]
+    c = load_campaign(make("controllers: [pid, hinf-paper, cascade]\nexperiments: [step]\n"
+                           "baselines: [pid, hinf-paper]\n"))
+    assert c.baselines == ("pid", "hinf-paper") and c.baseline == "pid"
+    assert load_campaign(make("controllers: [hinf, pid]\nexperiments: [step]\n")).baselines == (
+        "hinf",)
+    for body, where in [("baselines: [pid, nope]\n", "baselines[1]"),
+                        ("baselines: [pid, pid]\n", "baselines"),
+                        ("baseline: pid\nbaselines: [hinf-paper, pid]\n", "baselines")]:
+        with pytest.raises(ConfigError, match=where.replace("[", r"\[")):
+            load_campaign(make("controllers: [pid, hinf-paper]\nexperiments: [step]\n" + body))

@@ -7,11 +7,18 @@ the worker, the order or the number of workers):
 - `calibrate_draw`: the draw's rig calibrated as a user would on that rig: the `sweep`
   program under the temperature PID (with the campaign's `calibration` overrides), then
   the self-sensing fit of `vo2rig calibrate`. Returns the model file's text.
-- `run_point`: the draw's rig with that model, one experiment with one controller through
-  `simulate` (the daemon's loop on the virtual clock), scored by the experiment's metrics.
+- `design_draw`: `cascade` designed from that calibration (its deflection-temperature
+  hysteresis model, fitted on the major loop and the reversal curves), as `vo2rig design
+  --controller cascade` would on that rig. Returns the controller file's text.
+- `run_point`: the draw's rig with that model (and for `cascade` that design), one
+  experiment with one controller through `simulate` (the daemon's loop on the virtual
+  clock), scored by the experiment's metrics.
 
-Each task works in its own temporary directory (model file, run records), removed after
-unless the campaign keeps records.
+Each task works in its own temporary directory (model file, run records) under the task's
+`work_dir` (the campaign's `OUT/tmp`, so a killed campaign leaves nothing in /tmp; the
+system's temporary directory where that does not exist, e.g. on a remote Dask worker),
+removed after unless the campaign keeps records. Paths of that directory never reach a
+result: messages name it `$TMP`.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import re
 import shutil
 import tempfile
@@ -36,6 +44,12 @@ METRICS = ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma",
 PARAM_PREFIX = "p_"  # results.csv: the draw's parameters are columns p_<name>
 CALIBRATION_FIGURES = ("max_error_um", "hysteresis_model_max_error_um",
                        "hysteresis_model_rms_error_um")
+
+# controllers designed per draw from its calibration (a design task before their points);
+# there is no batch form of them: with `engine: batch` their points run scalar
+PER_DRAW_DESIGN = ("cascade",)
+DESIGN_FIGURES = ("outer_ki", "robust_stability_bound", "closed_loop_max_pole_abs_worst")
+TMP_PREFIX = "vo2rig-"  # every task's temporary directory: OUT/tmp/vo2rig-<task>-*
 
 _RUN_ID = re.compile(r"\b\d{8}T\d{6}-[A-Za-z0-9_-]+?(-\d+)?: ")
 _FAMILIES: dict[tuple[str, str], Family] = {}  # per worker process: (path, sha) -> family
@@ -62,6 +76,17 @@ class CalibrationTask:
     hold_s: float
     settle_s: float
     calibration_seed: int
+    work_dir: str | None = None  # parent of the task's temporary directory
+
+
+@dataclass(frozen=True)
+class DesignTask:
+    family_path: str
+    family_sha256: str
+    seed: int
+    index: int
+    model_text: str  # the draw's calibration
+    work_dir: str | None = None
 
 
 @dataclass(frozen=True)
@@ -77,11 +102,23 @@ class PointTask:
     overrides: tuple[tuple[str, Any], ...]
     model_text: str
     records_dir: str | None  # keep the run record there; None: discard it
+    controller_text: str | None = None  # a per-draw design (`cascade`): its file's text
+    work_dir: str | None = None
 
 
-def _draw_config(task: CalibrationTask | PointTask) -> LoadedConfig:
+def _draw_config(task: CalibrationTask | DesignTask | PointTask) -> LoadedConfig:
     fam = _family(task.family_path, task.family_sha256)
     return fam.loaded(fam.draw(task.seed, task.index))
+
+
+def _task_dir(work_dir: str | None, kind: str) -> Path:
+    parent = work_dir if work_dir and os.path.isdir(work_dir) else None
+    return Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{kind}-", dir=parent))
+
+
+def _clean_message(text: str, tmp: Path) -> str:
+    """A message without the task's temporary paths and run ids (the wall-clock start)."""
+    return _RUN_ID.sub("", text.replace(str(tmp), "$TMP"))
 
 
 def _finite(v: Any) -> float | None:
@@ -116,7 +153,7 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     loaded = dataclasses.replace(loaded, rig=rig)
     overrides = {"rate_C_per_s": task.rate_C_per_s, "hold_s": task.hold_s,
                  "settle_s": task.settle_s}
-    tmp = Path(tempfile.mkdtemp(prefix="vo2rig-calibration-"))
+    tmp = _task_dir(task.work_dir, "calibration")
     try:
         cal = calibrate(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
                         overrides=overrides, minor_loops=False)
@@ -126,9 +163,43 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
                 "figures": {k: _finite(s.get(k)) for k in CALIBRATION_FIGURES}}
     except (ConfigError, CalibrationError, DriverError) as exc:
         # run ids carry the wall-clock start: dropped, so the table depends on the draw alone
-        error = _RUN_ID.sub("", str(exc))
+        error = _clean_message(str(exc), tmp)
         return {"index": task.index, "ok": False, "error": error, "model_text": None,
                 "figures": dict.fromkeys(CALIBRATION_FIGURES)}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@_timed
+def design_draw(task: DesignTask) -> dict[str, Any]:
+    """{"index", "ok", "controller_text" | "error", "figures", "cpu_s"}: `cascade` on the
+    draw, from its calibration's hysteresis model (`vo2rig design --controller cascade`)."""
+    import numpy as np
+
+    from vo2rig.config.files import parse_yaml_text
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.control.design import design_cascade_file
+    from vo2rig.experiments.controllers import actuation_params
+    from vo2rig.sensing.model_file import models_from_data
+
+    loaded = _draw_config(task)
+    tmp = _task_dir(task.work_dir, "design")
+    try:
+        where = f"calibration of draw {task.index}"
+        models = models_from_data(parse_yaml_text(task.model_text, where), where)
+        res = design_cascade_file(loaded.rig.control, actuation_params(models),
+                                  controllers_dir=tmp)
+        figures = {"outer_ki": _finite(res.report["gains"]["outer_ki"]),
+                   **{k: _finite(res.report.get(k)) for k in DESIGN_FIGURES[1:]}}
+        return {"index": task.index, "ok": True, "error": None,
+                "controller_text": Path(res.saved_to or tmp / "cascade.yaml").read_text(),
+                "robustly_stable": bool(res.report.get("robustly_stable")),
+                "figures": figures}
+    except (ConfigError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        return {"index": task.index, "ok": False, "controller_text": None,
+                "error": _clean_message(f"{type(exc).__name__}: {exc}"
+                                        if not isinstance(exc, ConfigError) else str(exc), tmp),
+                "robustly_stable": False, "figures": dict.fromkeys(DESIGN_FIGURES)}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -141,28 +212,34 @@ def run_point(task: PointTask) -> dict[str, Any]:
     from vo2rig.experiments.simulate import simulate
 
     loaded = _draw_config(task)
-    tmp = Path(tempfile.mkdtemp(prefix="vo2rig-point-"))
+    tmp = _task_dir(task.work_dir, "point")
     row: dict[str, Any] = {"point": task.point_id, "outcome": None, "fault_code": None,
                            "message": None, "ticks": 0, **dict.fromkeys(METRICS)}
     try:
         model = tmp / "model.yaml"
         model.write_text(task.model_text)
         sensing = dataclasses.replace(loaded.rig.sensing, model_file=str(model))
-        loaded = dataclasses.replace(loaded, rig=dataclasses.replace(loaded.rig,
-                                                                     sensing=sensing))
+        rig = dataclasses.replace(loaded.rig, sensing=sensing)
+        if task.controller_text is not None:
+            (tmp / "controllers").mkdir()
+            (tmp / "controllers" / f"{task.controller}.yaml").write_text(task.controller_text)
+            rig = dataclasses.replace(rig, control=dataclasses.replace(
+                rig.control, controllers_dir=str(tmp / "controllers")))
+        loaded = dataclasses.replace(loaded, rig=rig)
         runs = task.records_dir or str(tmp / "runs")
         try:
             res = simulate(loaded, task.experiment, task.controller, seed=task.noise_seed,
                            overrides=dict(task.overrides), runs_dir=runs)
         except (ConfigError, UnknownController) as exc:
             # e.g. a reference outside this draw's calibrated range: the rig refuses the run
-            row.update(outcome="refused", message=str(exc))
+            row.update(outcome="refused", message=_clean_message(str(exc), tmp))
             return row
         s = res.summary()
         fault = s["fault"]
         row.update(outcome=s["outcome"], ticks=s["ticks"],
                    fault_code=fault["code"] if fault else None,
-                   message=(fault["message"] if fault else s["record_error"]),
+                   message=_clean_message(fault["message"] if fault else
+                                          (s["record_error"] or ""), tmp) or None,
                    **{k: _finite(s["metrics"].get(k)) for k in METRICS})
         return row
     finally:

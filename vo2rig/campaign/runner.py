@@ -8,6 +8,10 @@ Output directory (`--out`, else a new `campaigns/<UTC start>-<campaign>` reserve
   directory with a different fingerprint is refused.
 - `calibrations/<index>.json`: each draw's calibration (model file text, fit figures),
   written atomically once computed.
+- `designs/<index>.json`: each draw's `cascade` design from that calibration (controller
+  file text, robust-stability figures), atomically, once the draw has cascade points.
+- `tmp/`: the tasks' temporary directories (run records, model files); whatever a killed
+  campaign left there is removed when the next one starts in this directory.
 - `points.jsonl`: one line per finished point, appended and fsynced as each arrives; a
   truncated last line (a kill mid-write) is dropped on restart.
 - `results.csv`, `results.schema.json`, `summary.json`, `summary.md`, `figures/` at the end,
@@ -18,7 +22,9 @@ Output directory (`--out`, else a new `campaigns/<UTC start>-<campaign>` reserve
   is refused.
 
 A restart (`vo2rig campaign FILE --out DIR` again) computes only what is missing: draws
-without a calibration, points without a line.
+without a calibration or design, points without a line. The campaign file may have grown
+meanwhile (more controllers, experiments, draws or noise seeds): the finished points are
+kept as long as nothing they depend on changed (`vo2rig.campaign.spec`, `depends`).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import fcntl
 import json
 import multiprocessing
 import os
+import shutil
 import sys
 import time
 from collections import deque
@@ -39,10 +46,14 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from vo2rig.campaign.points import (
+    PER_DRAW_DESIGN,
+    TMP_PREFIX,
     BatchTask,
     CalibrationTask,
+    DesignTask,
     PointTask,
     calibrate_draw,
+    design_draw,
     run_batch_points,
     run_point,
 )
@@ -163,6 +174,7 @@ class Progress:
     started: float = field(default_factory=time.monotonic)
     new: int = 0
     calibrating: int = 0
+    designing: int = 0
     _last: float = 0.0
 
     def update(self, force: bool = False) -> None:
@@ -179,6 +191,7 @@ class Progress:
         width = 30
         fill = int(width * self.done / max(1, self.total))
         cal = f", calibrating {self.calibrating}" if self.calibrating else ""
+        cal += f", designing {self.designing}" if self.designing else ""
         self.stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} "
                           f"points, {rate:.2f} points/s, ETA {eta}{cal}   ")
         self.stream.flush()
@@ -208,6 +221,7 @@ class RunStats:
     workers: int
     scheduler: str
     cpu_s: float = 0.0  # CPU time of the tasks computed now (the workers' process time)
+    designs_computed: int = 0
 
     @property
     def points_per_s(self) -> float:
@@ -217,6 +231,7 @@ class RunStats:
         return {"out": str(self.out), "points_total": self.points_total,
                 "points_computed": self.points_computed, "points_resumed": self.points_resumed,
                 "calibrations_computed": self.calibrations_computed,
+                "designs_computed": self.designs_computed,
                 "wall_s": round(self.wall_s, 3), "workers": self.workers,
                 "scheduler": self.scheduler, "points_per_s": round(self.points_per_s, 4),
                 "cpu_s": round(self.cpu_s, 3),
@@ -225,22 +240,36 @@ class RunStats:
 
 
 def _prepare_out(campaign: Campaign, out: Path) -> None:
+    """Create `out` or check that it holds this campaign (or an earlier, smaller one)."""
+    from vo2rig.campaign.spec import merge_depends
+
     out.mkdir(parents=True, exist_ok=True)
     meta_path = out / "campaign.json"
     meta = {"campaign": str(campaign.path), "name": campaign.name,
             "fingerprint": campaign.fingerprint, "family": str(campaign.family.path),
             "family_sha256": campaign.family.sha256, "seed": campaign.seed,
-            "seed_set": campaign.seed_set, "spec": to_plain(campaign.spec)}
+            "seed_set": campaign.seed_set, "spec": to_plain(campaign.spec),
+            "depends": campaign.depends}
     if meta_path.exists():
         try:
             old = json.loads(meta_path.read_text())
         except ValueError:
             old = {}
-        if old.get("fingerprint") != campaign.fingerprint:
-            raise ConfigError(str(out), "campaign.json", "this directory holds another "
-                              "campaign (or this one before its files changed): use a new --out")
+        # refuses (ConfigError) when something a finished point depends on changed
+        meta["depends"] = merge_depends(campaign, old if isinstance(old, dict) else {},
+                                        str(out))
+        if meta != old:
+            atomic_write_json(meta_path, meta)
     else:
         atomic_write_json(meta_path, meta)
+
+
+def _clean_tmp(work: Path) -> None:
+    """Remove the temporary directories a killed campaign left (only this runner's own)."""
+    work.mkdir(exist_ok=True)
+    for child in work.iterdir():
+        if child.name.startswith(TMP_PREFIX) and child.is_dir():
+            shutil.rmtree(child, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -259,54 +288,42 @@ def _locked(out: Path) -> Any:
 def run_campaign(campaign: Campaign, out: Path, *, workers: int | None = None,
                  scheduler: str | None = None, progress: TextIO | None = None,
                  pool: _Pool | None = None, figures: bool = True) -> RunStats:
-    """Compute every missing calibration and point of `campaign` into `out`, then the tables."""
+    """Compute every missing calibration, design and point of `campaign` into `out`, then
+    the tables."""
     from vo2rig.campaign.summary import write_outputs
 
-    _prepare_out(campaign, out)
+    out.mkdir(parents=True, exist_ok=True)
     with _locked(out):
+        _prepare_out(campaign, out)
         started = time.monotonic()
-        cal_dir = out / "calibrations"
+        _clean_tmp(out / "tmp")
+        cal_dir, design_dir = out / "calibrations", out / "designs"
         cal_dir.mkdir(exist_ok=True)
         points_path = out / "points.jsonl"
         done = read_points(points_path)
-        cals = read_calibrations(cal_dir)
+        state = _State(campaign, out, done, read_calibrations(cal_dir),
+                       read_calibrations(design_dir))
         resumed = sum(1 for p in campaign.points() if p.id in done)
         if pool is None:
             pool = DaskPool(scheduler) if scheduler else LocalPool(workers or os.cpu_count() or 1)
         bar = Progress(len(campaign.points()), resumed, progress)
-        n_points = n_cals = 0
-        cpu = [0.0]
         try:
             with points_path.open("a") as sink:
-                n_points, n_cals = _drive(campaign, out, pool, done, cals, sink, bar, cpu)
+                _drive(state, pool, sink, bar)
         finally:
             pool.close()
             bar.finish()
-        stats = RunStats(out, bar.total, n_points, resumed, n_cals,
+        stats = RunStats(out, bar.total, state.n_points, resumed, state.n_cals,
                          time.monotonic() - started, pool.slots,
-                         scheduler or "local", cpu[0])
+                         scheduler or "local", state.cpu_s, state.n_designs)
         write_outputs(campaign, out, read_points(points_path), read_calibrations(cal_dir),
-                      figures=figures)
+                      figures=figures, designs=read_calibrations(design_dir))
         atomic_write_json(out / "timing.json", stats.as_dict())
+        _clean_tmp(out / "tmp")
         return stats
 
 
-def _calibration_task(campaign: Campaign, index: int) -> CalibrationTask:
-    c = campaign.spec.calibration
-    return CalibrationTask(str(campaign.family.path), campaign.family.sha256, campaign.seed,
-                           index, c.rate_C_per_s, c.hold_s, c.settle_s, c.seed)
-
-
-def _point_task(campaign: Campaign, p: Point, model_text: str, out: Path) -> PointTask:
-    s = campaign.spec
-    records = out / "records" / str(p.index) if s.keep_records else None
-    return PointTask(str(campaign.family.path), campaign.family.sha256, campaign.seed, p.index,
-                     p.id, p.experiment, p.controller, p.noise_seed,
-                     tuple(sorted(dict(s.overrides.get(p.experiment, {})).items())),
-                     model_text, str(records) if records else None)
-
-
-def _take_group(queue: deque[Point], cals: dict[int, dict[str, Any]], size: int) -> list[Point]:
+def _take_group(queue: deque[Point], size: int) -> list[Point]:
     """The first queued point and up to size - 1 others of its experiment, controller, seed."""
     first = queue.popleft()
     group, rest = [first], deque[Point]()
@@ -321,108 +338,178 @@ def _take_group(queue: deque[Point], cals: dict[int, dict[str, Any]], size: int)
     return group
 
 
-def _batch_task(campaign: Campaign, points: list[Point], models: list[str]) -> BatchTask:
-    s = campaign.spec
-    p0 = points[0]
-    return BatchTask(str(campaign.family.path), campaign.family.sha256, campaign.seed,
-                     tuple(p.index for p in points), tuple(p.id for p in points),
-                     p0.experiment, p0.controller, p0.noise_seed,
-                     tuple(sorted(dict(s.overrides.get(p0.experiment, {})).items())),
-                     tuple(models))
-
-
-def _failed_rows(points: Iterable[Point], cal: dict[str, Any]) -> list[dict[str, Any]]:
+def _failed_rows(points: Iterable[Point], outcome: str, message: str) -> list[dict[str, Any]]:
     from vo2rig.campaign.points import METRICS
 
-    return [{"point": p.id, "outcome": "calibration-failed", "fault_code": None,
-             "message": cal["error"], "ticks": 0, **dict.fromkeys(METRICS)} for p in points]
+    return [{"point": p.id, "outcome": outcome, "fault_code": None, "message": message,
+             "ticks": 0, **dict.fromkeys(METRICS)} for p in points]
 
 
-def _drive(campaign: Campaign, out: Path, pool: _Pool, done: dict[str, dict[str, Any]],
-           cals: dict[int, dict[str, Any]], sink: TextIO, bar: Progress,
-           cpu: list[float]) -> tuple[int, int]:
-    """The scheduling loop: points first, calibrations as slots free up."""
+@dataclass
+class _State:
+    """What the scheduling loop knows: finished points, calibrations, designs; the tasks."""
+
+    campaign: Campaign
+    out: Path
+    done: dict[str, dict[str, Any]]
+    cals: dict[int, dict[str, Any]]
+    designs: dict[int, dict[str, Any]]
+    n_points: int = 0
+    n_cals: int = 0
+    n_designs: int = 0
+    cpu_s: float = 0.0  # CPU time of the tasks computed now (the workers' process time)
+
+    @property
+    def work_dir(self) -> str:
+        return str(self.out / "tmp")
+
+    def calibration_task(self, index: int) -> CalibrationTask:
+        c, fam = self.campaign.spec.calibration, self.campaign.family
+        return CalibrationTask(str(fam.path), fam.sha256, self.campaign.seed, index,
+                               c.rate_C_per_s, c.hold_s, c.settle_s, c.seed, self.work_dir)
+
+    def design_task(self, index: int) -> DesignTask:
+        fam = self.campaign.family
+        return DesignTask(str(fam.path), fam.sha256, self.campaign.seed, index,
+                          self.cals[index]["model_text"], self.work_dir)
+
+    def point_task(self, p: Point) -> PointTask:
+        s, fam = self.campaign.spec, self.campaign.family
+        records = self.out / "records" / str(p.index) if s.keep_records else None
+        design = self.designs[p.index]["controller_text"] if p.controller in PER_DRAW_DESIGN \
+            else None
+        return PointTask(str(fam.path), fam.sha256, self.campaign.seed, p.index, p.id,
+                         p.experiment, p.controller, p.noise_seed,
+                         tuple(sorted(dict(s.overrides.get(p.experiment, {})).items())),
+                         self.cals[p.index]["model_text"], str(records) if records else None,
+                         design, self.work_dir)
+
+    def batch_task(self, points: list[Point]) -> BatchTask:
+        s, fam = self.campaign.spec, self.campaign.family
+        p0 = points[0]
+        return BatchTask(str(fam.path), fam.sha256, self.campaign.seed,
+                         tuple(p.index for p in points), tuple(p.id for p in points),
+                         p0.experiment, p0.controller, p0.noise_seed,
+                         tuple(sorted(dict(s.overrides.get(p0.experiment, {})).items())),
+                         tuple(self.cals[p.index]["model_text"] for p in points))
+
+
+def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
+    """The scheduling loop: points first, then designs, then calibrations, as slots free up.
+
+    A draw's points wait for its calibration, its `cascade` points for its design too. With
+    `engine: batch` the batch points wait until every draw is calibrated (a batch gathers
+    many draws); points of controllers without a batch form (`cascade`) run scalar.
+    """
+    campaign = st.campaign
+    batch = campaign.spec.engine == "batch"
 
     def record(row: dict[str, Any]) -> None:
         sink.write(json.dumps(row, sort_keys=True) + "\n")
         sink.flush()
         os.fsync(sink.fileno())
-        done[row["point"]] = row
+        st.done[row["point"]] = row
+        st.n_points += 1
         bar.done += 1
         bar.new += 1
 
-    point_queue: deque[Point] = deque()
+    scalar_queue: deque[Point] = deque()  # ready to run one at a time
+    batch_queue: deque[Point] = deque()  # ready, for the batch engine
     cal_queue: deque[int] = deque()
+    design_queue: deque[int] = deque()
+
+    def queue(points: list[Point], front: bool) -> None:
+        for q, ps in ((scalar_queue, [p for p in points if not batch
+                                      or p.controller in PER_DRAW_DESIGN]),
+                      (batch_queue, [p for p in points if batch
+                                     and p.controller not in PER_DRAW_DESIGN])):
+            if front:  # a draw whose model is fresh: finish it first
+                q.extendleft(reversed(ps))
+            else:
+                q.extend(ps)
+
+    def release(index: int, front: bool) -> None:
+        """The draw is calibrated: its points (and its design) go to their queues."""
+        missing = [p for p in campaign.points_of(index) if p.id not in st.done]
+        cal = st.cals[index]
+        if not cal["ok"]:
+            for row in _failed_rows(missing, "calibration-failed", cal["error"]):
+                record(row)
+            return
+        later = [p for p in missing if p.controller in PER_DRAW_DESIGN]
+        if later and index not in st.designs:
+            design_queue.append(index)
+            missing = [p for p in missing if p.controller not in PER_DRAW_DESIGN]
+        elif later and not st.designs[index]["ok"]:
+            for row in _failed_rows(later, "design-failed", st.designs[index]["error"]):
+                record(row)
+            missing = [p for p in missing if p.controller not in PER_DRAW_DESIGN]
+        queue(missing, front)
+
     for index in campaign.indices:
-        missing = [p for p in campaign.points_of(index) if p.id not in done]
-        if not missing:
+        if all(p.id in st.done for p in campaign.points_of(index)):
             continue
-        if index in cals:
-            point_queue.extend(missing)
+        if index in st.cals:
+            release(index, front=False)
         else:
             cal_queue.append(index)
     inflight: dict[Any, tuple[str, Any]] = {}
-    n_points = n_cals = 0
-    batch = campaign.spec.engine == "batch"
     depth = 2 * pool.slots  # keep every worker busy with one task queued behind it
-    while point_queue or cal_queue or inflight:
-        while len(inflight) < depth and (point_queue or cal_queue):
-            if point_queue and batch:
-                if cal_queue or any(k == "calibration" for k, _ in inflight.values()):
-                    # batches gather many draws: calibrate them all first
-                    if not cal_queue:
-                        break
-                else:
-                    group = _take_group(point_queue, cals, campaign.spec.batch_size)
-                    ok = [p for p in group if cals[p.index]["ok"]]
-                    for p in group:
-                        if not cals[p.index]["ok"]:
-                            record(_failed_rows([p], cals[p.index])[0])
-                            n_points += 1
-                    if ok:
-                        inflight[pool.submit(run_batch_points, _batch_task(
-                            campaign, ok, [cals[p.index]["model_text"] for p in ok]))] = (
-                            "batch", ok)
-                    continue
-            if point_queue and not batch:
-                p = point_queue.popleft()
-                cal = cals[p.index]
-                if not cal["ok"]:
-                    for row in _failed_rows([p], cal):
-                        record(row)
-                    n_points += 1
-                    continue
-                inflight[pool.submit(run_point, _point_task(campaign, p, cal["model_text"],
-                                                            out))] = ("point", p)
-            else:
+
+    def calibrating() -> bool:
+        return bool(cal_queue) or any(k == "calibration" for k, _ in inflight.values())
+
+    while scalar_queue or batch_queue or cal_queue or design_queue or inflight:
+        while len(inflight) < depth:
+            if scalar_queue:
+                p = scalar_queue.popleft()
+                inflight[pool.submit(run_point, st.point_task(p))] = ("point", p)
+            elif batch_queue and not calibrating():
+                group = _take_group(batch_queue, campaign.spec.batch_size)
+                inflight[pool.submit(run_batch_points, st.batch_task(group))] = ("batch", group)
+            elif design_queue:
+                index = design_queue.popleft()
+                inflight[pool.submit(design_draw, st.design_task(index))] = ("design", index)
+                bar.designing += 1
+            elif cal_queue:
                 index = cal_queue.popleft()
-                inflight[pool.submit(calibrate_draw, _calibration_task(campaign, index))] = (
+                inflight[pool.submit(calibrate_draw, st.calibration_task(index))] = (
                     "calibration", index)
                 bar.calibrating += 1
+            else:
+                break
         bar.update()
         if not inflight:
             continue
         for fut in pool.wait_any(set(inflight)):
             kind, what = inflight.pop(fut)
             result = fut.result()
-            cpu[0] += float(result.get("cpu_s") or 0.0)
+            st.cpu_s += float(result.get("cpu_s") or 0.0)
             if kind == "calibration":
-                atomic_write_json(out / "calibrations" / f"{what}.json", result)
-                cals[what] = result
-                n_cals += 1
+                atomic_write_json(st.out / "calibrations" / f"{what}.json", result)
+                st.cals[what] = result
+                st.n_cals += 1
                 bar.calibrating -= 1
-                # this draw's points go to the front: its model is fresh, finish it first
-                point_queue.extendleft(reversed([p for p in campaign.points_of(what)
-                                                 if p.id not in done]))
+                release(what, front=True)
+            elif kind == "design":
+                (st.out / "designs").mkdir(exist_ok=True)
+                atomic_write_json(st.out / "designs" / f"{what}.json", result)
+                st.designs[what] = result
+                st.n_designs += 1
+                bar.designing -= 1
+                waiting = [p for p in campaign.points_of(what)
+                           if p.controller in PER_DRAW_DESIGN and p.id not in st.done]
+                if result["ok"]:
+                    queue(waiting, front=True)
+                else:
+                    for row in _failed_rows(waiting, "design-failed", result["error"]):
+                        record(row)
             elif kind == "batch":
                 for row in result["rows"]:
                     record(row)
-                    n_points += 1
             else:
                 record(result)
-                n_points += 1
         bar.update()
-    return n_points, n_cals
 
 
 def progress_stream(json_mode: bool) -> TextIO | None:

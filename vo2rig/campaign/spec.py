@@ -10,8 +10,9 @@ pipeline on the draw's rig (`vo2rig.campaign.points`)::
     draws: 500                            # indices first_draw .. first_draw + draws - 1
     first_draw: 0
     purpose: report                       # or tuning: held-out draws are refused
-    controllers: [pid, hinf-paper, hinf, hinf-integral]
+    controllers: [pid, hinf-paper, hinf, hinf-integral, cascade]
     baseline: pid                         # paired differences are against it
+    baselines: [pid, hinf-paper]          # or several: paired shares against each
     experiments: [step, multisine, multisine-noise]
     overrides: {step: {hold_s: 5.0}}      # per experiment, as `--set`
     noise_seeds: [1]                      # sensor and actuation noise: common to every draw
@@ -22,6 +23,14 @@ pipeline on the draw's rig (`vo2rig.campaign.points`)::
 
 `load_campaign(path)` checks everything a run needs before any point starts: the family,
 the experiment files with their overrides against the base rig, the controller names.
+
+`Campaign.depends` is what a finished point's result depends on, in three parts:
+`common` (the family file with its base rig, the draws' seed, the calibration settings
+and the sweep files), per experiment (its file and overrides) and per controller (its
+file, or "designed per draw" for `cascade`, and the engine that runs it). An output
+directory keeps its points when the campaign file grows (more controllers, experiments,
+draws, noise seeds) and refuses to resume when a part a finished point used changed
+(`merge_depends`).
 """
 
 from __future__ import annotations
@@ -64,6 +73,8 @@ class CampaignFile:
     first_draw: int = num(0, ge=0, lt=MAX_DRAWS)
     purpose: Literal["report", "tuning"] = "report"
     baseline: str | None = None
+    # paired comparisons against each (default: [baseline]); `baseline` stays the first
+    baselines: tuple[str, ...] | None = num(None, min_items=1, max_items=10)
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
     noise_seeds: tuple[int, ...] = num((1,), ge=0, le=SEED_MAX, min_items=1, max_items=1000)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
@@ -102,15 +113,24 @@ class Campaign:
     family: Family
     seed: int
     seed_set: str | None
-    fingerprint: str
+    fingerprint: str  # sha256 of `depends`
+    depends: dict[str, Any] = field(default_factory=dict)
 
     @property
     def indices(self) -> range:
         return range(self.spec.first_draw, self.spec.first_draw + self.spec.draws)
 
     @property
+    def baselines(self) -> tuple[str, ...]:
+        """The controllers paired differences are against, the first the `baseline`."""
+        s = self.spec
+        if s.baselines:
+            return s.baselines
+        return (s.baseline or s.controllers[0],)
+
+    @property
     def baseline(self) -> str:
-        return self.spec.baseline or self.spec.controllers[0]
+        return self.spec.baseline or self.baselines[0]
 
     def points(self) -> list[Point]:
         """Every point, in the table's order: draw, noise seed, experiment, controller."""
@@ -156,13 +176,21 @@ def load_campaign(path: str | Path) -> Campaign:
     if spec.baseline is not None and spec.baseline not in spec.controllers:
         raise ConfigError(src, "baseline", f"expected one of the campaign's controllers, got "
                           f"{spec.baseline!r}")
+    for i, b in enumerate(spec.baselines or ()):
+        if b not in spec.controllers:
+            raise ConfigError(src, f"baselines[{i}]", f"expected one of the campaign's "
+                              f"controllers, got {b!r}")
+    if spec.baselines and len(set(spec.baselines)) != len(spec.baselines):
+        raise ConfigError(src, "baselines", "each entry once")
+    if spec.baselines and spec.baseline is not None and spec.baselines[0] != spec.baseline:
+        raise ConfigError(src, "baselines", f"the first is the baseline: expected "
+                          f"{spec.baseline!r} first, got {spec.baselines[0]!r}")
     for name in spec.overrides:
         if name not in spec.experiments:
             raise ConfigError(src, f"overrides.{name}", "not one of the campaign's experiments")
     base = family.base
     exp_dir = defs.experiments_dir(base.path)
     limits = defs.rig_limits(base.rig, None)
-    exp_shas = {}
     for i, name in enumerate(spec.experiments):
         try:
             defs.check_name(name)
@@ -176,13 +204,93 @@ def load_campaign(path: str | Path) -> Campaign:
             if c not in exp.controllers:
                 raise ConfigError(src, f"experiments[{i}]",
                                   f"{name} does not run with controller {c!r}")
-        exp_shas[name] = _file_sha(exp_dir / f"{name}.yaml")
-    ctrl_dir = base.resolve(base.rig.control.controllers_dir)
-    fingerprint_data = {
-        "campaign": to_plain(spec), "family": family.sha256, "experiments": exp_shas,
-        "controllers": {c: _file_sha(ctrl_dir / f"{c}.yaml") for c in spec.controllers},
-        "sweep": _file_sha(exp_dir / "sweep.yaml"),
-    }
-    fingerprint = hashlib.sha256(json.dumps(fingerprint_data, sort_keys=True)
-                                 .encode()).hexdigest()
-    return Campaign(path.stem, path, spec, family, seed, seed_set, fingerprint)
+    depends = depends_for(to_plain(spec), family, seed, seed_set)
+    return Campaign(path.stem, path, spec, family, seed, seed_set, _sha_json(depends), depends)
+
+
+def _sha_json(data: Any) -> str:
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def _dirs(family: Family) -> tuple[Path, Path]:
+    from vo2rig.experiments import definitions as defs
+
+    base = family.base
+    return (defs.experiments_dir(base.path), base.resolve(base.rig.control.controllers_dir))
+
+
+def depends_for(spec: dict[str, Any], family: Family, seed: int,
+                seed_set: str | None) -> dict[str, Any]:
+    """What the points of campaign `spec` (as `to_plain` gives it) depend on (module doc)."""
+    from vo2rig.campaign.points import PER_DRAW_DESIGN
+
+    exp_dir, ctrl_dir = _dirs(family)
+    overrides = spec.get("overrides") or {}
+    common = {"family": family.sha256, "seed": seed, "seed_set": seed_set,
+              "calibration": spec["calibration"],
+              "sweep": _file_sha(exp_dir / "sweep.yaml"),
+              "sweep-forc": _file_sha(exp_dir / "sweep-forc.yaml")}
+    experiments = {e: {"file": _file_sha(exp_dir / f"{e}.yaml"),
+                       "overrides": overrides.get(e, {})} for e in spec["experiments"]}
+    controllers = {}
+    for c in spec["controllers"]:
+        per_draw = c in PER_DRAW_DESIGN
+        controllers[c] = {
+            "file": "designed per draw" if per_draw else _file_sha(ctrl_dir / f"{c}.yaml"),
+            "engine": "scalar" if per_draw else spec.get("engine", "scalar")}
+    plain: dict[str, Any] = json.loads(json.dumps(
+        {"format": 2, "common": common, "experiments": experiments,
+         "controllers": controllers}))  # as campaign.json holds it
+    return plain
+
+
+def _legacy_depends(meta: dict[str, Any], family: Family) -> dict[str, Any] | None:
+    """The `depends` of a directory written before them (one fingerprint of the whole
+    campaign file), or None when that fingerprint does not match the files as they are."""
+    spec = meta.get("spec")
+    if not isinstance(spec, dict) or "seed" not in meta:
+        return None
+    exp_dir, ctrl_dir = _dirs(family)
+    try:
+        old = {"campaign": spec, "family": family.sha256,
+               "experiments": {e: _file_sha(exp_dir / f"{e}.yaml") for e in spec["experiments"]},
+               "controllers": {c: _file_sha(ctrl_dir / f"{c}.yaml")
+                               for c in spec["controllers"]},
+               "sweep": _file_sha(exp_dir / "sweep.yaml")}
+        if _sha_json(old) != meta.get("fingerprint"):
+            return None
+        depends = depends_for(spec, family, meta["seed"], meta.get("seed_set"))
+    except (KeyError, TypeError, ValueError, OSError):
+        return None
+    # that format did not hash the reversal-curve sweep: what the campaign ran it with is
+    # taken to be the file as it is now
+    return depends
+
+
+def merge_depends(campaign: Campaign, meta: dict[str, Any], where: str) -> dict[str, Any]:
+    """`depends` of an output directory that grows by this campaign, or a ConfigError
+    naming what a finished point depended on and that changed."""
+    old = meta.get("depends")
+    if not isinstance(old, dict) or old.get("format") != 2:
+        old = _legacy_depends(meta, campaign.family)
+    if old is None:
+        raise ConfigError(where, "campaign.json", "this directory holds another campaign (or "
+                          "this one before its files changed): use a new --out")
+    new = campaign.depends
+    changed = []
+    for key, name in (("family", "the family or its base rig"), ("seed", "the draws' seed"),
+                      ("seed_set", "the seed set"), ("calibration", "calibration settings"),
+                      ("sweep", "sweep.yaml"), ("sweep-forc", "sweep-forc.yaml")):
+        if old["common"].get(key) != new["common"][key]:
+            changed.append(name)
+    for part in ("experiments", "controllers"):
+        for name, dep in new[part].items():
+            if name in old[part] and old[part][name] != dep:
+                what = ("file, overrides" if part == "experiments" else "file, engine")
+                changed.append(f"{part[:-1]} {name} ({what})")
+    if changed:
+        raise ConfigError(where, "campaign.json", "this directory holds another campaign (or "
+                          f"this one before its files changed): changed {', '.join(changed)}; "
+                          "the finished points depend on them: use a new --out")
+    return {**new, "experiments": {**old["experiments"], **new["experiments"]},
+            "controllers": {**old["controllers"], **new["controllers"]}}

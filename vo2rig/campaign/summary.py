@@ -11,7 +11,15 @@ finite: n, median, p90, p95, worst (largest: every metric is lower-is-better), m
 experiment and controller the outcome counts and `unbounded` (completed, but max error above
 the campaign's `unbounded_error_um`); and, against the baseline controller on the same
 (draw, noise seed): the paired difference controller - baseline, its median, p5 and p95,
-and the share of pairs where the controller is better (difference < 0).
+and the share of pairs where the controller is better (difference < 0), over the pairs
+where both completed (`vs_baseline`).
+
+Against each of the campaign's `baselines` (`vs`, e.g. pid and hinf-paper): the same
+differences, and `better_share_of_draws`: over every (draw, noise seed) whose calibration
+succeeded, the share where the controller is strictly better, a run that did not complete
+or is unbounded counting as worse than any bounded one (so a fault never counts as a win,
+and a draw neither completed is not a win either). That is the "better on at least 95 % of
+the same draws" of issue 17.
 """
 
 from __future__ import annotations
@@ -26,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from vo2rig.campaign.points import CALIBRATION_FIGURES, METRICS, PARAM_PREFIX
+from vo2rig.campaign.points import CALIBRATION_FIGURES, METRICS, PARAM_PREFIX, PER_DRAW_DESIGN
 from vo2rig.campaign.spec import Campaign
 from vo2rig.plant.family import BY_NAME, PARAMETERS
 
@@ -39,7 +47,7 @@ BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("experiment", "string", "experiment name (config/experiments)"),
     ("controller", "string", "controller name"),
     ("outcome", "string", "completed, faulted, stopped, refused (the rig refused the run), "
-     "calibration-failed, error"),
+     "calibration-failed, design-failed (cascade: its per-draw design failed), error"),
     ("fault_code", "string", "the safety layer's fault code when faulted"),
     ("message", "string", "fault, refusal or calibration message"),
     ("unbounded", "boolean", "completed but max_error_um above the campaign's "
@@ -54,6 +62,10 @@ BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("cal_max_error_um", "number", "calibration: polynomial model's max error, major loop"),
     ("cal_hysteresis_max_error_um", "number", "calibration: Preisach model's max error"),
     ("cal_hysteresis_rms_error_um", "number", "calibration: Preisach model's RMS error"),
+    ("design_outer_ki", "number", "controllers designed per draw (cascade): the outer gain "
+     "chosen"),
+    ("design_robust_stability_bound", "number", "cascade: the design's small-gain bound over "
+     "the uncertainty it claims (< 1: robustly stable)"),
 )
 COLUMNS = (*(c[0] for c in BASE_COLUMNS), *(PARAM_PREFIX + p.name for p in PARAMETERS))
 QUANTILES = (("median", 50.0), ("p90", 90.0), ("p95", 95.0))
@@ -70,7 +82,8 @@ def _cell(v: Any) -> str:
 
 
 def table_rows(campaign: Campaign, rows: Mapping[str, dict[str, Any]],
-               cals: Mapping[int, dict[str, Any]]) -> list[dict[str, Any]]:
+               cals: Mapping[int, dict[str, Any]],
+               designs: Mapping[int, dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """The finished points as table rows (campaign order), with draw parameters and figures."""
     out = []
     draws: dict[int, dict[str, float]] = {}
@@ -83,6 +96,8 @@ def table_rows(campaign: Campaign, rows: Mapping[str, dict[str, Any]],
             draws[p.index] = dict(campaign.family.draw(campaign.seed, p.index).values)
         cal = cals.get(p.index, {})
         figs = cal.get("figures") or {}
+        dfigs = ((designs or {}).get(p.index, {}).get("figures") or {}
+                 if p.controller in PER_DRAW_DESIGN else {})
         completed = row["outcome"] == "completed"
         mx = row.get("max_error_um")
         unbounded = completed and (mx is None or mx > limit
@@ -98,6 +113,8 @@ def table_rows(campaign: Campaign, rows: Mapping[str, dict[str, Any]],
             "cal_ok": bool(cal.get("ok")),
             **{f"cal_{k.replace('hysteresis_model', 'hysteresis')}": figs.get(k)
                for k in CALIBRATION_FIGURES},
+            "design_outer_ki": dfigs.get("outer_ki"),
+            "design_robust_stability_bound": dfigs.get("robust_stability_bound"),
             **{PARAM_PREFIX + k: v for k, v in draws[p.index].items()},
         }
         out.append(full)
@@ -117,7 +134,7 @@ def schema() -> dict[str, Any]:
     cols = [{"name": n, "type": t, "description": d} for n, t, d in BASE_COLUMNS]
     cols += [{"name": PARAM_PREFIX + p.name, "type": "number",
               "description": f"draw parameter: {p.doc}"} for p in PARAMETERS]
-    return {"format": "vo2rig-campaign-results", "format_version": 1, "columns": cols}
+    return {"format": "vo2rig-campaign-results", "format_version": 2, "columns": cols}
 
 
 def _stats(values: list[float]) -> dict[str, Any]:
@@ -132,6 +149,41 @@ def _stats(values: list[float]) -> dict[str, Any]:
     return out
 
 
+def _key(r: dict[str, Any] | None, m: str) -> float:
+    """A point's metric for the paired shares: +inf when it did not complete, is unbounded or
+    has none."""
+    if r is None or r["outcome"] != "completed" or r["unbounded"] or r.get(m) is None:
+        return math.inf
+    return float(r[m])
+
+
+def _paired(ok: list[dict[str, Any]], base_rows: dict[tuple[int, int], dict[str, Any]],
+            m: str) -> dict[str, Any]:
+    """Controller - baseline over the pairs where both completed."""
+    diffs = []
+    for r in ok:
+        b = base_rows.get((r["draw_index"], r["noise_seed"]))
+        if (b is not None and b["outcome"] == "completed"
+                and r.get(m) is not None and b.get(m) is not None):
+            diffs.append(r[m] - b[m])
+    if not diffs:
+        return {"n": 0}
+    a = np.asarray(diffs)
+    return {"n": len(diffs), "median": float(np.median(a)),
+            "p5": float(np.percentile(a, 5)), "p95": float(np.percentile(a, 95)),
+            "better_share": float(np.mean(a < 0))}
+
+
+def _shares(rs: list[dict[str, Any]], base_rows: dict[tuple[int, int], dict[str, Any]],
+            m: str) -> dict[str, Any]:
+    """Share of calibrated (draw, noise seed) where the controller is strictly better."""
+    pairs = [(r, base_rows.get((r["draw_index"], r["noise_seed"]))) for r in rs if r["cal_ok"]]
+    pairs = [(r, b) for r, b in pairs if b is not None]
+    wins = sum(1 for r, b in pairs if _key(r, m) < _key(b, m))
+    return {"n_draws": len(pairs), "better_draws": wins,
+            "better_share_of_draws": wins / len(pairs) if pairs else None}
+
+
 def summarise(campaign: Campaign, rows: list[dict[str, Any]]) -> dict[str, Any]:
     s = campaign.spec
     base = campaign.baseline
@@ -144,7 +196,10 @@ def summarise(campaign: Campaign, rows: list[dict[str, Any]]) -> dict[str, Any]:
                                              and all(r.get(m) is None for r in rows
                                                      if r["experiment"] == exp))]
         ctrls = []
-        base_rows = {(r["draw_index"], r["noise_seed"]): r for r in by.get((exp, base), [])}
+        pair_rows = {b: {(r["draw_index"], r["noise_seed"]): r for r in by.get((exp, b), [])}
+                     for b in campaign.baselines}
+        base_rows = pair_rows[base] if base in pair_rows else {
+            (r["draw_index"], r["noise_seed"]): r for r in by.get((exp, base), [])}
         for ctrl in s.controllers:
             rs = by.get((exp, ctrl), [])
             outcomes: dict[str, int] = {}
@@ -159,29 +214,18 @@ def summarise(campaign: Campaign, rows: list[dict[str, Any]]) -> dict[str, Any]:
                             for m in metrics},
             }
             if ctrl != base:
-                paired: dict[str, Any] = {}
-                for m in metrics:
-                    diffs = []
-                    for r in ok:
-                        b = base_rows.get((r["draw_index"], r["noise_seed"]))
-                        if (b is not None and b["outcome"] == "completed"
-                                and r.get(m) is not None and b.get(m) is not None):
-                            diffs.append(r[m] - b[m])
-                    if diffs:
-                        a = np.asarray(diffs)
-                        paired[m] = {"n": len(diffs), "median": float(np.median(a)),
-                                     "p5": float(np.percentile(a, 5)),
-                                     "p95": float(np.percentile(a, 95)),
-                                     "better_share": float(np.mean(a < 0))}
-                    else:
-                        paired[m] = {"n": 0}
-                entry["vs_baseline"] = paired
+                entry["vs_baseline"] = {m: _paired(ok, base_rows, m) for m in metrics}
+            vs = {b: {m: {**_paired(ok, brs, m), **_shares(rs, brs, m)} for m in metrics}
+                  for b, brs in pair_rows.items() if b != ctrl}
+            if vs:
+                entry["vs"] = vs
             ctrls.append(entry)
         experiments.append({"experiment": exp, "metrics": metrics, "controllers": ctrls})
     return {"campaign": campaign.name, "family": campaign.family.name,
             "seed_set": campaign.seed_set, "seed": campaign.seed, "draws": s.draws,
             "first_draw": s.first_draw, "noise_seeds": list(s.noise_seeds),
-            "baseline": base, "points": len(rows), "points_expected": len(campaign.points()),
+            "baseline": base, "baselines": list(campaign.baselines), "points": len(rows),
+            "points_expected": len(campaign.points()),
             "unbounded_error_um": s.unbounded_error_um, "experiments": experiments}
 
 
@@ -212,12 +256,30 @@ def markdown(summary: dict[str, Any]) -> str:
                     f"{c['unbounded'] if i == 0 else ''} | {_f(vb.get('median'), '+.3f')} | "
                     f"{'-' if share is None else f'{100 * share:.0f} %'} |")
         lines.append("")
+        paired = [(c, b, v) for c in e["controllers"] for b, v in c.get("vs", {}).items()]
+        if paired and len(summary.get("baselines", [])) > 1:
+            lines.append(f"Paired, {e['experiment']}: share of the calibrated draws where the "
+                         "controller is strictly better (a run not completed or unbounded "
+                         "is worse than any bounded one), and the median difference where "
+                         "both completed")
+            lines.append("")
+            lines.append("| controller | vs | " + " | ".join(e["metrics"]) + " |")
+            lines.append("|---" * (2 + len(e["metrics"])) + "|")
+            for c, b, v in paired:
+                cells = []
+                for m in e["metrics"]:
+                    sh = v[m].get("better_share_of_draws")
+                    cells.append("-" if sh is None else
+                                 f"{100 * sh:.0f} % ({_f(v[m].get('median'), '+.2f')})")
+                lines.append(f"| {c['controller']} | {b} | " + " | ".join(cells) + " |")
+            lines.append("")
     return "\n".join(lines)
 
 
 def write_outputs(campaign: Campaign, out: Path, rows: Mapping[str, dict[str, Any]],
-                  cals: Mapping[int, dict[str, Any]], figures: bool = True) -> dict[str, Any]:
-    table = table_rows(campaign, rows, cals)
+                  cals: Mapping[int, dict[str, Any]], figures: bool = True,
+                  designs: Mapping[int, dict[str, Any]] | None = None) -> dict[str, Any]:
+    table = table_rows(campaign, rows, cals, designs)
     (out / "results.csv").write_text(write_csv(table))
     (out / "results.schema.json").write_text(json.dumps(schema(), indent=2) + "\n")
     summary = summarise(campaign, table)

@@ -1,0 +1,172 @@
+"""`cascade` in campaigns: designed once per draw from its calibration, resumable, extendable.
+
+A tiny campaign (2 design draws x pid, cascade x a shortened step) in-process; every variant
+must give byte-identical tables to the reference run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vo2rig.campaign.runner import read_calibrations, read_points, run_campaign
+from vo2rig.campaign.spec import load_campaign
+from vo2rig.config.schema import ConfigError
+
+REPO = Path(__file__).resolve().parents[2]
+FAMILY = REPO / "config" / "families" / "lab-spread.yaml"
+pytestmark = pytest.mark.slow
+
+BODY = """\
+family: {family}
+seed_set: design
+draws: 2
+controllers: {controllers}
+experiments: [step]
+overrides:
+  step: {{hold_s: 10.0, initial_s: 40.0, settle_s: 3.0}}
+"""
+TABLES = ("results.csv", "summary.json", "summary.md")
+
+
+def _write(path: Path, controllers: str = "[pid, cascade]", extra: str = "") -> Path:
+    path.write_text(BODY.format(family=FAMILY, controllers=controllers) + extra)
+    return path
+
+
+def _same(a: Path, b: Path) -> None:
+    for name in TABLES:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict]:  # type: ignore[type-arg]
+    """pid alone first, then the same directory extended by cascade (the `extend` path)."""
+    d = tmp_path_factory.mktemp("cascade")
+    out = d / "ref"
+    first = run_campaign(load_campaign(_write(d / "pid.yaml", "[pid]")), out, workers=2,
+                         figures=False)
+    assert first.points_computed == 2 and first.designs_computed == 0
+    spec = _write(d / "c.yaml", extra="baselines: [pid]\n")
+    stats = run_campaign(load_campaign(spec), out, workers=2, figures=False)
+    return out, spec, stats.as_dict()
+
+
+def test_extending_controllers_computes_only_the_new_points(reference) -> None:  # type: ignore[no-untyped-def]
+    out, spec, run = reference
+    assert run["points_resumed"] == 2 and run["points_computed"] == 2
+    assert run["calibrations_computed"] == 0 and run["designs_computed"] == 2
+    rows = read_points(out / "points.jsonl")
+    assert sorted(rows) == sorted(p.id for p in load_campaign(spec).points())
+    designs = read_calibrations(out / "designs")
+    assert sorted(designs) == [0, 1]
+    for d in designs.values():
+        assert d["ok"], d["error"]
+        assert "format: vo2rig-controller/2" in d["controller_text"]
+        assert d["figures"]["robust_stability_bound"] < 1.0
+    for pid, row in rows.items():
+        assert row["outcome"] == "completed", (pid, row["message"])
+    summary = json.loads((out / "summary.json").read_text())
+    cascade = summary["experiments"][0]["controllers"][1]
+    assert cascade["controller"] == "cascade"
+    share = cascade["vs"]["pid"]["rmse_um"]
+    assert share["n_draws"] == 2 and 0.0 <= share["better_share_of_draws"] <= 1.0
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert "design_robust_stability_bound" in header
+    # nothing left in the campaign's temporary directory
+    assert not list((out / "tmp").iterdir())
+
+
+def test_one_worker_gives_identical_results(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    ref, spec, _ = reference
+    stats = run_campaign(load_campaign(spec), tmp_path / "one", workers=1, figures=False)
+    assert stats.designs_computed == 2 and stats.calibrations_computed == 2
+    _same(ref, tmp_path / "one")
+
+
+def test_a_finished_campaign_redoes_nothing(reference) -> None:  # type: ignore[no-untyped-def]
+    out, spec, _ = reference
+    before = (out / "designs" / "0.json").read_bytes()
+    stats = run_campaign(load_campaign(spec), out, workers=1, figures=False)
+    assert (stats.points_computed, stats.calibrations_computed, stats.designs_computed) == (
+        0, 0, 0)
+    assert (out / "designs" / "0.json").read_bytes() == before
+
+
+def test_a_changed_dependency_is_refused(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out, _, _ = reference
+    changed = tmp_path / "c.yaml"
+    changed.write_text(BODY.format(family=FAMILY, controllers="[pid, cascade]")
+                       .replace("hold_s: 10.0", "hold_s: 11.0"))
+    with pytest.raises(ConfigError, match=r"changed experiment step \(file, overrides\)"):
+        run_campaign(load_campaign(changed), out, workers=1, figures=False)
+    other = _write(tmp_path / "o.yaml", extra="calibration: {rate_C_per_s: 0.3}\n")
+    with pytest.raises(ConfigError, match="changed calibration settings"):
+        run_campaign(load_campaign(other), out, workers=1, figures=False)
+
+
+def test_batch_engine_runs_cascade_scalar(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import csv
+
+    ref, spec, _ = reference
+    batch = tmp_path / "b.yaml"
+    batch.write_text(spec.read_text() + "engine: batch\n")
+    out = tmp_path / "batch"
+    # the reference's calibrations and designs, so only the points run
+    out.mkdir()
+    for sub in ("calibrations", "designs"):
+        (out / sub).mkdir()
+        for f in (ref / sub).iterdir():
+            (out / sub / f.name).write_bytes(f.read_bytes())
+    run_campaign(load_campaign(batch), out, workers=2, figures=False)
+    a = {r["point"]: r for r in csv.DictReader((ref / "results.csv").open())}
+    b = {r["point"]: r for r in csv.DictReader((out / "results.csv").open())}
+    assert a.keys() == b.keys()
+    for pid in a:
+        if pid.endswith(":cascade"):  # the scalar engine: the very same row
+            assert a[pid] == b[pid]
+        else:
+            assert abs(float(a[pid]["rmse_um"]) - float(b[pid]["rmse_um"])) <= 1e-3
+
+
+@pytest.mark.subprocess
+def test_killed_and_restarted_gives_identical_results_and_no_tmp_leftovers(
+        reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    ref, spec, _ = reference
+    out = tmp_path / "killed"
+    systmp = tmp_path / "systmp"
+    systmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(systmp)}
+    proc = subprocess.Popen([sys.executable, "-m", "vo2rig", "campaign", str(spec), "--json",
+                             "--out", str(out), "--workers", "2", "--no-figures"],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True, env=env)
+    deadline = time.monotonic() + 600
+    try:
+        # killed while designing: the first design is written, the second still running
+        while time.monotonic() < deadline:
+            if list((out / "designs").glob("*.json")) if (out / "designs").exists() else []:
+                break
+            assert proc.poll() is None, "finished before it could be killed"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert not (out / "results.csv").exists()
+    left = [p.name for p in (out / "tmp").iterdir()]
+    assert left, "a killed campaign leaves its tasks' directories under OUT/tmp"
+    assert not [p for p in systmp.iterdir() if p.name.startswith("vo2rig-")]
+    res = subprocess.run([sys.executable, "-m", "vo2rig", "campaign", str(spec), "--json",
+                          "--out", str(out), "--workers", "2", "--no-figures"], cwd=REPO,
+                         capture_output=True, text=True, timeout=900, check=True, env=env)
+    run = json.loads(res.stdout)["run"]
+    assert run["designs_computed"] < 2 or run["calibrations_computed"] > 0
+    assert not list((out / "tmp").iterdir())
+    _same(ref, out)
