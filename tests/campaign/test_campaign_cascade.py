@@ -1,7 +1,9 @@
 """`cascade` in campaigns: designed once per draw from its calibration, resumable, extendable.
 
 A tiny campaign (2 design draws x pid, cascade x a shortened step) in-process; every variant
-must give byte-identical tables to the reference run.
+must give byte-identical tables to the reference run. Draw 1 of `design` cannot be
+calibrated (its stage clamps the current on the sweep): its cascade point is
+`calibration-failed` without a design.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dic
     first = run_campaign(load_campaign(_write(d / "pid.yaml", "[pid]")), out, workers=2,
                          figures=False)
     assert first.points_computed == 2 and first.designs_computed == 0
+    assert (out / "tmp").is_dir() and not list((out / "tmp").iterdir())
     spec = _write(d / "c.yaml", extra="baselines: [pid]\n")
     stats = run_campaign(load_campaign(spec), out, workers=2, figures=False)
     return out, spec, stats.as_dict()
@@ -62,33 +65,54 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dic
 def test_extending_controllers_computes_only_the_new_points(reference) -> None:  # type: ignore[no-untyped-def]
     out, spec, run = reference
     assert run["points_resumed"] == 2 and run["points_computed"] == 2
-    assert run["calibrations_computed"] == 0 and run["designs_computed"] == 2
+    assert run["calibrations_computed"] == 0 and run["designs_computed"] == 1
     rows = read_points(out / "points.jsonl")
     assert sorted(rows) == sorted(p.id for p in load_campaign(spec).points())
     designs = read_calibrations(out / "designs")
-    assert sorted(designs) == [0, 1]
-    for d in designs.values():
-        assert d["ok"], d["error"]
-        assert "format: vo2rig-controller/2" in d["controller_text"]
-        assert d["figures"]["robust_stability_bound"] < 1.0
-    for pid, row in rows.items():
-        assert row["outcome"] == "completed", (pid, row["message"])
+    assert sorted(designs) == [0]
+    d = designs[0]
+    assert d["ok"], d["error"]
+    assert "format: vo2rig-controller/2" in d["controller_text"]
+    assert d["figures"]["robust_stability_bound"] < 1.0
+    for pid in ("0:1:step:pid", "0:1:step:cascade"):
+        assert rows[pid]["outcome"] == "completed", (pid, rows[pid]["message"])
+    assert rows["1:1:step:cascade"]["outcome"] == "calibration-failed"
     summary = json.loads((out / "summary.json").read_text())
     cascade = summary["experiments"][0]["controllers"][1]
     assert cascade["controller"] == "cascade"
     share = cascade["vs"]["pid"]["rmse_um"]
-    assert share["n_draws"] == 2 and 0.0 <= share["better_share_of_draws"] <= 1.0
+    assert share["n_draws"] == 1 and share["better_share_of_draws"] in (0.0, 1.0)
     header = (out / "results.csv").read_text().splitlines()[0].split(",")
     assert "design_robust_stability_bound" in header
     # nothing left in the campaign's temporary directory
     assert not list((out / "tmp").iterdir())
 
 
-def test_one_worker_gives_identical_results(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_one_worker_gives_identical_results(reference, tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
     ref, spec, _ = reference
-    stats = run_campaign(load_campaign(spec), tmp_path / "one", workers=1, figures=False)
-    assert stats.designs_computed == 2 and stats.calibrations_computed == 2
+    monkeypatch.chdir(tmp_path)  # a relative --out: the model files' paths stay absolute
+    stats = run_campaign(load_campaign(spec), Path("one"), workers=1, figures=False)
+    assert stats.designs_computed == 1 and stats.calibrations_computed == 2
     _same(ref, tmp_path / "one")
+
+
+def test_a_failed_design_is_a_row_not_a_crash(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    ref, spec, _ = reference
+    out = tmp_path / "nodesign"
+    (out / "calibrations").mkdir(parents=True)
+    for f in (ref / "calibrations").iterdir():
+        cal = json.loads(f.read_text())
+        if cal["ok"]:  # a calibration without the reversal curves' hysteresis model
+            text = cal["model_text"]
+            cal["model_text"] = text[:text.index("\nactuation:")] + "\n"
+        (out / "calibrations" / f.name).write_text(json.dumps(cal))
+    stats = run_campaign(load_campaign(spec), out, workers=1, figures=False)
+    assert stats.designs_computed == 1
+    row = read_points(out / "points.jsonl")["0:1:step:cascade"]
+    assert row["outcome"] == "design-failed"
+    assert "no deflection-temperature hysteresis model" in row["message"]
+    assert read_points(out / "points.jsonl")["0:1:step:pid"]["outcome"] == "completed"
 
 
 def test_a_finished_campaign_redoes_nothing(reference) -> None:  # type: ignore[no-untyped-def]
@@ -130,9 +154,10 @@ def test_batch_engine_runs_cascade_scalar(reference, tmp_path: Path) -> None:  #
     b = {r["point"]: r for r in csv.DictReader((out / "results.csv").open())}
     assert a.keys() == b.keys()
     for pid in a:
+        assert a[pid]["outcome"] == b[pid]["outcome"]
         if pid.endswith(":cascade"):  # the scalar engine: the very same row
             assert a[pid] == b[pid]
-        else:
+        elif a[pid]["rmse_um"]:
             assert abs(float(a[pid]["rmse_um"]) - float(b[pid]["rmse_um"])) <= 1e-3
 
 
@@ -144,29 +169,29 @@ def test_killed_and_restarted_gives_identical_results_and_no_tmp_leftovers(
     systmp = tmp_path / "systmp"
     systmp.mkdir()
     env = {**os.environ, "TMPDIR": str(systmp)}
-    proc = subprocess.Popen([sys.executable, "-m", "vo2rig", "campaign", str(spec), "--json",
-                             "--out", str(out), "--workers", "2", "--no-figures"],
-                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True, env=env)
+    cmd = [sys.executable, "-m", "vo2rig", "campaign", str(spec), "--json", "--out", str(out),
+           "--workers", "2", "--no-figures"]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True, env=env)
     deadline = time.monotonic() + 600
     try:
-        # killed while designing: the first design is written, the second still running
+        # killed once the design is saved, while the cascade point runs in its directory
         while time.monotonic() < deadline:
-            if list((out / "designs").glob("*.json")) if (out / "designs").exists() else []:
+            if ((out / "designs" / "0.json").exists() and (out / "tmp").exists()
+                    and list((out / "tmp").glob("vo2rig-point-*"))):
                 break
             assert proc.poll() is None, "finished before it could be killed"
-            time.sleep(0.05)
+            time.sleep(0.01)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     assert not (out / "results.csv").exists()
-    left = [p.name for p in (out / "tmp").iterdir()]
-    assert left, "a killed campaign leaves its tasks' directories under OUT/tmp"
+    assert list((out / "tmp").iterdir()), "the killed tasks' directories are under OUT/tmp"
     assert not [p for p in systmp.iterdir() if p.name.startswith("vo2rig-")]
-    res = subprocess.run([sys.executable, "-m", "vo2rig", "campaign", str(spec), "--json",
-                          "--out", str(out), "--workers", "2", "--no-figures"], cwd=REPO,
-                         capture_output=True, text=True, timeout=900, check=True, env=env)
+    res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900,
+                         check=True, env=env)
     run = json.loads(res.stdout)["run"]
-    assert run["designs_computed"] < 2 or run["calibrations_computed"] > 0
-    assert not list((out / "tmp").iterdir())
+    assert (run["designs_computed"], run["calibrations_computed"]) == (0, 0)
+    assert run["points_computed"] >= 1
+    assert not list((out / "tmp").iterdir())  # the leftovers are removed
     _same(ref, out)

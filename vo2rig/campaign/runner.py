@@ -361,7 +361,8 @@ class _State:
 
     @property
     def work_dir(self) -> str:
-        return str(self.out / "tmp")
+        # absolute: a model file's path in it must not be read relative to the rig config
+        return str((self.out / "tmp").resolve())
 
     def calibration_task(self, index: int) -> CalibrationTask:
         c, fam = self.campaign.spec.calibration, self.campaign.family
