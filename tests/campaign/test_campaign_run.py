@@ -128,7 +128,11 @@ def test_busy_and_foreign_directories_are_refused(reference, tmp_path: Path) -> 
     finally:
         os.close(fd)
     meta = json.loads((ref / "campaign.json").read_text())
-    meta["fingerprint"] = "0" * 64
+    meta["depends"]["common"]["family"] = "0" * 64  # another family, or its file changed
+    (out / "campaign.json").write_text(json.dumps(meta))
+    with pytest.raises(ConfigError, match="holds another campaign.*family or its base rig"):
+        run_campaign(campaign, out, workers=1)
+    del meta["depends"]  # the former format: one fingerprint, which does not match
     (out / "campaign.json").write_text(json.dumps(meta))
     with pytest.raises(ConfigError, match="holds another campaign"):
         run_campaign(campaign, out, workers=1)
