@@ -5,8 +5,10 @@ worker process and on a Dask worker, and the result depends on the task alone (n
 the worker, the order or the number of workers):
 
 - `calibrate_draw`: the draw's rig calibrated as a user would on that rig: the `sweep`
-  program under the temperature PID (with the campaign's `calibration` overrides), then
-  the self-sensing fit of `vo2rig calibrate`. Returns the model file's text.
+  and `sweep-forc` (reversal curves) programs under the temperature PID (with the
+  campaign's `calibration` overrides), then the fits of `vo2rig calibrate` (self-sensing,
+  and the deflection-temperature hysteresis model `cascade` inverts). Returns the model
+  file's text.
 - `design_draw`: `cascade` designed from that calibration (its deflection-temperature
   hysteresis model, fitted on the major loop and the reversal curves), as `vo2rig design
   --controller cascade` would on that rig. Returns the controller file's text.
