@@ -323,6 +323,13 @@ def run_campaign(campaign: Campaign, out: Path, *, workers: int | None = None,
         return stats
 
 
+def _calibration_task(campaign: Campaign, index: int,
+                      work_dir: str | None = None) -> CalibrationTask:
+    c, fam = campaign.spec.calibration, campaign.family
+    return CalibrationTask(str(fam.path), fam.sha256, campaign.seed, index, c.rate_C_per_s,
+                           c.hold_s, c.settle_s, c.seed, c.reversal_curves, work_dir)
+
+
 def _take_group(queue: deque[Point], size: int) -> list[Point]:
     """The first queued point and up to size - 1 others of its experiment, controller, seed."""
     first = queue.popleft()
@@ -365,9 +372,7 @@ class _State:
         return str((self.out / "tmp").resolve())
 
     def calibration_task(self, index: int) -> CalibrationTask:
-        c, fam = self.campaign.spec.calibration, self.campaign.family
-        return CalibrationTask(str(fam.path), fam.sha256, self.campaign.seed, index,
-                               c.rate_C_per_s, c.hold_s, c.settle_s, c.seed, self.work_dir)
+        return _calibration_task(self.campaign, index, self.work_dir)
 
     def design_task(self, index: int) -> DesignTask:
         fam = self.campaign.family
