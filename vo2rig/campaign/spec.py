@@ -287,6 +287,9 @@ def merge_depends(campaign: Campaign, meta: dict[str, Any], where: str) -> dict[
         raise ConfigError(where, "campaign.json", "this directory holds another campaign (or "
                           "this one before its files changed): use a new --out")
     new = campaign.depends
+    common = dict(old["common"])  # settings added since: their defaults
+    common["calibration"] = {**to_plain(CalibrationSettings()), **common.get("calibration", {})}
+    old = {**old, "common": common}
     changed = []
     for key, name in (("family", "the family or its base rig"), ("seed", "the draws' seed"),
                       ("seed_set", "the seed set"), ("calibration", "calibration settings"),
