@@ -3,7 +3,9 @@
 # tune on `design` (a campaign with `purpose: tuning` refuses held-out).
 # 500 draws x 4 controllers x 3 experiments = 6000 points and 500 calibrations; resumable:
 #   vo2rig campaign config/campaigns/robustness.yaml --out campaigns/robustness
-# (run the same command again after a kill: only the missing points are computed)
+# (run the same command again after a kill: only the missing points are computed; add a
+# controller to `controllers` and run it again into the same directory: only its points are
+# computed; cascade needs `calibration.reversal_curves: true`, so a directory of its own)
 description: >
   Robustness over lab-spread: 500 held-out draws x pid, hinf-paper, hinf, hinf-integral x
   step, multisine, multisine-noise.
@@ -13,6 +15,7 @@ draws: 500
 purpose: report
 controllers: [pid, hinf-paper, hinf, hinf-integral]
 baseline: pid
+baselines: [pid, hinf-paper]   # paired shares against each (issue 17: better than both)
 experiments: [step, multisine, multisine-noise]
 noise_seeds: [1]
 # None of these controllers uses the hysteresis model of the reversal curves (only cascade
