@@ -32,18 +32,19 @@ def test_shipped_campaigns_load() -> None:
     smoke = load_campaign(CAMPAIGNS / "robustness-smoke.yaml")
     full = load_campaign(CAMPAIGNS / "robustness.yaml")
     assert full.seed_set == "held-out" and full.spec.draws == 500
-    assert set(full.spec.controllers) == {"pid", "hinf-paper", "hinf", "hinf-integral"}
+    assert set(full.spec.controllers) == {"pid", "hinf-paper", "hinf", "hinf-integral",
+                                          "cascade"}
     assert set(full.spec.experiments) == {"step", "multisine", "multisine-noise"}
-    assert len(full.points()) == 500 * 4 * 3
+    assert len(full.points()) == 500 * 5 * 3
     assert len(smoke.points()) == len(set(p.id for p in smoke.points()))
     assert smoke.fingerprint != full.fingerprint
-    # none of its controllers uses the hysteresis model: no reversal curves; batch points
-    assert full.spec.calibration.reversal_curves is False and full.spec.engine == "batch"
+    # calibrated as `calibrate` does (reversal curves: fitted self-sensing weights, cascade)
+    assert full.spec.calibration.reversal_curves is True and full.spec.engine == "batch"
     assert smoke.spec.calibration.reversal_curves is True  # the default: as `calibrate`
 
 
 @pytest.mark.timeout(1200)  # two calibrations, one with the hysteresis fit: ~25 s CPU
-def test_a_calibration_without_reversal_curves_fits_the_same_self_sensing_model() -> None:
+def test_a_calibration_without_reversal_curves_keeps_the_assumed_self_sensing_weights() -> None:
     import dataclasses
 
     from vo2rig.campaign.points import calibrate_draw
@@ -51,16 +52,15 @@ def test_a_calibration_without_reversal_curves_fits_the_same_self_sensing_model(
 
     full = load_campaign(CAMPAIGNS / "robustness.yaml")
     task = _calibration_task(full, 0)
-    assert task.reversal_curves is False
+    assert task.reversal_curves is True
     without, with_ = (calibrate_draw(dataclasses.replace(task, reversal_curves=flag))
                       for flag in (False, True))
-    assert without["ok"] and with_["ok"] and without["figures"] == with_["figures"]
-
-    def sensing(text: str) -> list[str]:
-        head = text.split("\nactuation:")[0].splitlines()
-        return [x for x in head if not x.startswith(("created:", "recording:"))]
-
-    assert sensing(without["model_text"]) == sensing(with_["model_text"])
+    assert without["ok"] and with_["ok"]
+    # the polynomial is fitted on the major loop alone either way; the Preisach weights are
+    # identified on the reversal curves only when they are recorded
+    assert without["figures"]["max_error_um"] == with_["figures"]["max_error_um"]
+    assert "identification: level-set" in without["model_text"]
+    assert "identification: reversal-curves" in with_["model_text"]
     assert "\nactuation: null" in without["model_text"]
     assert "kind: preisach-temperature" in with_["model_text"]
     assert without["cpu_s"] < with_["cpu_s"] / 3
