@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vo2rig.numeric import hat_weights
+
 
 def _update(stack: list[float], u: float) -> None:
     """Move the input to u: the wiping-out rule on a memory of alternating extrema.
@@ -283,17 +285,6 @@ def _features(temperature_C: np.ndarray, lo: float, h: float, n: int) -> np.ndar
     return out
 
 
-def _hats(t: np.ndarray, start: float, step: float, nodes: int) -> np.ndarray:
-    """Piecewise-linear interpolation weights of t on a uniform node grid (clamped)."""
-    f = np.clip((t - start) / step, 0.0, nodes - 1 - 1e-12)
-    i = f.astype(int)
-    w = f - i
-    out = np.zeros((len(t), nodes))
-    rows = np.arange(len(t))
-    out[rows, i] += 1.0 - w
-    out[rows, i + 1] += w
-    return out
-
 
 @dataclass(frozen=True)
 class FitSettings:
@@ -365,7 +356,7 @@ def fit_hysteresis(recordings: Sequence[tuple[np.ndarray, np.ndarray]],
         y = np.asarray(y, float)
         feats = _features(t, lo, h, n)[:: s.decimate]
         ts = t[:: s.decimate]
-        blocks_x.append(np.hstack([_hats(ts, t_lo, tstep, nodes), feats]))
+        blocks_x.append(np.hstack([hat_weights(ts, t_lo, tstep, nodes), feats]))
         blocks_y.append(y[:: s.decimate])
     X = np.vstack(blocks_x)
     Y = np.concatenate(blocks_y)
@@ -409,7 +400,7 @@ def _with_reversal_rows(X: np.ndarray, Y: np.ndarray, s: FitSettings, lo: float,
         a = lo + k * h
         for path in ([t_lo, a, a - d], [t_lo, t_hi, a, a + d]):
             tt = np.array(path, float)
-            f = np.hstack([_hats(tt, t_lo, tstep, nodes), _features(tt, lo, h, n)])
+            f = np.hstack([hat_weights(tt, t_lo, tstep, nodes), _features(tt, lo, h, n)])
             rows.append(f[-1] - f[-2])
     w = math.sqrt(s.reversal_weight * len(Y) / max(1, len(rows)))
     R = w * np.array(rows)

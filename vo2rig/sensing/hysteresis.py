@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vo2rig.numeric import hat_weights
 from vo2rig.sensing.branches import bin_means, moving_average, resample_on_centres
 from vo2rig.sensing.models import PreisachEvaluator
 
@@ -230,16 +231,6 @@ def plane_relays(x_lo: float, x_hi: float, cells: int, samples: np.ndarray | Non
     return u[j], u[i]
 
 
-def _hat_matrix(x: np.ndarray, start: float, step: float, nodes: int) -> np.ndarray:
-    f = np.clip((x - start) / step, 0.0, nodes - 1 - 1e-12)
-    i = f.astype(int)
-    w = f - i
-    out = np.zeros((len(x), nodes))
-    r = np.arange(len(x))
-    out[r, i] += 1.0 - w
-    out[r, i + 1] += w
-    return out
-
 
 def fit_preisach_plane(
     recordings: list[tuple[np.ndarray, np.ndarray]],
@@ -267,7 +258,7 @@ def fit_preisach_plane(
         x = np.asarray(x, dtype=float)
         rows = np.arange(0, len(x), max(1, s.decimate))
         feats = relay_states(x, low, high, x_lo, x_hi, rows)
-        xs.append(np.hstack([_hat_matrix(np.clip(x[rows], x_lo, x_hi), x_lo, tstep, nodes),
+        xs.append(np.hstack([hat_weights(np.clip(x[rows], x_lo, x_hi), x_lo, tstep, nodes),
                              feats]))
         ys.append(np.asarray(y, dtype=float)[rows])
     X = np.vstack(xs)
