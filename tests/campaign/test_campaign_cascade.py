@@ -2,8 +2,9 @@
 
 A tiny campaign (2 design draws x pid, cascade x a shortened step) in-process; every variant
 must give byte-identical tables to the reference run. Draw 1 of `design` cannot be
-calibrated (its stage clamps the current on the sweep): its cascade point is
-`calibration-failed` without a design.
+calibrated with the standard cycle (its stage clamps the current on the sweep), and these
+campaigns keep to it (`adapt_peak: false`): its cascade point is `calibration-failed`
+without a design.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ controllers: {controllers}
 experiments: [step]
 overrides:
   step: {{hold_s: 10.0, initial_s: 40.0, settle_s: 3.0}}
+calibration: {{adapt_peak: false}}
 """
 TABLES = ("results.csv", "summary.json", "summary.md")
 
@@ -131,7 +133,9 @@ def test_a_changed_dependency_is_refused(reference, tmp_path: Path) -> None:  # 
                        .replace("hold_s: 10.0", "hold_s: 11.0"))
     with pytest.raises(ConfigError, match=r"changed experiment step \(file, overrides\)"):
         run_campaign(load_campaign(changed), out, workers=1, figures=False)
-    other = _write(tmp_path / "o.yaml", extra="calibration: {rate_C_per_s: 0.3}\n")
+    other = tmp_path / "o.yaml"
+    other.write_text(BODY.format(family=FAMILY, controllers="[pid, cascade]")
+                     .replace("adapt_peak: false", "adapt_peak: false, rate_C_per_s: 0.3"))
     with pytest.raises(ConfigError, match="changed calibration settings"):
         run_campaign(load_campaign(other), out, workers=1, figures=False)
 

@@ -134,3 +134,83 @@ def test_calibrate_json_reports_every_model_on_fit_and_validation_sets(
                  "--minor-run", s["minor_loop_run"], "--forc-run", s["reversal_curves_run"],
                  "--out", str(again), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["self_sensing_errors"] == errors
+
+
+def test_a_missed_peak_suggests_one_the_stage_can_hold() -> None:
+    t = np.arange(0, 600, 0.125)
+    ref = np.interp(t, [0, 100, 400, 600], [20, 20, 85, 85])
+    temp = np.minimum(ref, 60.2)
+    asked = np.where(ref > 60, -2.0, -0.5)
+    bad = check_program(_record(t, ref, temp, asked, np.maximum(asked, -0.6)))
+    # PEAK_MARGIN_C below the highest temperature reached, rounded down to 0.5 C
+    assert bad.suggested_peak_C == 57.0
+    assert "(a peak this stage can hold: --peak-C 57)" in bad.problems[-1]
+    assert bad.as_dict()["suggested_peak_C"] == 57.0
+    ok = check_program(_record(t, ref, ref, -np.ones_like(t), -np.ones_like(t)))
+    assert ok.suggested_peak_C is None
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--peak-C", "warm"], "--peak-C: expected a temperature in C or `auto`, got 'warm'"),
+    (["--peak-C", "nan"], "--peak-C: expected a temperature in C or `auto`"),
+    (["--peak-C", "65"], "expected a peak from 70 C"),
+    (["--peak-C", "95"], "to safety.temperature_max_C (92 C), got 95 C"),
+    (["--peak-C", "80", "--from-run", "/nonexistent"], "--peak-C records the cycles itself"),
+])
+def test_a_bad_peak_is_refused_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                       args: list[str], message: str) -> None:
+    cfg = _config(tmp_path)
+    rc = main(["calibrate", "--config", str(cfg), *FAST, *args, "--out",
+               str(tmp_path / "m.yaml"), "--runs-dir", str(tmp_path / "runs")])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and "Traceback" not in err
+    assert not (tmp_path / "m.yaml").exists() and not (tmp_path / "runs").exists()
+
+
+def _runs_by_name(runs: Path) -> list[str]:
+    return sorted(json.loads((d / "meta.json").read_text())["experiment"]["name"]
+                  for d in runs.iterdir())
+
+
+@pytest.mark.slow
+def test_peak_auto_calibrates_a_stage_that_cannot_hold_85C(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # 1.0 A holds about 25 + 4.25 + 50.55 = 79.8 C: the standard cycle clamps and misses 85 C
+    cfg = _config(tmp_path, limit_A=1.0)
+    out = tmp_path / "model.yaml"
+    runs = tmp_path / "runs"
+    assert main(["calibrate", "--config", str(cfg), *FAST, "--out", str(out),
+                 "--runs-dir", str(runs)]) == 1
+    err = capsys.readouterr().err
+    assert "the 85 C peak was not reached" in err and "--peak-C 76.5" in err
+    assert not out.exists()
+    assert _runs_by_name(runs) == ["sweep"]  # the failed major loop only: nothing else ran
+    auto = tmp_path / "auto"
+    assert main(["calibrate", "--config", str(cfg), *FAST, "--peak-C", "auto", "--json",
+                 "--out", str(out), "--runs-dir", str(auto)]) == 0
+    s = json.loads(capsys.readouterr().out)
+    program = s["program"][0]
+    # at this 0.5 C/s the ramp still clamps too long at 76.5 C: the next try, 3 C lower, holds
+    assert program["problems"] == [] and program["peak_requested_C"] == 73.5
+    assert program["peak_reached_C"] > 72.5
+    assert s["max_error_um"] < 2.0 and out.exists()
+    # the standard attempt, one at 76.5 C, then the whole calibration at 73.5 C
+    assert _runs_by_name(auto) == ["sweep", "sweep", "sweep", "sweep-forc"]
+    # the same peak given by hand gives the same model
+    by_hand = tmp_path / "by-hand.yaml"
+    assert main(["calibrate", "--config", str(cfg), *FAST, "--peak-C", "73.5", "--json",
+                 "--out", str(by_hand), "--runs-dir", str(tmp_path / "hand")]) == 0
+    assert json.loads(capsys.readouterr().out)["max_error_um"] == s["max_error_um"]
+
+
+@pytest.mark.slow
+def test_peak_auto_gives_up_below_the_transition(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _config(tmp_path, limit_A=0.6)  # holds ~60 C: a peak there misses the transition
+    out = tmp_path / "model.yaml"
+    assert main(["calibrate", "--config", str(cfg), *FAST, "--peak-C", "auto", "--out",
+                 str(out), "--runs-dir", str(tmp_path / "runs")]) == 1
+    err = capsys.readouterr().err
+    assert "the 85 C peak was not reached" in err and "no model was written" in err
+    assert not out.exists()
+    assert _runs_by_name(tmp_path / "runs") == ["sweep"]

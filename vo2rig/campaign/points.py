@@ -45,7 +45,8 @@ from vo2rig.plant.family import Family, load_family
 METRICS = ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma",
            "self_sensing_rmse_um")
 PARAM_PREFIX = "p_"  # results.csv: the draw's parameters are columns p_<name>
-CALIBRATION_FIGURES = ("max_error_um", "hysteresis_model_max_error_um",
+CALIBRATION_FIGURES = ("peak_C",  # the major loop's peak: 85 C, or lower on a weak stage
+                       "max_error_um", "hysteresis_model_max_error_um",
                        "hysteresis_model_rms_error_um",
                        # both models on the minor loops (`sweep-minor`), never fitted on
                        "polynomial_minor_loop_rms_error_um",
@@ -86,6 +87,7 @@ class CalibrationTask:
     calibration_seed: int
     reversal_curves: bool = True
     work_dir: str | None = None  # parent of the task's temporary directory
+    adapt_peak: bool = True
 
 
 @dataclass(frozen=True)
@@ -152,7 +154,7 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     """{"index", "ok", "model_text" | "error", "figures", "cpu_s"} for the task's draw."""
     from vo2rig.config.schema import ConfigError
     from vo2rig.drivers.base import DriverError
-    from vo2rig.experiments.calibrate import calibrate
+    from vo2rig.experiments.calibrate import calibrate, calibrate_adapting_peak
     from vo2rig.sensing.branches import CalibrationError
 
     loaded = _draw_config(task)
@@ -164,10 +166,10 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
                  "settle_s": task.settle_s}
     tmp = _task_dir(task.work_dir, "calibration")
     try:
-        cal = calibrate(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
-                        overrides=overrides, minor_loops=True,
-                        reversal_curves=task.reversal_curves)
-        s = cal.result.summary()
+        how = calibrate_adapting_peak if task.adapt_peak else calibrate
+        cal = how(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
+                  overrides=overrides, minor_loops=True, reversal_curves=task.reversal_curves)
+        s = {**cal.result.summary(), "peak_C": cal.checks[0].peak_requested_C}
         return {"index": task.index, "ok": True, "error": None,
                 "model_text": (tmp / "model.yaml").read_text(),
                 "figures": {k: _finite(s.get(k)) for k in CALIBRATION_FIGURES}}

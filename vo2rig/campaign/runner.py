@@ -327,7 +327,8 @@ def _calibration_task(campaign: Campaign, index: int,
                       work_dir: str | None = None) -> CalibrationTask:
     c, fam = campaign.spec.calibration, campaign.family
     return CalibrationTask(str(fam.path), fam.sha256, campaign.seed, index, c.rate_C_per_s,
-                           c.hold_s, c.settle_s, c.seed, c.reversal_curves, work_dir)
+                           c.hold_s, c.settle_s, c.seed, c.reversal_curves, work_dir,
+                           c.adapt_peak)
 
 
 def _take_group(queue: deque[Point], size: int) -> list[Point]:

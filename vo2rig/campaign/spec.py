@@ -66,6 +66,11 @@ class CalibrationSettings:
     # false: without them (`calibrate --no-reversal-curves`): the self-sensing Preisach weights
     # are the assumed level-set ones, no `cascade` model, much less CPU (README, "Campaigns")
     reversal_curves: bool = True
+    # a stage that cannot hold the cycles' 85 C peak at its current limit is calibrated once
+    # more with the peak its failed major loop suggests, as `calibrate --peak-C auto` (a lab
+    # runs the same cycles to what its stage reaches); false: such draws are
+    # `calibration-failed`
+    adapt_peak: bool = True
 
 
 @dataclass(frozen=True)
@@ -217,6 +222,16 @@ def load_campaign(path: str | Path) -> Campaign:
     return Campaign(path.stem, path, spec, family, seed, seed_set, _sha_json(depends), depends)
 
 
+# calibration settings added later whose default is not what earlier campaigns ran:
+# a directory written before `adapt_peak` existed left weak stages `calibration-failed`
+_BEFORE_SETTING = {"adapt_peak": False}
+
+
+def _calibration_settings(written: dict[str, Any]) -> dict[str, Any]:
+    """The calibration settings a spec ran with (settings added since: as before them)."""
+    return {**to_plain(CalibrationSettings()), **_BEFORE_SETTING, **written}
+
+
 def _sha_json(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
@@ -236,8 +251,7 @@ def depends_for(spec: dict[str, Any], family: Family, seed: int,
     exp_dir, ctrl_dir = _dirs(family)
     overrides = spec.get("overrides") or {}
     common = {"family": family.sha256, "seed": seed, "seed_set": seed_set,
-              # a spec written before a setting existed had its default
-              "calibration": {**to_plain(CalibrationSettings()), **spec["calibration"]},
+              "calibration": _calibration_settings(spec["calibration"]),
               "sweep": _file_sha(exp_dir / "sweep.yaml"),
               "sweep-forc": _file_sha(exp_dir / "sweep-forc.yaml")}
     experiments = {e: {"file": _file_sha(exp_dir / f"{e}.yaml"),
@@ -288,7 +302,7 @@ def merge_depends(campaign: Campaign, meta: dict[str, Any], where: str) -> dict[
                           "this one before its files changed): use a new --out")
     new = campaign.depends
     common = dict(old["common"])  # settings added since: their defaults
-    common["calibration"] = {**to_plain(CalibrationSettings()), **common.get("calibration", {})}
+    common["calibration"] = _calibration_settings(common.get("calibration", {}))
     old = {**old, "common": common}
     changed = []
     for key, name in (("family", "the family or its base rig"), ("seed", "the draws' seed"),

@@ -29,6 +29,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-reversal-curves", action="store_true",
                    help="skip the FORC cycle (Preisach weights assumed, not fitted; no "
                         "deflection-temperature model: no `cascade`)")
+    p.add_argument("--peak-C", metavar="C|auto",
+                   help="cap every cycle's turning points at this temperature, for a stage "
+                        "that cannot hold the standard 85 C at its current limit; `auto`: "
+                        "the standard cycle, then once more at the peak the failed one "
+                        "suggests")
     p.add_argument("--from-run", metavar="DIR",
                    help="refit from this major-loop record (a sweep run) instead of running it")
     p.add_argument("--minor-run", metavar="DIR",
@@ -45,12 +50,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _peak(text: str | None) -> float | str | None:
+    """--peak-C: None, "auto" or a finite temperature (its range is checked with the rig's)."""
+    import math
+
+    if text is None or text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise CliError(f"--peak-C: expected a temperature in C or `auto`, got {text!r}")
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from vo2rig.cli.progress import for_command
     from vo2rig.config.rig import load_config
-    from vo2rig.experiments.calibrate import calibrate, fit_runs
+    from vo2rig.experiments.calibrate import calibrate, calibrate_adapting_peak, fit_runs
     from vo2rig.experiments.definitions import parse_overrides
     from vo2rig.experiments.program_check import ProgramNotFollowed
     from vo2rig.sensing.branches import CalibrationError
@@ -60,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--minor-run needs --from-run")
     if args.from_run and args.daemon:
         raise CliError("--from-run and --daemon exclude each other")
+    peak_C = _peak(args.peak_C)
+    if args.peak_C is not None and (args.from_run or args.daemon):
+        raise CliError("--peak-C records the cycles itself: not with --from-run or --daemon")
     loaded = load_config(args.config)
     overrides = parse_overrides(args.set)
     progress = for_command(args.json)
@@ -73,9 +96,12 @@ def run(args: argparse.Namespace) -> int:
                            out=args.out, progress=progress,
                            forc=Path(args.forc_run) if getattr(args, "forc_run", None) else None)
         else:
-            cal = calibrate(loaded, out=args.out, runs_dir=args.runs_dir, overrides=overrides,
-                            minor_loops=not args.no_minor_loops,
-                            reversal_curves=not args.no_reversal_curves, progress=progress)
+            how = calibrate_adapting_peak if peak_C == "auto" else calibrate
+            cal = how(loaded, out=args.out, runs_dir=args.runs_dir, overrides=overrides,
+                      minor_loops=not args.no_minor_loops,
+                      reversal_curves=not args.no_reversal_curves,
+                      peak_C=peak_C if isinstance(peak_C, float) else None,
+                      progress=progress)
     except ProgramNotFollowed as exc:
         for check in exc.checks:
             for problem in check.problems:

@@ -99,22 +99,78 @@ def fit_actuation(major: Recording, forc: Recording, minor: Recording | None,
     return model, figs
 
 
+# Below this a capped peak leaves most films' transition out of the calibration
+# (lab-spread's heating 50 % points reach 74 C): `calibrate` refuses it.
+MIN_PEAK_C = 70.0
+
+
+def capped_program(loaded: LoadedConfig, experiment: str, overrides: dict[str, Any] | None,
+                   peak_C: float | None) -> dict[str, Any] | None:
+    """`overrides` for one calibration cycle with its turning points capped at `peak_C`.
+
+    For a stage that cannot hold the standard 85 C peak at its current limit (as a lab would
+    run the same cycles on it, `calibrate --peak-C`): every turning point above the peak
+    becomes the peak, so the major loop, the minor loops and the reversal curves keep their
+    shape below it."""
+    if peak_C is None:
+        return overrides
+    if not MIN_PEAK_C <= peak_C <= loaded.rig.safety.temperature_max_C:
+        raise ConfigError("--peak-C", "", f"expected a peak from {MIN_PEAK_C:g} C (below it "
+                          "the transition is not calibrated) to safety.temperature_max_C "
+                          f"({loaded.rig.safety.temperature_max_C:g} C), got {peak_C:g} C")
+    from vo2rig.experiments import definitions as defs
+
+    exp = defs.load_experiment(defs.experiments_dir(loaded.path), experiment, overrides)
+    points = [min(float(p), peak_C) for p in exp.params.turning_points_C]
+    return {**(overrides or {}), "turning_points_C": points}
+
+
 def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | None = None,
               overrides: dict[str, Any] | None = None, minor_loops: bool = True,
-              reversal_curves: bool = True, log: Any = None,
+              reversal_curves: bool = True, peak_C: float | None = None, log: Any = None,
               progress: Progress = NO_PROGRESS) -> Calibration:
+    """Record the calibration cycles (turning points capped at `peak_C` if given) and fit.
+
+    Raises ProgramNotFollowed as soon as the major loop did not follow its program, before
+    the other cycles are recorded: their peaks are the same or lower."""
     simulated = loaded.rig.driver.simulated  # a simulated driver runs on the virtual clock
     clock = VirtualClock() if simulated else WallClock()
+    cycles = {name: capped_program(loaded, name, overrides, peak_C)
+              for name in ("sweep", "sweep-minor", "sweep-forc")}
     bench = Bench(loaded, clock, runs_dir=runs_dir, log=log, self_sensing=False)
     bench.open()
     try:
-        major = record_cycle(bench, "sweep", overrides, progress)
-        minor = record_cycle(bench, "sweep-minor", overrides, progress) if minor_loops else None
-        forc = (record_cycle(bench, "sweep-forc", overrides, progress) if reversal_curves
-                else None)
+        major = record_cycle(bench, "sweep", cycles["sweep"], progress)
+        first = check_program(_sweep_record(major, "major loop"))
+        if first.problems:
+            raise ProgramNotFollowed([first])
+        minor = (record_cycle(bench, "sweep-minor", cycles["sweep-minor"], progress)
+                 if minor_loops else None)
+        forc = (record_cycle(bench, "sweep-forc", cycles["sweep-forc"], progress)
+                if reversal_curves else None)
     finally:
         bench.close()
     return fit_runs(loaded, major, minor, out=out, forc=forc, progress=progress)
+
+
+# a weak stage's peak is lowered at most this often (each time by PEAK_MARGIN_C or more)
+PEAK_ATTEMPTS = 4
+
+
+def calibrate_adapting_peak(loaded: LoadedConfig, **kwargs: Any) -> Calibration:
+    """`calibrate`; if the stage could not hold the major loop's peak at its current limit,
+    again with the lower peak the failed major loop suggests, up to PEAK_ATTEMPTS in all
+    (`calibrate --peak-C auto`, campaigns). The other cycles run only once the major loop
+    followed its program, so a failed attempt costs one major-loop sweep."""
+    for _ in range(PEAK_ATTEMPTS - 1):
+        try:
+            return calibrate(loaded, **kwargs)
+        except ProgramNotFollowed as exc:
+            suggested = exc.checks[0].suggested_peak_C
+            if len(exc.checks) > 1 or suggested is None or suggested < MIN_PEAK_C:
+                raise
+            kwargs = {**kwargs, "peak_C": suggested}
+    return calibrate(loaded, **kwargs)
 
 
 def _sweep_record(run_dir: Path, what: str) -> RunData:

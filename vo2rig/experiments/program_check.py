@@ -6,6 +6,7 @@ the score of the daemon's `calibrate` experiment kind.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,6 +25,12 @@ PEAK_TOLERANCE_C = 1.0
 OFF_TRACK_C = 2.0
 MAX_STRETCH_S = 30.0
 _CLAMP_A = 1e-3
+# A stage that cannot follow the program to its peak at the current limit gets a suggested
+# peak: PEAK_MARGIN_C below the highest temperature it reached (or below the asked peak when
+# it got there with the current clamped). The hold at the top brings a clamped stage close to
+# its steady state at the limit, so 3 C below it (about 0.06 A at 50 C/A) leaves the law
+# headroom; on the ramp it may still meet the limit briefly. Rounded down to 0.5 C.
+PEAK_MARGIN_C = 3.0
 
 
 @dataclass(frozen=True)
@@ -37,13 +44,16 @@ class ProgramCheck:
     longest_off_track_s: float
     max_current_A: float
     problems: tuple[str, ...]
+    # with a peak or clamp problem: a peak this stage can hold (`calibrate --peak-C`)
+    suggested_peak_C: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"run": self.run, "peak_requested_C": round(self.peak_requested_C, 3),
                 "peak_reached_C": round(self.peak_reached_C, 3),
                 "longest_clamp_s": round(self.longest_clamp_s, 3),
                 "longest_off_track_s": round(self.longest_off_track_s, 3),
-                "max_current_A": round(self.max_current_A, 4), "problems": list(self.problems)}
+                "max_current_A": round(self.max_current_A, 4), "problems": list(self.problems),
+                "suggested_peak_C": self.suggested_peak_C}
 
 
 class ProgramNotFollowed(CalibrationError):
@@ -85,7 +95,9 @@ def check_program(data: RunData) -> ProgramCheck:
     peak_asked, peak = float(np.max(ref)), float(np.nanmax(temp))
     max_current = float(np.max(np.abs(applied)))
     problems = []
-    if peak < peak_asked - PEAK_TOLERANCE_C:
+    suggested = None
+    if peak < peak_asked - PEAK_TOLERANCE_C or longest_clamp > MAX_STRETCH_S:
+        suggested = _holdable_peak(peak_asked, peak)
         why = ("the current source or its limit (safety.current_limit_A) cannot reach it"
                if longest_clamp > MAX_STRETCH_S else "the program ramps or holds too briefly "
                "for the stage, or the Peltier is not coupled to it")
@@ -97,5 +109,12 @@ def check_program(data: RunData) -> ProgramCheck:
     if off_track > MAX_STRETCH_S:
         problems.append(f"the temperature was off its reference by more than {OFF_TRACK_C:g} C "
                         f"for {off_track:.0f} s in a row")
+    if suggested is not None and problems:
+        problems[-1] += f" (a peak this stage can hold: --peak-C {suggested:g})"
     return ProgramCheck(run, peak_asked, peak, longest_clamp, off_track, max_current,
-                        tuple(problems))
+                        tuple(problems), suggested if problems else None)
+
+
+def _holdable_peak(peak_asked: float, peak: float) -> float:
+    """The peak to ask for instead (PEAK_MARGIN_C below what was reached)."""
+    return math.floor(2.0 * (min(peak, peak_asked) - PEAK_MARGIN_C)) / 2.0
