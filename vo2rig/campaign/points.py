@@ -149,6 +149,32 @@ def _timed(fn: Callable[[Any], dict[str, Any]]) -> Callable[[Any], dict[str, Any
     return timed
 
 
+# What a campaign's model files name as their recording: the major loop's run id without
+# its wall-clock stamp (the run records are temporary), so a calibration depends on the
+# draw alone, whichever engine computed it.
+RECORDING_ID = "sweep-temperature-pid"
+
+
+def _calibration_config(task: CalibrationTask) -> LoadedConfig:
+    """The draw's rig with the calibration's noise seed."""
+    loaded = _draw_config(task)
+    rig = loaded.rig
+    rig = dataclasses.replace(rig, plant=dataclasses.replace(rig.plant,
+                                                             seed=task.calibration_seed))
+    return dataclasses.replace(loaded, rig=rig)
+
+
+def _cycle_overrides(task: CalibrationTask) -> dict[str, Any]:
+    return {"rate_C_per_s": task.rate_C_per_s, "hold_s": task.hold_s,
+            "settle_s": task.settle_s}
+
+
+def _calibrated(task: CalibrationTask, cal: Any, model_text: str) -> dict[str, Any]:
+    s = {**cal.result.summary(), "peak_C": cal.checks[0].peak_requested_C}
+    return {"index": task.index, "ok": True, "error": None, "model_text": model_text,
+            "figures": {k: _finite(s.get(k)) for k in CALIBRATION_FIGURES}}
+
+
 @_timed
 def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     """{"index", "ok", "model_text" | "error", "figures", "cpu_s"} for the task's draw."""
@@ -157,27 +183,77 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     from vo2rig.experiments.calibrate import calibrate, calibrate_adapting_peak
     from vo2rig.sensing.branches import CalibrationError
 
-    loaded = _draw_config(task)
-    rig = loaded.rig
-    rig = dataclasses.replace(rig, plant=dataclasses.replace(rig.plant,
-                                                             seed=task.calibration_seed))
-    loaded = dataclasses.replace(loaded, rig=rig)
-    overrides = {"rate_C_per_s": task.rate_C_per_s, "hold_s": task.hold_s,
-                 "settle_s": task.settle_s}
+    loaded = _calibration_config(task)
     tmp = _task_dir(task.work_dir, "calibration")
     try:
         how = calibrate_adapting_peak if task.adapt_peak else calibrate
         cal = how(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
-                  overrides=overrides, minor_loops=True, reversal_curves=task.reversal_curves)
-        s = {**cal.result.summary(), "peak_C": cal.checks[0].peak_requested_C}
-        return {"index": task.index, "ok": True, "error": None,
-                "model_text": (tmp / "model.yaml").read_text(),
-                "figures": {k: _finite(s.get(k)) for k in CALIBRATION_FIGURES}}
+                  overrides=_cycle_overrides(task), minor_loops=True,
+                  reversal_curves=task.reversal_curves, recording_id=RECORDING_ID)
+        return _calibrated(task, cal, (tmp / "model.yaml").read_text())
     except (ConfigError, CalibrationError, DriverError) as exc:
         # run ids carry the wall-clock start: dropped, so the table depends on the draw alone
         error = _clean_message(str(exc), tmp)
         return {"index": task.index, "ok": False, "error": error, "model_text": None,
                 "figures": dict.fromkeys(CALIBRATION_FIGURES)}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class CalibrationBatchTask:
+    """Several draws' calibrations at once (`engine: batch`): one scalar task per draw, all
+    with the same family, seeds and calibration settings."""
+
+    tasks: tuple[CalibrationTask, ...]
+
+
+def _batch_key(task: CalibrationTask) -> CalibrationTask:
+    return dataclasses.replace(task, index=0)
+
+
+@_timed
+def calibrate_draws(task: CalibrationBatchTask) -> dict[str, Any]:
+    """{"results": `calibrate_draw`'s result for each draw, in order, "scalar_indices": the
+    draws calibrated by the scalar path, "cpu_s"}.
+
+    The draws' cycles run together on the batch rig (`calibrate_batch`), each draw's fits
+    on its own; a draw the batch form leaves without a calibration (its major loop did not
+    follow the program at the standard peak, a safety fault, a failed fit) is calibrated
+    by `calibrate_draw` (the scalar path, lowering its peak), so every result is the scalar
+    one. A draw's `cpu_s` is its share of the shared cycles plus its own fits (and its
+    scalar calibration, if any)."""
+    from vo2rig.experiments.batch_calibrate import calibrate_batch
+
+    tasks = task.tasks
+    if not tasks:
+        return {"results": []}
+    first = _batch_key(tasks[0])
+    if any(_batch_key(t) != first for t in tasks):
+        raise ValueError("a calibration batch needs one family, seed and calibration setting")
+    loadeds = [_calibration_config(t) for t in tasks]
+    tmp = _task_dir(tasks[0].work_dir, "calibrations")
+    try:
+        cpu = time.process_time()
+        outs = [str(tmp / f"{t.index}.yaml") for t in tasks]
+        batch = calibrate_batch(loadeds[0], [c.rig.plant for c in loadeds], outs,
+                                overrides=_cycle_overrides(tasks[0]), minor_loops=True,
+                                reversal_curves=tasks[0].reversal_curves,
+                                recording_id=RECORDING_ID)
+        shared = time.process_time() - cpu - sum(b.fit_cpu_s for b in batch)
+        results = []
+        for t, b, out in zip(tasks, batch, outs, strict=True):
+            share = shared / len(tasks) + b.fit_cpu_s
+            if b.calibration is not None:
+                res = _calibrated(t, b.calibration, Path(out).read_text())
+                res["cpu_s"] = share
+            else:
+                res = calibrate_draw(t)
+                res["cpu_s"] += share
+            results.append(res)
+        # the draws calibrated by the scalar path (timing and tests: never in the table)
+        scalar = [t.index for t, b in zip(tasks, batch, strict=True) if b.calibration is None]
+        return {"results": results, "scalar_indices": scalar}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

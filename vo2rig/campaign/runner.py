@@ -34,6 +34,7 @@ import contextlib
 import datetime as dt
 import fcntl
 import json
+import math
 import multiprocessing
 import os
 import shutil
@@ -49,10 +50,12 @@ from vo2rig.campaign.points import (
     PER_DRAW_DESIGN,
     TMP_PREFIX,
     BatchTask,
+    CalibrationBatchTask,
     CalibrationTask,
     DesignTask,
     PointTask,
     calibrate_draw,
+    calibrate_draws,
     design_draw,
     run_batch_points,
     run_point,
@@ -405,8 +408,10 @@ def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
     """The scheduling loop: points first, then designs, then calibrations, as slots free up.
 
     A draw's points wait for its calibration, its `cascade` points for its design too. With
-    `engine: batch` the batch points wait until every draw is calibrated (a batch gathers
-    many draws); points of controllers without a batch form (`cascade`) run scalar.
+    `engine: batch` the draws are calibrated in batches too (up to `batch_size` draws a
+    task, `calibrate_draws`), and the batch points wait until every draw is calibrated (a
+    batch gathers many draws); points of controllers without a batch form (`cascade`) run
+    scalar.
     """
     campaign = st.campaign
     batch = campaign.spec.engine == "batch"
@@ -478,6 +483,14 @@ def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
                 index = design_queue.popleft()
                 inflight[pool.submit(design_draw, st.design_task(index))] = ("design", index)
                 bar.designing += 1
+            elif cal_queue and batch:
+                # batches of up to batch_size draws, spread over the slots
+                size = max(1, min(campaign.spec.batch_size,
+                                  math.ceil(len(cal_queue) / pool.slots)))
+                indices = [cal_queue.popleft() for _ in range(min(size, len(cal_queue)))]
+                inflight[pool.submit(calibrate_draws, CalibrationBatchTask(tuple(
+                    st.calibration_task(i) for i in indices)))] = ("calibrations", indices)
+                bar.calibrating += len(indices)
             elif cal_queue:
                 index = cal_queue.popleft()
                 inflight[pool.submit(calibrate_draw, st.calibration_task(index))] = (
@@ -492,12 +505,14 @@ def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
             kind, what = inflight.pop(fut)
             result = fut.result()
             st.cpu_s += float(result.get("cpu_s") or 0.0)
-            if kind == "calibration":
-                atomic_write_json(st.out / "calibrations" / f"{what}.json", result)
-                st.cals[what] = result
-                st.n_cals += 1
-                bar.calibrating -= 1
-                release(what, front=True)
+            if kind in ("calibration", "calibrations"):
+                for cal in result["results"] if kind == "calibrations" else [result]:
+                    index = int(cal["index"])
+                    atomic_write_json(st.out / "calibrations" / f"{index}.json", cal)
+                    st.cals[index] = cal
+                    st.n_cals += 1
+                    bar.calibrating -= 1
+                    release(index, front=True)
             elif kind == "design":
                 (st.out / "designs").mkdir(exist_ok=True)
                 atomic_write_json(st.out / "designs" / f"{what}.json", result)

@@ -60,8 +60,9 @@ from vo2rig.experiments.bench import load_sensing_models
 from vo2rig.experiments.controllers import bind_controller
 from vo2rig.experiments.programs import MultisineProgram, StepProgram
 from vo2rig.loop import safety as sf
+from vo2rig.loop.config import SafetyConfig
 from vo2rig.loop.cycle import Program
-from vo2rig.plant.batch import BatchRig
+from vo2rig.plant.batch import BatchRig, BatchSample
 from vo2rig.plant.config import PlantConfig
 from vo2rig.sensing.config import SensingConfig
 from vo2rig.sensing.estimator import Estimator
@@ -640,6 +641,86 @@ def _rtd_temperature(rig: RigConfig, ohm: np.ndarray) -> np.ndarray:
     return np.where(disc < 0.0, np.nan, t)
 
 
+def _convert(rig: RigConfig, raw: BatchSample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The raw channels in engineering units, as the cycle converts them: (film resistance,
+    RTD temperature, PSD deflection)."""
+    ch = rig.channels
+    film_V = raw.film_V
+    gap = ch.divider.excitation_V - film_V
+    with np.errstate(divide="ignore", invalid="ignore"):
+        resistance = np.where(gap <= 0.0, math.inf, ch.divider.reference_ohm * film_V / gap)
+    temperature = _rtd_temperature(rig, raw.rtd_ohm)
+    actual = (raw.psd_V - ch.psd.offset_V) / ch.psd.sensitivity_V_per_um
+    return resistance, temperature, actual
+
+
+def _limit(want: np.ndarray, last: np.ndarray, max_step: float, limit: float) -> np.ndarray:
+    """`vo2rig.loop.safety.OutputLimiter.apply`: the slew limit, then the current limit."""
+    lo, hi = last - max_step, last + max_step
+    u = np.where(want > hi, hi, np.where(want < lo, lo, want))
+    return np.where(u > limit, limit, np.where(u < -limit, -limit, u))
+
+
+class _BatchSafety:
+    """`vo2rig.loop.safety.Safety` for N points (the stuck check's memory per point)."""
+
+    def __init__(self, cfg: SafetyConfig, n: int) -> None:
+        self.cfg = cfg
+        self.last = np.full((3, n), np.nan)
+        self.since = np.zeros((3, n))
+        self.i0 = np.zeros((3, n))
+        self.t0 = np.zeros((3, n))
+        self.moved = np.full((3, n), math.inf)
+
+    def check(self, t: float, raw: BatchSample, resistance: np.ndarray,
+              temperature: np.ndarray, actual: np.ndarray, y_self: np.ndarray | None,
+              last_applied: np.ndarray, sensing_fault: np.ndarray | None) -> np.ndarray:
+        """Per point 1 + the index in CHECKS of the first check that trips, 0 if none.
+
+        `y_self` None: no self-sensing (the cycle's Safety with self_sensing=False);
+        `sensing_fault`: the estimator's latched fault per point, if any."""
+        saf = self.cfg
+        film_V, psd_V, rtd_ohm = raw.film_V, raw.psd_V, raw.rtd_ohm
+        code = np.zeros(film_V.shape, dtype=np.int64)
+
+        def trip(mask: np.ndarray, name: str) -> None:
+            code[(code == 0) & mask] = CHECKS.index(name) + 1
+
+        trip(np.isnan(film_V) | np.isnan(psd_V) | np.isnan(rtd_ohm) | np.isnan(temperature),
+             sf.SENSOR_NAN)
+        trip(temperature > saf.temperature_max_C, sf.OVER_TEMPERATURE)
+        trip(temperature < saf.temperature_min_C, sf.UNDER_TEMPERATURE)
+        trip(resistance > saf.film_open_ohm, sf.FILM_OPEN)
+        trip(resistance < saf.film_short_ohm, sf.FILM_SHORT)
+        trip(np.abs(psd_V) >= saf.psd_saturation_V, sf.PSD_SATURATED)
+        out_of_range = ~((saf.deflection_min_um <= actual) & (actual <= saf.deflection_max_um))
+        if y_self is not None:
+            out_of_range |= ~((saf.deflection_min_um <= y_self)
+                              & (y_self <= saf.deflection_max_um))
+        trip(out_of_range, sf.DEFLECTION_RANGE)
+        # loop.safety.Stuck: all channels frozen together, or one frozen stuck_s after the
+        # current (applied while the sample was taken) or the RTD temperature left its value
+        reached = code == 0
+        for c, v in enumerate((film_V, psd_V, rtd_ohm)):
+            changed = v != self.last[c]
+            upd = reached & changed
+            self.last[c] = np.where(upd, v, self.last[c])
+            self.since[c] = np.where(upd, t, self.since[c])
+            self.i0[c] = np.where(upd, last_applied, self.i0[c])
+            self.t0[c] = np.where(upd, temperature, self.t0[c])
+            evidence = np.abs(last_applied - self.i0[c]) > saf.stuck_current_A
+            if c != 2:  # the RTD witnesses the film and the PSD
+                evidence |= np.abs(temperature - self.t0[c]) > saf.stuck_temperature_C
+            moved = reached & ~changed & np.isinf(self.moved[c]) & evidence
+            self.moved[c] = np.where(upd, math.inf, np.where(moved, t, self.moved[c]))
+        stuck = (t - self.since.max(axis=0) >= saf.stuck_s) | (
+            t - self.moved >= saf.stuck_s).any(axis=0)
+        trip(reached & stuck, sf.SENSOR_STUCK)
+        if sensing_fault is not None:
+            trip(sensing_fault, sf.SENSING)
+        return code
+
+
 def run_batch(rig: RigConfig, points: BatchPoints, *,
               keep: Sequence[str] = ()) -> BatchResult:
     """Run every point's experiment to its end on the virtual clock, all points at once.
@@ -684,7 +765,6 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     n_ticks = int(max(math.ceil(d / period) + 1 for d in durations))
     t_run_all = np.arange(n_ticks) * period
     refs, rgroup, dists, dgroup = _program_arrays(points.programs, t_run_all)
-    ch = rig.channels
     metrics = _Metrics(n, points.step)
     samples = {k: np.full((n, n_ticks), np.nan) for k in keep}
     active = np.ones(n, dtype=bool)
@@ -693,11 +773,7 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     fault_t: list[float | None] = [None] * n
     ticks = np.zeros(n, dtype=np.int64)
     last_applied = np.zeros(n)  # the output limiter's memory
-    stuck_last = np.full((3, n), np.nan)
-    stuck_since = np.zeros((3, n))
-    stuck_i0 = np.zeros((3, n))
-    stuck_t0 = np.zeros((3, n))
-    stuck_moved = np.full((3, n), math.inf)
+    safety = _BatchSafety(rig.safety, n)
     zeros = np.zeros(n)
     law.reset(zeros)
 
@@ -706,48 +782,10 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
         if k:
             rigs.advance()
         raw = rigs.sample()
-        film_V, psd_V, rtd_ohm = raw.film_V, raw.psd_V, raw.rtd_ohm
-        gap = ch.divider.excitation_V - film_V
-        with np.errstate(divide="ignore", invalid="ignore"):
-            resistance = np.where(gap <= 0.0, math.inf, ch.divider.reference_ohm * film_V / gap)
-        temperature = _rtd_temperature(rig, rtd_ohm)
-        actual = (psd_V - ch.psd.offset_V) / ch.psd.sensitivity_V_per_um
+        resistance, temperature, actual = _convert(rig, raw)
         y_self = est.update(resistance)
-        # the safety checks, in the order of Safety.checks: the first that trips names it
-        code = np.zeros(n, dtype=np.int64)  # 1 + index in CHECKS of the first that trips
-
-        def trip(mask: np.ndarray, name: str, code: np.ndarray = code) -> None:
-            code[(code == 0) & mask] = CHECKS.index(name) + 1
-
-        trip(np.isnan(film_V) | np.isnan(psd_V) | np.isnan(rtd_ohm) | np.isnan(temperature),
-             sf.SENSOR_NAN)
-        trip(temperature > saf.temperature_max_C, sf.OVER_TEMPERATURE)
-        trip(temperature < saf.temperature_min_C, sf.UNDER_TEMPERATURE)
-        trip(resistance > saf.film_open_ohm, sf.FILM_OPEN)
-        trip(resistance < saf.film_short_ohm, sf.FILM_SHORT)
-        trip(np.abs(psd_V) >= saf.psd_saturation_V, sf.PSD_SATURATED)
-        trip(~((saf.deflection_min_um <= actual) & (actual <= saf.deflection_max_um))
-             | ~((saf.deflection_min_um <= y_self) & (y_self <= saf.deflection_max_um)),
-             sf.DEFLECTION_RANGE)
-        # loop.safety.Stuck: all channels frozen together, or one frozen stuck_s after the
-        # current (applied while the sample was taken) or the RTD temperature left its value
-        reached = code == 0
-        for c, v in enumerate((film_V, psd_V, rtd_ohm)):
-            changed = v != stuck_last[c]
-            upd = reached & changed
-            stuck_last[c] = np.where(upd, v, stuck_last[c])
-            stuck_since[c] = np.where(upd, t, stuck_since[c])
-            stuck_i0[c] = np.where(upd, last_applied, stuck_i0[c])
-            stuck_t0[c] = np.where(upd, temperature, stuck_t0[c])
-            evidence = np.abs(last_applied - stuck_i0[c]) > saf.stuck_current_A
-            if c != 2:  # the RTD witnesses the film and the PSD
-                evidence |= np.abs(temperature - stuck_t0[c]) > saf.stuck_temperature_C
-            moved = reached & ~changed & np.isinf(stuck_moved[c]) & evidence
-            stuck_moved[c] = np.where(upd, math.inf, np.where(moved, t, stuck_moved[c]))
-        stuck = (t - stuck_since.max(axis=0) >= saf.stuck_s) | (
-            t - stuck_moved >= saf.stuck_s).any(axis=0)
-        trip(reached & stuck, sf.SENSOR_STUCK)
-        trip(est.fault, sf.SENSING)
+        code = safety.check(t, raw, resistance, temperature, actual, y_self, last_applied,
+                            est.fault)
         tripped = active & (code != 0)
         ended = active & (t_run_all[k] >= durations) & ~tripped
         for p in np.flatnonzero(tripped):
@@ -764,12 +802,8 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
         command = law.step(e, y_self)
         noise = dists[dgroup, k]
         # the loop's output limiter: slew, then the current limit
-        want = command + noise
-        lo, hi = last_applied - max_step, last_applied + max_step
-        u = np.where(want > hi, hi, np.where(want < lo, lo, want))
-        u = np.where(u > saf.current_limit_A, saf.current_limit_A,
-                     np.where(u < -saf.current_limit_A, -saf.current_limit_A, u))
-        u = np.where(active, u, 0.0)
+        u = np.where(active, _limit(command + noise, last_applied, max_step,
+                                    saf.current_limit_A), 0.0)
         last_applied = u
         law.applied(u - noise)
         rigs.set_current(u)

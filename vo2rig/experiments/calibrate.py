@@ -128,11 +128,12 @@ def capped_program(loaded: LoadedConfig, experiment: str, overrides: dict[str, A
 def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | None = None,
               overrides: dict[str, Any] | None = None, minor_loops: bool = True,
               reversal_curves: bool = True, peak_C: float | None = None, log: Any = None,
-              progress: Progress = NO_PROGRESS) -> Calibration:
+              progress: Progress = NO_PROGRESS, recording_id: str | None = None) -> Calibration:
     """Record the calibration cycles (turning points capped at `peak_C` if given) and fit.
 
     Raises ProgramNotFollowed as soon as the major loop did not follow its program, before
-    the other cycles are recorded: their peaks are the same or lower."""
+    the other cycles are recorded: their peaks are the same or lower. `recording_id`: what
+    the model file names as its recording (default: the major loop's run id)."""
     simulated = loaded.rig.driver.simulated  # a simulated driver runs on the virtual clock
     clock = VirtualClock() if simulated else WallClock()
     cycles = {name: capped_program(loaded, name, overrides, peak_C)
@@ -150,7 +151,8 @@ def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | N
                 if reversal_curves else None)
     finally:
         bench.close()
-    return fit_runs(loaded, major, minor, out=out, forc=forc, progress=progress)
+    return fit_runs(loaded, major, minor, out=out, forc=forc, progress=progress,
+                    recording_id=recording_id)
 
 
 # a weak stage's peak is lowered at most this often (each time by PEAK_MARGIN_C or more)
@@ -193,7 +195,7 @@ SWEEP_KINDS = ("sweep", "calibrate")
 
 def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
              out: str | None = None, forc: Path | None = None,
-             progress: Progress = NO_PROGRESS) -> Calibration:
+             progress: Progress = NO_PROGRESS, recording_id: str | None = None) -> Calibration:
     """Fit both models on recorded cycles (`calibrate`, or `calibrate --from-run DIR`), and
     with a reversal-curve recording `forc` the deflection-temperature model too.
 
@@ -201,6 +203,16 @@ def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
     major_data = _sweep_record(major, "major loop")
     minor_data = _sweep_record(minor, "minor loops") if minor is not None else None
     forc_data = _sweep_record(forc, "reversal curves") if forc is not None else None
+    return fit_records(loaded, major_data, minor_data, forc_data, out=out, progress=progress,
+                       recording_id=recording_id)
+
+
+def fit_records(loaded: LoadedConfig, major_data: RunData, minor_data: RunData | None,
+                forc_data: RunData | None, *, out: str | None = None,
+                progress: Progress = NO_PROGRESS,
+                recording_id: str | None = None) -> Calibration:
+    """`fit_runs` on cycles already read (each `RunData.path` names its run); the model
+    file records `recording_id`, else the major loop's run name."""
     checks = [check_program(major_data)]
     for extra in (minor_data, forc_data):
         if extra is not None:
@@ -213,7 +225,8 @@ def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
     forc_rec = _recording(forc_data) if forc_data is not None else None
     # The minor loops validate only: neither fit below sees them.
     result = fit_all(major_rec, minor_rec, reversal_curves=forc_rec, config=loaded.rig.sensing,
-                     rig_id=loaded.rig.rig_id, recording_id=major.name)
+                     rig_id=loaded.rig.rig_id,
+                     recording_id=recording_id or major_data.path.name)
     models = result.models
     figs = None
     if forc_rec is not None:
@@ -226,4 +239,6 @@ def fit_runs(loaded: LoadedConfig, major: Path, minor: Path | None = None, *,
     save_models(model_path, models)
     progress.advance(1)
     progress.end()
-    return Calibration(result, model_path, major, minor, tuple(checks), forc, figs)
+    return Calibration(result, model_path, major_data.path,
+                       minor_data.path if minor_data is not None else None, tuple(checks),
+                       forc_data.path if forc_data is not None else None, figs)
