@@ -3,6 +3,7 @@
 Usage: python bench/campaign.py [--draws 4] [--campaign FILE] [--repeat 1] [--json]
        python bench/campaign.py --calibrations [--draws 3]   # with / without reversal curves
        python bench/campaign.py --engines [--draws 16]   # scalar vs batch engine, 1 worker
+       python bench/campaign.py --batch-calibrations [--draws 10] [--campaign FILE]
 
 Runs the campaign (default: robustness-smoke with `--draws` draws) into fresh temporary
 directories with 1 worker, then with 2, alternating when repeated, and prints points/s of
@@ -15,6 +16,13 @@ at start and end is printed with it.
 other), with the reversal curves and without them (`calibration.reversal_curves`),
 alternating draw by draw: CPU seconds of each, their ratio, and whether the self-sensing
 models are the same (the model files without their `actuation` section and time stamps).
+
+`--batch-calibrations`: the draws' calibrations through the scalar path (`calibrate_draw`,
+one draw after the other) and through the batch path (`calibrate_draws`, all draws in one
+batch), in one process: CPU seconds per draw of each, side by side, the batch's split into
+its shared cycles and each draw's own fits, the draws the batch handed to the scalar path
+(a stage that cannot hold the standard peak), and whether every calibration is the same
+(the model files without their creation time).
 
 `--engines`: one worker, the same draws, their calibrations computed once beforehand, then
 the points with `engine: scalar` (simulate, one point at a time) and `engine: batch`
@@ -49,6 +57,8 @@ def main() -> int:
     parser.add_argument("--engines", action="store_true", help="scalar vs batch engine")
     parser.add_argument("--calibrations", action="store_true",
                         help="calibration CPU time with and without the reversal curves")
+    parser.add_argument("--batch-calibrations", action="store_true",
+                        help="calibration CPU time per draw, scalar vs batch path")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     campaign = load_campaign(args.campaign)
@@ -58,6 +68,8 @@ def main() -> int:
         return engines(campaign, args.json)
     if args.calibrations:
         return calibrations(campaign, args.json)
+    if args.batch_calibrations:
+        return batch_calibrations(campaign, args.json)
     load_start = os.getloadavg()
     runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
     csv: dict[int, bytes] = {}
@@ -132,6 +144,56 @@ def calibrations(campaign: Campaign, as_json: bool) -> int:
               f"{r['same_self_sensing_model']}")
     print(f"  per draw: {result['cpu_s_per_draw_with']:.2f} vs "
           f"{result['cpu_s_per_draw_without']:.2f} s CPU: {result['with_vs_without']:.1f}x")
+    return 0
+
+
+def _comparable(cal: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in cal.items() if k != "cpu_s"}
+    if out.get("model_text"):
+        out["model_text"] = "\n".join(x for x in out["model_text"].splitlines()
+                                      if not x.startswith("created:"))
+    return out
+
+
+def batch_calibrations(campaign: Campaign, as_json: bool) -> int:
+    import time
+
+    from vo2rig.campaign.points import CalibrationBatchTask, calibrate_draw, calibrate_draws
+    from vo2rig.campaign.runner import _calibration_task
+
+    load_start = os.getloadavg()
+    indices = list(range(campaign.spec.first_draw,
+                         campaign.spec.first_draw + campaign.spec.draws))
+    tasks = [_calibration_task(campaign, i) for i in indices]
+    scalar = [calibrate_draw(t) for t in tasks]
+    cpu = time.process_time()
+    batch = calibrate_draws(CalibrationBatchTask(tuple(tasks)))
+    batch_cpu = time.process_time() - cpu
+    rows = [{"draw": i, "ok": s["ok"], "cpu_s_scalar": s["cpu_s"], "cpu_s_batch": b["cpu_s"],
+             "path": "scalar" if i in batch["scalar_indices"] else "batch",
+             "same": _comparable(s) == _comparable(b)}
+            for i, s, b in zip(indices, scalar, batch["results"], strict=True)]
+    n = len(rows)
+    s_total = sum(r["cpu_s_scalar"] for r in rows)
+    result = {"campaign": campaign.name, "draws": n, "load_average_start": load_start,
+              "load_average_end": os.getloadavg(), "draws_detail": rows,
+              "cpu_s_per_draw_scalar": s_total / n, "cpu_s_per_draw_batch": batch_cpu / n,
+              "batch_cycles_cpu_s_per_draw": batch["cycles_cpu_s"] / n,
+              "scalar_vs_batch": s_total / batch_cpu,
+              "to_scalar_path": batch["scalar_indices"],
+              "identical": all(r["same"] for r in rows)}
+    if as_json:
+        print(json.dumps(result))
+        return 0
+    print(f"{campaign.name}: {n} calibrations each way, one process, load average "
+          f"{load_start[0]:.1f} at start, {result['load_average_end'][0]:.1f} at end")
+    for r in rows:
+        print(f"  draw {r['draw']}: scalar {r['cpu_s_scalar']:.2f} s CPU, batch "
+              f"{r['cpu_s_batch']:.2f} s ({r['path']} path); same calibration: {r['same']}")
+    print(f"  per draw: scalar {result['cpu_s_per_draw_scalar']:.2f} s CPU, batch "
+          f"{result['cpu_s_per_draw_batch']:.2f} s (of which the shared cycles "
+          f"{result['batch_cycles_cpu_s_per_draw']:.2f} s): "
+          f"{result['scalar_vs_batch']:.2f}x; all identical: {result['identical']}")
     return 0
 
 

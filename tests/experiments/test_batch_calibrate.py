@@ -12,7 +12,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from _hypothesis_budget import examples
 from vo2rig.campaign.spec import load_campaign
 from vo2rig.clock import VirtualClock
 from vo2rig.config.rig import LoadedConfig, load_config
@@ -28,9 +27,11 @@ from vo2rig.experiments.batch_calibrate import (
 )
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.calibrate import calibrate, record_cycle
-from vo2rig.experiments.program_check import ProgramNotFollowed
+from vo2rig.experiments.program_check import ProgramCheck, ProgramNotFollowed
 from vo2rig.loop.cycle import RUNNING, TickRecord
 from vo2rig.recording import RunWriter, load_run
+
+from _hypothesis_budget import examples
 
 REPO = Path(__file__).resolve().parents[2]
 LOADED = load_config(REPO / "config" / "rig.yaml")
@@ -175,3 +176,40 @@ def test_batch_calibration_writes_the_scalar_model_files(tmp_path: Path) -> None
     assert got.suggested_peak_C == want.suggested_peak_C is not None
     assert dataclasses.replace(got, run="") == dataclasses.replace(want, run="")
     assert not Path(outs[1]).exists()
+
+
+def _failure(suggested: float | None) -> ProgramNotFollowed:
+    return ProgramNotFollowed([ProgramCheck("x", 85.0, 80.0, 40.0, 0.0, 1.2,
+                                            ("the 85 C peak was not reached",), suggested)])
+
+
+def test_adapting_peak_goes_on_from_a_failure_the_caller_already_had(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from vo2rig.experiments import calibrate as cal
+
+    peaks: list[float | None] = []
+
+    def fake(loaded: Any, **kwargs: Any) -> Any:
+        peaks.append(kwargs.get("peak_C"))
+        if len(peaks) < 2:
+            raise _failure(78.0)
+        return "calibrated"
+
+    monkeypatch.setattr(cal, "calibrate", fake)
+    assert cal.calibrate_adapting_peak(LOADED, failed=_failure(80.0)) == "calibrated"
+    assert peaks == [80.0, 78.0]  # the standard peak is not tried again
+    given = _failure(None)
+    with pytest.raises(ProgramNotFollowed) as exc:
+        cal.calibrate_adapting_peak(LOADED, failed=given)
+    assert exc.value is given
+    # PEAK_ATTEMPTS in all, the caller's one counted
+    peaks.clear()
+
+    def always_fails(loaded: Any, **kwargs: Any) -> Any:
+        peaks.append(kwargs.get("peak_C"))
+        raise _failure(75.0)
+
+    monkeypatch.setattr(cal, "calibrate", always_fails)
+    with pytest.raises(ProgramNotFollowed):
+        cal.calibrate_adapting_peak(LOADED, failed=_failure(80.0))
+    assert len(peaks) == cal.PEAK_ATTEMPTS - 1

@@ -178,6 +178,12 @@ def _calibrated(task: CalibrationTask, cal: Any, model_text: str) -> dict[str, A
 @_timed
 def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     """{"index", "ok", "model_text" | "error", "figures", "cpu_s"} for the task's draw."""
+    return _calibrate_one(task)
+
+
+def _calibrate_one(task: CalibrationTask, failed: Any = None) -> dict[str, Any]:
+    """`calibrate_draw`; `failed`: the ProgramNotFollowed of the standard major loop when
+    the batch calibration already ran it on this draw (the scalar path goes on from there)."""
     from vo2rig.config.schema import ConfigError
     from vo2rig.drivers.base import DriverError
     from vo2rig.experiments.calibrate import calibrate, calibrate_adapting_peak
@@ -186,10 +192,16 @@ def calibrate_draw(task: CalibrationTask) -> dict[str, Any]:
     loaded = _calibration_config(task)
     tmp = _task_dir(task.work_dir, "calibration")
     try:
-        how = calibrate_adapting_peak if task.adapt_peak else calibrate
-        cal = how(loaded, out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
-                  overrides=_cycle_overrides(task), minor_loops=True,
-                  reversal_curves=task.reversal_curves, recording_id=RECORDING_ID)
+        kwargs: dict[str, Any] = dict(
+            out=str(tmp / "model.yaml"), runs_dir=str(tmp / "runs"),
+            overrides=_cycle_overrides(task), minor_loops=True,
+            reversal_curves=task.reversal_curves, recording_id=RECORDING_ID)
+        if task.adapt_peak:
+            cal = calibrate_adapting_peak(loaded, failed=failed, **kwargs)
+        elif failed is not None:
+            raise failed
+        else:
+            cal = calibrate(loaded, **kwargs)
         return _calibrated(task, cal, (tmp / "model.yaml").read_text())
     except (ConfigError, CalibrationError, DriverError) as exc:
         # run ids carry the wall-clock start: dropped, so the table depends on the draw alone
@@ -215,15 +227,16 @@ def _batch_key(task: CalibrationTask) -> CalibrationTask:
 @_timed
 def calibrate_draws(task: CalibrationBatchTask) -> dict[str, Any]:
     """{"results": `calibrate_draw`'s result for each draw, in order, "scalar_indices": the
-    draws calibrated by the scalar path, "cpu_s"}.
+    draws calibrated by the scalar path, "cycles_cpu_s": the shared cycles' CPU, "cpu_s"}.
 
     The draws' cycles run together on the batch rig (`calibrate_batch`), each draw's fits
-    on its own; a draw the batch form leaves without a calibration (its major loop did not
-    follow the program at the standard peak, a safety fault, a failed fit) is calibrated
-    by `calibrate_draw` (the scalar path, lowering its peak), so every result is the scalar
-    one. A draw's `cpu_s` is its share of the shared cycles plus its own fits (and its
-    scalar calibration, if any)."""
+    on its own; a draw the batch form leaves without a calibration is calibrated by the
+    scalar path (`calibrate_draw`): from its failed standard major loop on (the lowered
+    peaks) when that was why, else from the start (a safety fault, a failed fit), so every
+    result is the scalar one. A draw's `cpu_s` is its share of the shared cycles plus its
+    own fits (and its scalar calibration, if any)."""
     from vo2rig.experiments.batch_calibrate import calibrate_batch
+    from vo2rig.experiments.program_check import ProgramNotFollowed
 
     tasks = task.tasks
     if not tasks:
@@ -248,12 +261,17 @@ def calibrate_draws(task: CalibrationBatchTask) -> dict[str, Any]:
                 res = _calibrated(t, b.calibration, Path(out).read_text())
                 res["cpu_s"] = share
             else:
-                res = calibrate_draw(t)
-                res["cpu_s"] += share
+                # the standard major loop's failure goes on to the lowered peaks; a fault
+                # or a failed fit: the scalar path from the start
+                start = time.process_time()
+                failed = (ProgramNotFollowed(list(b.checks))
+                          if b.reason == "program" and len(b.checks) == 1 else None)
+                res = _calibrate_one(t, failed)
+                res["cpu_s"] = share + time.process_time() - start
             results.append(res)
         # the draws calibrated by the scalar path (timing and tests: never in the table)
         scalar = [t.index for t, b in zip(tasks, batch, strict=True) if b.calibration is None]
-        return {"results": results, "scalar_indices": scalar}
+        return {"results": results, "scalar_indices": scalar, "cycles_cpu_s": shared}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

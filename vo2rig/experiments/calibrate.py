@@ -159,20 +159,29 @@ def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | N
 PEAK_ATTEMPTS = 4
 
 
-def calibrate_adapting_peak(loaded: LoadedConfig, **kwargs: Any) -> Calibration:
+def calibrate_adapting_peak(loaded: LoadedConfig, *, failed: ProgramNotFollowed | None = None,
+                            **kwargs: Any) -> Calibration:
     """`calibrate`; if the stage could not hold the major loop's peak at its current limit,
     again with the lower peak the failed major loop suggests, up to PEAK_ATTEMPTS in all
     (`calibrate --peak-C auto`, campaigns). The other cycles run only once the major loop
-    followed its program, so a failed attempt costs one major-loop sweep."""
-    for _ in range(PEAK_ATTEMPTS - 1):
-        try:
-            return calibrate(loaded, **kwargs)
-        except ProgramNotFollowed as exc:
-            suggested = exc.checks[0].suggested_peak_C
-            if len(exc.checks) > 1 or suggested is None or suggested < MIN_PEAK_C:
-                raise
-            kwargs = {**kwargs, "peak_C": suggested}
-    return calibrate(loaded, **kwargs)
+    followed its program, so a failed attempt costs one major-loop sweep. `failed`: how the
+    first attempt failed when the caller already ran it (the batch calibration, on the same
+    rig and cycles): it is not run again."""
+    for attempt in range(PEAK_ATTEMPTS):
+        if attempt == 0 and failed is not None:
+            exc = failed
+        else:
+            try:
+                return calibrate(loaded, **kwargs)
+            except ProgramNotFollowed as caught:
+                if attempt == PEAK_ATTEMPTS - 1:
+                    raise
+                exc = caught
+        suggested = exc.checks[0].suggested_peak_C
+        if len(exc.checks) > 1 or suggested is None or suggested < MIN_PEAK_C:
+            raise exc
+        kwargs = {**kwargs, "peak_C": suggested}
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _sweep_record(run_dir: Path, what: str) -> RunData:
