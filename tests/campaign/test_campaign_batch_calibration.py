@@ -20,7 +20,8 @@ from vo2rig.campaign.spec import load_campaign
 
 REPO = Path(__file__).resolve().parents[2]
 FAMILY = REPO / "config" / "families" / "lab-spread.yaml"
-pytestmark = pytest.mark.slow
+# under load (this 2-core VM with 10 runnable jobs) the two campaigns took 13 min
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 
 BODY = """\
 family: {family}
