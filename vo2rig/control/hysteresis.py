@@ -241,49 +241,83 @@ class HysteresisModel:
 # -- identification -------------------------------------------------------------------------
 
 
-def _features(temperature_C: np.ndarray, lo: float, h: float, n: int) -> np.ndarray:
+def _features(temperature_C: np.ndarray, lo: float, h: float, n: int,
+              step: int = 1) -> np.ndarray:
     """Per sample, the Preisach cell weights (lower triangle, row-major) for the memory.
 
     The output of the cell masses m is features @ m; the memory starts from negative
-    saturation at the first sample (the recordings start cold).
+    saturation at the first sample (the recordings start cold). Rows are the samples 0,
+    step, 2 step, ... (the memory follows every sample).
+
+    A sample's weights are a signed sum of `overlap(peak, valley)` terms over its memory
+    [M1, m1, M2, ...]: + (M1, lo) - (M1, m1) + (M2, m1) - ...; every term but the last
+    depends on the memory's prefix alone, which stays the same while the memory's length
+    does (each sample moves only its last entry then). So the samples are taken in runs of
+    one prefix: its partial sum once, then the last term for the whole run as one array.
+    The sums are formed in the same order as term by term, so the values are exactly the
+    same.
     """
     edges = lo + h * np.arange(n + 1)
-    tri = np.tril_indices(n)
-    diag_pos = np.flatnonzero(tri[0] == tri[1])
-    off = tri[0] != tri[1]
+    left, right = edges[:-1], edges[1:]
+    ti, tj = np.tril_indices(n)
+    diag = np.flatnonzero(ti == tj)
+    cols = ti[diag]
 
-    def overlap(a: float, b: float) -> np.ndarray:
-        fa = np.clip((a - edges[:-1]) / h, 0.0, 1.0)
-        fb = np.clip((edges[1:] - b) / h, 0.0, 1.0)
-        v = np.outer(fa, fb)[tri]
-        v[~off] = 0.0
-        v[diag_pos] = np.maximum(0.0, fa + fb - 1.0)
+    def overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Weights of the cells with alpha <= a and beta >= b, per row of a, b (K or 1)."""
+        fa = np.clip((a[:, None] - left) / h, 0.0, 1.0)
+        fb = np.clip((right - b[:, None]) / h, 0.0, 1.0)
+        v = fa[:, ti] * fb[:, tj]
+        v[:, diag] = np.maximum(0.0, fa[:, cols] + fb[:, cols] - 1.0)
         return v
 
-    out = np.zeros((len(temperature_C), len(tri[0])))
+    def partial(stack: list[float]) -> np.ndarray:
+        """The sum of every term but the last, for a memory with this prefix."""
+        acc = np.zeros(len(ti))
+        prev_min = lo
+        last = len(stack) - 1
+        for i in range(0, len(stack), 2):
+            if i == last:
+                break
+            acc += overlap(np.array([stack[i]]), np.array([prev_min]))[0]
+            if i + 1 == last:
+                break
+            prev_min = stack[i + 1]
+            acc -= overlap(np.array([stack[i]]), np.array([prev_min]))[0]
+        return acc
+
+    temps = np.clip(temperature_C, lo, lo + n * h).tolist()
+    count = len(range(0, len(temps), step))
+    out = np.empty((count, len(ti)))
     stack: list[float] = []
-    cache: dict[tuple[float, ...], np.ndarray] = {}
-    for k, t in enumerate(np.clip(temperature_C, lo, lo + n * h).tolist()):
+    runs: list[tuple[list[float], list[float]]] = []  # (memory at the run's start, inputs)
+    size = run = -1  # run: counts the changes of the memory's length (of its prefix)
+    recorded = -2
+    for k, t in enumerate(temps):
         if not stack:
             stack.append(t)
         else:
             _update(stack, t)
-        key = tuple(stack)
-        if key in cache:
-            out[k] = cache[key]
+        if len(stack) != size:
+            size = len(stack)
+            run += 1
+        if k % step:
             continue
-        acc = np.zeros(len(tri[0]))
-        prev_min = lo
-        for i in range(0, len(stack), 2):
-            acc += overlap(stack[i], prev_min)
-            if i + 1 < len(stack):
-                prev_min = stack[i + 1]
-                acc -= overlap(stack[i], prev_min)
-        out[k] = acc
-        if len(cache) < 4096:
-            cache[key] = acc
+        if run != recorded:
+            recorded = run
+            runs.append((list(stack), []))
+        runs[-1][1].append(stack[-1])
+    row = 0
+    for memory, inputs in runs:
+        u = np.array(inputs)
+        acc = partial(memory)
+        if len(memory) % 2:  # rising: + overlap(u, the last valley)
+            valley = memory[-2] if len(memory) > 1 else lo
+            out[row:row + len(u)] = acc + overlap(u, np.array([valley]))
+        else:  # falling: - overlap(the last peak, u)
+            out[row:row + len(u)] = acc - overlap(np.array([memory[-2]]), u)
+        row += len(u)
     return out
-
 
 
 @dataclass(frozen=True)
@@ -354,7 +388,7 @@ def fit_hysteresis(recordings: Sequence[tuple[np.ndarray, np.ndarray]],
     for t, y in recordings:
         t = np.asarray(t, float)
         y = np.asarray(y, float)
-        feats = _features(t, lo, h, n)[:: s.decimate]
+        feats = _features(t, lo, h, n, s.decimate)
         ts = t[:: s.decimate]
         blocks_x.append(np.hstack([hat_weights(ts, t_lo, tstep, nodes), feats]))
         blocks_y.append(y[:: s.decimate])
