@@ -183,12 +183,18 @@ class PlaneSettings:
 
 
 def relay_states(x: np.ndarray, low: np.ndarray, high: np.ndarray, x_lo: float, x_hi: float,
-                 rows: np.ndarray | None = None, chunk: int = 64) -> np.ndarray:
+                 rows: np.ndarray | None = None, chunk: int = 256) -> np.ndarray:
     """Relay states (0/1) along x, exactly as `PreisachEvaluator` runs them from a reset.
 
     x is clamped to [x_lo, x_hi] as the evaluator does; the first sample sets each relay
     by the fresh-start rule (between its thresholds: the state of the nearer one). Returns
     an array of shape (len(rows), len(low)) for the sample indices `rows` (default all).
+
+    A relay is on where the last sample at or above its high threshold is later than the
+    last one at or below its low threshold (a sample at both: on), and as it started where
+    neither has happened since the first sample. Those last times are per threshold, not
+    per relay: the plane's relays share a few dozen distinct thresholds, so the scans run
+    over those and the relays compare their two thresholds' times (`chunk` relays at once).
     """
     xc = np.clip(np.asarray(x, dtype=float), x_lo, x_hi)
     n, m = len(xc), len(low)
@@ -196,18 +202,27 @@ def relay_states(x: np.ndarray, low: np.ndarray, high: np.ndarray, x_lo: float, 
     out = np.zeros((len(sel), m))
     if n == 0 or m == 0:
         return out
-    t = np.arange(n, dtype=np.int32)[:, None]
+    low = np.asarray(low, dtype=float)
+    high = np.asarray(high, dtype=float)
+    t = np.arange(n)[:, None]
+
+    def last_time(thresholds: np.ndarray, above: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Per distinct threshold and wanted row: the last sample index >= 1 at or above
+        (at or below) it, -1 if none; and each relay's column."""
+        values, column = np.unique(thresholds, return_inverse=True)
+        hit = xc[:, None] >= values if above else xc[:, None] <= values
+        hit[0] = False  # the first sample is the fresh start
+        return np.maximum.accumulate(np.where(hit, t, -1), axis=0)[sel], column
+
+    last_on, on_col = last_time(high, True)
+    last_off, off_col = last_time(low, False)
+    x0 = xc[0]
+    init = (x0 >= high) | ((x0 > low) & (high - x0 < x0 - low))
     for a in range(0, m, chunk):
-        lo = np.asarray(low[a:a + chunk])[None, :]
-        hi = np.asarray(high[a:a + chunk])[None, :]
-        x0 = xc[0]
-        init = (x0 >= hi) | ((x0 > lo) & (hi - x0 < x0 - lo))
-        on = xc[:, None] >= hi
-        off = xc[:, None] <= lo
-        on[0], off[0] = init[0], ~init[0]  # the first sample is the fresh start
-        last = np.maximum.accumulate(np.where(on | off, t, -1), axis=0)[sel]
-        cols = np.arange(last.shape[1])[None, :]
-        out[:, a:a + chunk] = on[last, cols]
+        on = last_on[:, on_col[a:a + chunk]]
+        off = last_off[:, off_col[a:a + chunk]]
+        out[:, a:a + chunk] = np.where((on < 0) & (off < 0), init[None, a:a + chunk],
+                                       on >= off)
     return out
 
 
