@@ -75,15 +75,31 @@ class SimRig:
         return self.thermal.set_current(current_A)
 
     def advance_to(self, t_s: float) -> None:
-        """Integrate whole internal steps up to t_s (time never runs backwards)."""
+        """Integrate whole internal steps up to t_s (time never runs backwards).
+
+        The film's memory takes only the internal steps' temperatures where they turn, and
+        the last one: after a monotone stretch of inputs the wiping-out rule leaves the
+        memory (a list of the inputs themselves) exactly as if it had taken every one, and
+        nothing reads the film between steps. So the film is the same, to the bit, as when
+        it follows every step.
+        """
         n = int(math.floor((t_s - self.t_s) / self.step_s + 1e-9))
+        if n <= 0:
+            return
         thermal = self.thermal
         film = self.film
+        fed = film.temperature_C  # the last temperature the film's memory took
+        pending = fed
         for _ in range(n):
             thermal.step()
-            film.set_temperature(thermal.temperature_C)
-        if n > 0:
-            self.t_s += n * self.step_s
+            t = thermal.temperature_C
+            # pending is a turning point (or not a number): the memory must take it
+            if not (pending - fed) * (t - pending) >= 0.0:
+                film.set_temperature(pending)
+                fed = pending
+            pending = t
+        film.set_temperature(pending)
+        self.t_s += n * self.step_s
 
     @property
     def temperature_C(self) -> float:

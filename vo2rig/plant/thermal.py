@@ -36,6 +36,8 @@ class PeltierThermal:
         self.current_A = 0.0
         self._delay = [0.0] * self.delay_steps
         self._head = 0
+        self._target_for = math.nan  # the delayed current whose static temperature is cached
+        self._target = math.nan
 
     def static_temperature(self, current_A: float) -> float:
         """Steady-state temperature for a constant current (negative heats)."""
@@ -62,7 +64,11 @@ class PeltierThermal:
             self._head = (self._head + 1) % self.delay_steps
         else:
             delayed = self.current_A
-        target = self.static_temperature(-delayed if self.cfg.reversed_wiring else delayed)
+        if delayed != self._target_for:  # the same current holds for several steps
+            self._target_for = delayed
+            self._target = self.static_temperature(
+                -delayed if self.cfg.reversed_wiring else delayed)
+        target = self._target
         t = self.temperature_C
         decay = self._decay_heating if target > t else self._decay_cooling
         self.temperature_C = target + (t - target) * decay
