@@ -90,6 +90,10 @@ class PreisachOperator:
     def __init__(self, table: EverettTable) -> None:
         self.table = table
         self.stack: list[float] = []
+        # `output`'s partial sums (every term but the last) per shift, for a memory whose
+        # entries but the last are `_prefix`: most samples move only the last entry
+        self._prefix: list[float] = []
+        self._partial: dict[float, float] = {}
         self.reset(table.lo)
 
     def reset(self, u0: float) -> None:
@@ -127,16 +131,43 @@ class PreisachOperator:
 
         Shifting every memory point preserves their order, so the same memory
         describes the operator P(u + shift) exactly.
+
+        The sum runs over the memory in order, sum_k E(M_k, m_{k-1}) - E(M_k, m_k); all
+        its terms but the last depend on the memory's entries but the last, so their sum
+        is kept while those stay the same, and the result is that sum plus (or minus) the
+        last term: the same additions in the same order, so the same number.
         """
+        st = self.stack
+        n = len(st)
+        prefix = st[:-1]
+        if prefix != self._prefix:
+            self._prefix = prefix
+            self._partial = {}
+        table = self.table
+        total = self._partial.get(shift)
+        if total is None:
+            total = self._partial[shift] = self._sum(shift, n - 1)
+        if n % 2:  # rising: + E(M_last, m_before)
+            return total + table(st[n - 1] + shift,
+                                 st[n - 2] + shift if n > 1 else table.lo + shift)
+        return total - table(st[n - 2] + shift, st[n - 1] + shift)
+
+    def _sum(self, shift: float, terms: int) -> float:
+        """The first `terms` terms of the output's sum (module doc), in order."""
         table = self.table
         st = self.stack
         prev_min = table.lo + shift
         total = 0.0
-        n = len(st)
-        for k in range(0, n, 2):
+        done = 0
+        for k in range(0, len(st), 2):
+            if done == terms:
+                break
             peak = st[k] + shift
             total += table(peak, prev_min)
-            if k + 1 < n:
-                prev_min = st[k + 1] + shift
-                total -= table(peak, prev_min)
+            done += 1
+            if done == terms:
+                break
+            prev_min = st[k + 1] + shift
+            total -= table(peak, prev_min)
+            done += 1
         return total
