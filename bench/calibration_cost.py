@@ -1,0 +1,191 @@
+"""Benchmark: CPU per calibration, the code of a baseline commit vs this checkout, side by side.
+
+Usage: python bench/calibration_cost.py [--draws nominal,7,0] [--repeat 1]
+                                        [--baseline REF] [--blas-threads 1] [--json]
+
+A calibration is what a campaign computes per draw (`vo2rig.campaign.points.calibrate_draw`
+for a `robustness` held-out draw index; `vo2rig calibrate` on config/rig.yaml for
+`nominal`): the three temperature sweeps on the simulated rig, then the fits. Its CPU is
+split into the sweeps (`record_cycle`), `fit_all` (the self-sensing models) and
+`fit_actuation` (the deflection-temperature hysteresis model of `cascade`); `other` is the
+rest (program checks, loading the records, writing the model file).
+
+The old code is the baseline commit's `vo2rig/` (default: the last commit before the fast
+fits and the film's fast paths), extracted with `git archive` into a temporary directory
+and run from there (PYTHONPATH) with this checkout's config files; the new code is this
+checkout. Each calibration runs in its own process, old and new one after the other per
+draw and repetition, so the machine's load affects both alike; the figures are CPU seconds
+(`time.process_time`, inside the process: start-up excluded). Both also print a hash of the
+model file's text (without its `created` and `recording` lines, which carry the wall clock)
+and of the sweeps' samples (without the wall-clock column): equal hashes mean the same
+models and the same trajectories.
+
+BLAS threads: numpy's least-squares and QR calls use OpenBLAS, by default with one thread
+per core. On a loaded machine those threads mostly spin (on this 2-core VM with a campaign
+running, 3-5x the CPU of one thread for the same call), and their number changes the
+results' last bits; `--blas-threads N` sets OPENBLAS_NUM_THREADS (and OMP_NUM_THREADS) for
+both sides, 0 leaves the default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import io
+import json
+import os
+import re
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+CAMPAIGN = ROOT / "config" / "campaigns" / "robustness.yaml"
+# the last commit before the fast paths of the hysteresis fits, relay states and film
+BASELINE = "e700667"
+PARTS = ("record_cycle", "fit_all", "fit_actuation")
+
+
+def _text_hash(text: str) -> str:
+    text = re.sub(r"(?m)^(created|recording): .*\n", "", text)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _samples_hash(run_dir: Path, into: Any) -> None:
+    with open(run_dir / "samples.csv") as f:
+        for line in f:
+            into.update(line.rsplit(",", 1)[0].encode())  # without wall_time_s
+
+
+def child(draw: str) -> dict[str, Any]:
+    """One calibration in this process (the code on sys.path): CPU per part, hashes."""
+    import vo2rig
+    import vo2rig.experiments.calibrate as cal
+
+    times = dict.fromkeys(PARTS, 0.0)
+    samples = hashlib.sha256()
+
+    def timed(name: str) -> None:
+        fn = getattr(cal, name, None)
+        if fn is None:
+            return
+
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.process_time()
+            out = fn(*args, **kwargs)
+            times[name] += time.process_time() - t0
+            if name == "record_cycle":
+                _samples_hash(Path(out), samples)
+            return out
+
+        setattr(cal, name, wrapper)
+
+    for name in PARTS:
+        timed(name)
+    with tempfile.TemporaryDirectory(prefix="vo2rig-bench-") as tmp:
+        t0 = time.process_time()
+        if draw == "nominal":
+            from vo2rig.config.rig import load_config
+
+            loaded = load_config(str(ROOT / "config" / "rig.yaml"))
+            c = cal.calibrate_adapting_peak(loaded, out=str(Path(tmp) / "model.yaml"),
+                                            runs_dir=str(Path(tmp) / "runs"))
+            text = Path(c.model_path).read_text()
+        else:
+            from vo2rig.campaign.points import calibrate_draw
+            from vo2rig.campaign.runner import _calibration_task
+            from vo2rig.campaign.spec import load_campaign
+
+            res = calibrate_draw(_calibration_task(load_campaign(str(CAMPAIGN)), int(draw),
+                                                   tmp))
+            if not res["ok"]:
+                raise SystemExit(f"draw {draw}: {res['error']}")
+            text = res["model_text"]
+        total = time.process_time() - t0
+    parts = {k: round(v, 3) for k, v in times.items()}
+    parts["other"] = round(total - sum(times.values()), 3)
+    return {"draw": draw, "cpu_s": round(total, 3), "parts": parts,
+            "model_hash": _text_hash(text), "samples_hash": samples.hexdigest()[:16],
+            "code": str(Path(vo2rig.__file__).parent)}
+
+
+def _extract(ref: str, into: Path) -> None:
+    data = subprocess.run(["git", "-C", str(ROOT), "archive", ref, "vo2rig"], check=True,
+                          capture_output=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+        tar.extractall(into, filter="data")
+
+
+def _run(code: Path | None, draw: str, blas_threads: int) -> dict[str, Any]:
+    env = dict(os.environ)
+    if code is not None:
+        env["PYTHONPATH"] = str(code) + os.pathsep + env.get("PYTHONPATH", "")
+    if blas_threads > 0:
+        env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = str(blas_threads)
+    out = subprocess.run([sys.executable, __file__, "--child", draw], env=env, cwd=ROOT,
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--draws", default="nominal,7,0")
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--baseline", default=BASELINE)
+    parser.add_argument("--blas-threads", type=int, default=1)
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child is not None:
+        print(json.dumps(child(args.child)))
+        return 0
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="vo2rig-baseline-") as tmp:
+        _extract(args.baseline, Path(tmp))
+        for _ in range(args.repeat):
+            for draw in args.draws.split(","):
+                old = _run(Path(tmp), draw, args.blas_threads)
+                new = _run(None, draw, args.blas_threads)
+                if Path(old["code"]).parent != Path(tmp) or Path(new["code"]).parent != ROOT:
+                    raise SystemExit(f"the children ran the wrong code: {old['code']}, "
+                                     f"{new['code']}")
+                rows.append({"draw": draw, "old": old, "new": new})
+                if not args.json:
+                    print(f"draw {draw}: old {old['cpu_s']:.2f} s, new {new['cpu_s']:.2f} s",
+                          file=sys.stderr)
+    keys = ("cpu_s", *PARTS, "other")
+
+    def mean(side: str, key: str) -> float:
+        vals = [r[side]["cpu_s"] if key == "cpu_s" else r[side]["parts"][key] for r in rows]
+        return sum(vals) / len(vals)
+
+    same_models = all(r["old"]["model_hash"] == r["new"]["model_hash"] for r in rows)
+    same_samples = all(r["old"]["samples_hash"] == r["new"]["samples_hash"] for r in rows)
+    summary = {"baseline": args.baseline, "blas_threads": args.blas_threads,
+               "calibrations": len(rows),
+               "mean_cpu_s": {k: {"old": round(mean("old", k), 2),
+                                  "new": round(mean("new", k), 2)} for k in keys},
+               "same_model_text": same_models, "same_trajectories": same_samples,
+               "rows": rows}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+        return 0 if same_models and same_samples else 1
+    print(f"CPU per calibration, mean of {len(rows)} (draws {args.draws}), baseline "
+          f"{args.baseline} vs this checkout, BLAS threads "
+          f"{args.blas_threads or 'default'}:")
+    print(f"  {'part':<14} {'old s':>8} {'new s':>8} {'old/new':>8}")
+    for k in keys:
+        o, n = mean("old", k), mean("new", k)
+        print(f"  {'total' if k == 'cpu_s' else k:<14} {o:8.2f} {n:8.2f} "
+              f"{(o / n if n > 0 else float('nan')):8.2f}")
+    print(f"  same model file text: {'yes' if same_models else 'NO'}; same sweep "
+          f"trajectories: {'yes' if same_samples else 'NO'}")
+    return 0 if same_models and same_samples else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
