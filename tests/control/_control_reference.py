@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vo2rig.control.hysteresis import _update
+from vo2rig.control.hysteresis import HysteresisModel, HysteresisParams, _update
 
 
 def features(temperature_C: np.ndarray, lo: float, h: float, n: int) -> np.ndarray:
@@ -40,3 +40,13 @@ def features(temperature_C: np.ndarray, lo: float, h: float, n: int) -> np.ndarr
                 acc -= overlap(stack[i], prev_min)
         out[k] = acc
     return out
+
+
+def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray:
+    """The model's output sample by sample: reset to the first, then `update` each."""
+    model = HysteresisModel(params)
+    t = np.asarray(temperature_C, float)
+    if len(t) == 0:
+        return np.zeros(0)
+    model.reset(float(t[0]))
+    return np.array([model.update(v) for v in t.tolist()])

@@ -1,15 +1,20 @@
-"""The hysteresis fit's features, built per run of a memory prefix, equal the sample-by-sample
-sums exactly (`_control_reference`), so the fitted model is the same to the last bit."""
+"""The hysteresis fit's features and the model's run along a recording, built per run of a
+memory prefix, equal the sample-by-sample sums exactly (`_control_reference`), so the fitted
+model and its error figures are the same to the last bit."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 from _control_reference import features
+from _control_reference import run_model as reference_run_model
 from _hypothesis_budget import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vo2rig.control.hysteresis import _features
+from vo2rig.control.hysteresis import HysteresisParams, _features, run_model
 
 # temperatures on a 0.25 C lattice as well: inputs on the cell edges and repeated extrema
 TEMPS = st.one_of(st.floats(20.0, 95.0), st.integers(80, 380).map(lambda k: k / 4.0))
@@ -28,6 +33,7 @@ def test_features_equal_the_sample_by_sample_sums(path: list[float], lo: float, 
     assert np.array_equal(np.signbit(got), np.signbit(want))
 
 
+@pytest.mark.slow
 def test_features_of_a_reversal_curve_cycle() -> None:
     """A major loop then descents from several reversals and rises back, decimated as the fit
     does: memories of up to five entries, the same values."""
@@ -37,3 +43,26 @@ def test_features_of_a_reversal_curve_cycle() -> None:
                  np.linspace(45, top - 5, 20), np.linspace(top - 5, 30, 30)]
     t = np.concatenate(legs)
     assert np.array_equal(_features(t, 43.0, 1.0, 35, 3), features(t, 43.0, 1.0, 35)[::3])
+
+
+def _params(seed: int) -> HysteresisParams:
+    rng = np.random.default_rng(seed)
+    cells = int(rng.integers(1, 12))
+    return HysteresisParams(
+        grid_start_C=float(rng.uniform(35, 50)), grid_step_C=float(rng.choice([0.5, 1.0])),
+        cells=cells, masses_um=tuple(rng.normal(0.05, 0.05, cells * (cells + 1) // 2)),
+        table_start_C=float(rng.uniform(15, 30)), table_step_C=2.0,
+        table_um=tuple(np.cumsum(rng.uniform(0, 3, int(rng.integers(2, 40))))))
+
+
+@settings(max_examples=examples(60), deadline=None)
+@given(st.integers(0, 10_000),
+       st.lists(st.one_of(TEMPS, st.sampled_from([math.nan, math.inf, -5.0, 140.0])),
+                max_size=80))
+def test_run_model_equals_updating_sample_by_sample(seed: int, path: list[float]) -> None:
+    """Also inputs beyond the table and the grid and not a number (the model holds)."""
+    params = _params(seed)
+    t = np.array(path)
+    got, want = run_model(params, t), reference_run_model(params, t)
+    assert got.shape == want.shape
+    assert np.array_equal(got, want)

@@ -103,6 +103,7 @@ class HysteresisModel:
         table = np.zeros((n + 1, n + 1))
         table[1:, :n] = np.cumsum(above, axis=0)
         self._rows = table.tolist()
+        self._table = table
         self.lo = params.grid_start_C
         self.hi = params.grid_end_C
         self._h = params.grid_step_C
@@ -149,17 +150,50 @@ class HysteresisModel:
             return self._f[self._flast]
         return self._f[i] + (f - i) * (self._f[i + 1] - self._f[i])
 
-    def _preisach(self, stack: Sequence[float]) -> float:
+    def _preisach(self, stack: Sequence[float], terms: int | None = None) -> float:
+        """sum_k E(M_k, m_{k-1}) - E(M_k, m_k) over the memory, in order (its first
+        `terms` terms: one per memory entry)."""
         total = 0.0
         prev_min = self.lo
         n = len(stack)
+        todo = n if terms is None else terms
         for k in range(0, n, 2):
+            if todo <= 0:
+                break
             peak = stack[k]
             total += self.everett(peak, prev_min)
-            if k + 1 < n:
+            if k + 1 < n and todo > 1:
                 prev_min = stack[k + 1]
                 total -= self.everett(peak, prev_min)
+            todo -= 2
         return total
+
+    def everett_array(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """`everett` per element of a and b (the same operations, so the same numbers)."""
+        lo, h, last = self.lo, self._h, self._n
+        fa = (a - lo) / h
+        fb = (b - lo) / h
+        fa = np.where(fa < 0.0, 0.0, np.where(fa > last, float(last), fa))
+        fb = np.where(fb < 0.0, 0.0, np.where(fb > last, float(last), fb))
+        i = np.minimum(fa.astype(np.int64), last - 1)
+        j = np.minimum(fb.astype(np.int64), last - 1)
+        wa = fa - i
+        wb = fb - j
+        e = self._table
+        inside = (1.0 - wa) * ((1.0 - wb) * e[i, j] + wb * e[i, j + 1]) + wa * (
+            (1.0 - wb) * e[i + 1, j] + wb * e[i + 1, j + 1])
+        diagonal = np.where((j == i) & (wa > wb), (wa - wb) * e[i + 1, i], 0.0)
+        return np.where(j >= i, diagonal, inside)
+
+    def single_valued_array(self, t: np.ndarray) -> np.ndarray:
+        """`single_valued` per element of t (the same operations)."""
+        f = (t - self._f0) * self._fih
+        i = np.clip(np.where(f > 0.0, f, 0.0).astype(np.int64), 0, self._flast - 1)
+        nodes = np.asarray(self._f)
+        inside = nodes[i] + (f - i) * (nodes[i + 1] - nodes[i])
+        whole = np.where(f > 0.0, f, 0.0).astype(np.int64)
+        return np.where(f <= 0.0, nodes[0], np.where(whole >= self._flast,
+                                                     nodes[self._flast], inside))
 
     def _clip(self, u: float) -> float:
         return self.lo if u < self.lo else (self.hi if u > self.hi else u)
@@ -442,10 +476,42 @@ def _with_reversal_rows(X: np.ndarray, Y: np.ndarray, s: FitSettings, lo: float,
 
 
 def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray:
-    """The model's output along a temperature recording, from negative saturation."""
+    """The model's output along a temperature recording, from negative saturation.
+
+    The same numbers as `HysteresisModel.reset(t[0])` then `update(t_k)` per sample, formed
+    per run of samples whose memories share all entries but the last (as `_features`
+    does): the Preisach sum's terms but the last once per run, the last term and the
+    single-valued table for the run's samples as arrays, with the same operations in the
+    same order.
+    """
     model = HysteresisModel(params)
     t = np.asarray(temperature_C, float)
     if len(t) == 0:
         return np.zeros(0)
     model.reset(float(t[0]))
-    return np.fromiter((model.update(v) for v in t.tolist()), dtype=float, count=len(t))
+    stack = model.stack
+    inputs = np.empty(len(t))
+    lasts = np.empty(len(t))
+    runs: list[tuple[int, list[float]]] = []  # (first sample, the memory there)
+    size = -1
+    for k, v in enumerate(t.tolist()):
+        if math.isfinite(v):  # as `update`: a non-finite input leaves the model as it is
+            u = model.t_min if v < model.t_min else (model.t_max if v > model.t_max else v)
+            model.input_C = u
+            _update(stack, model._clip(u))
+        inputs[k] = model.input_C
+        lasts[k] = stack[-1]
+        if len(stack) != size:  # the memory's entries but the last have changed
+            size = len(stack)
+            runs.append((k, list(stack)))
+    hyst = np.empty(len(t))
+    for r, (k0, memory) in enumerate(runs):
+        k1 = runs[r + 1][0] if r + 1 < len(runs) else len(t)
+        partial = model._preisach(memory, terms=len(memory) - 1)
+        u = lasts[k0:k1]
+        if len(memory) % 2:  # rising: + E(the last peak, the valley before)
+            valley = memory[-2] if len(memory) > 1 else model.lo
+            hyst[k0:k1] = partial + model.everett_array(u, np.full(len(u), valley))
+        else:  # falling: - E(the last peak, the last valley)
+            hyst[k0:k1] = partial - model.everett_array(np.full(len(u), memory[-2]), u)
+    return model.single_valued_array(inputs) + hyst
