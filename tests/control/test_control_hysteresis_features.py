@@ -14,7 +14,7 @@ from _hypothesis_budget import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vo2rig.control.hysteresis import HysteresisParams, _features, run_model
+from vo2rig.control.hysteresis import HysteresisModel, HysteresisParams, _features, run_model
 
 # temperatures on a 0.25 C lattice as well: inputs on the cell edges and repeated extrema
 TEMPS = st.one_of(st.floats(20.0, 95.0), st.integers(80, 380).map(lambda k: k / 4.0))
@@ -66,3 +66,28 @@ def test_run_model_equals_updating_sample_by_sample(seed: int, path: list[float]
     got, want = run_model(params, t), reference_run_model(params, t)
     assert got.shape == want.shape
     assert np.array_equal(got, want)
+
+
+@settings(max_examples=examples(60), deadline=None)
+@given(st.integers(0, 10_000),
+       st.lists(st.tuples(st.sampled_from(["update", "trial", "reset", "inverse"]), TEMPS),
+                min_size=1, max_size=60))
+def test_kept_partial_sums_give_the_whole_sum(seed: int,
+                                              ops: list[tuple[str, float]]) -> None:
+    """output, trial and inverse (which trials) with the kept prefix sums: the whole sum."""
+    params = _params(seed)
+    m, plain = HysteresisModel(params), HysteresisModel(params)
+    plain._preisach = plain._sum  # type: ignore[method-assign]  # no kept sums
+    for op, u in ops:
+        if op == "reset":
+            m.reset(u)
+            plain.reset(u)
+        elif op == "update":
+            assert m.update(u) == plain.update(u)
+        elif op == "trial":
+            assert m.trial(u) == plain.trial(u)
+        else:
+            target = m.output() + (u - 50.0) / 10.0
+            assert m.inverse(target) == plain.inverse(target)
+        assert m.stack == plain.stack
+        assert m.output() == plain.output()

@@ -104,6 +104,7 @@ class HysteresisModel:
         table[1:, :n] = np.cumsum(above, axis=0)
         self._rows = table.tolist()
         self._table = table
+        self._partials: dict[tuple[float, ...], float] = {}  # `_preisach`'s, per prefix
         self.lo = params.grid_start_C
         self.hi = params.grid_end_C
         self._h = params.grid_step_C
@@ -150,9 +151,27 @@ class HysteresisModel:
             return self._f[self._flast]
         return self._f[i] + (f - i) * (self._f[i + 1] - self._f[i])
 
-    def _preisach(self, stack: Sequence[float], terms: int | None = None) -> float:
-        """sum_k E(M_k, m_{k-1}) - E(M_k, m_k) over the memory, in order (its first
-        `terms` terms: one per memory entry)."""
+    def _preisach(self, stack: Sequence[float]) -> float:
+        """sum_k E(M_k, m_{k-1}) - E(M_k, m_k) over the memory, in order.
+
+        All terms but the last depend on the memory's entries but the last, which the
+        inverse's trials (and successive ticks) mostly share: their sum is kept per such
+        prefix, and the result is that sum plus (rising) or minus (falling) the last term,
+        the same additions in the same order."""
+        n = len(stack)
+        key = tuple(stack[:-1])
+        partial = self._partials.get(key)
+        if partial is None:
+            if len(self._partials) >= 256:
+                self._partials.clear()
+            partial = self._partials[key] = self._sum(stack, n - 1)
+        if n % 2:
+            return partial + self.everett(stack[n - 1], stack[n - 2] if n > 1 else self.lo)
+        return partial - self.everett(stack[n - 2], stack[n - 1])
+
+    def _sum(self, stack: Sequence[float], terms: int | None = None) -> float:
+        """The first `terms` terms (default all: one per memory entry) of `_preisach`'s sum,
+        in order."""
         total = 0.0
         prev_min = self.lo
         n = len(stack)
@@ -507,7 +526,7 @@ def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray
     hyst = np.empty(len(t))
     for r, (k0, memory) in enumerate(runs):
         k1 = runs[r + 1][0] if r + 1 < len(runs) else len(t)
-        partial = model._preisach(memory, terms=len(memory) - 1)
+        partial = model._sum(memory, len(memory) - 1)
         u = lasts[k0:k1]
         if len(memory) % 2:  # rising: + E(the last peak, the valley before)
             valley = memory[-2] if len(memory) > 1 else model.lo
