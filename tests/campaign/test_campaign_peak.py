@@ -1,4 +1,4 @@
-"""A weak stage in a campaign is calibrated at the peak it can hold, as `calibrate --peak-C auto`."""
+"""A weak stage in a campaign is calibrated at the peak it can hold (`calibrate --peak-C auto`)."""
 
 from __future__ import annotations
 

@@ -8,13 +8,14 @@ import math
 
 import numpy as np
 import pytest
-from _control_reference import features
-from _control_reference import run_model as reference_run_model
-from _hypothesis_budget import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vo2rig.control.hysteresis import HysteresisModel, HysteresisParams, _features, run_model
+
+from _control_reference import features
+from _control_reference import run_model as reference_run_model
+from _hypothesis_budget import examples
 
 # temperatures on a 0.25 C lattice as well: inputs on the cell edges and repeated extrema
 TEMPS = st.one_of(st.floats(20.0, 95.0), st.integers(80, 380).map(lambda k: k / 4.0))

@@ -10,8 +10,6 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from _hypothesis_budget import examples
-from _plant_reference import advance_to, output
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -21,6 +19,9 @@ from vo2rig.plant.film import _table
 from vo2rig.plant.preisach import PreisachOperator
 from vo2rig.plant.rig import SimRig
 from vo2rig.sensing.raw import RawSample
+
+from _hypothesis_budget import examples
+from _plant_reference import advance_to, output
 
 RIG = load_config(Path(__file__).resolve().parents[2] / "config" / "rig.yaml").rig
 FILM = FilmConfig()

@@ -4,12 +4,13 @@
 from __future__ import annotations
 
 import numpy as np
-from _hypothesis_budget import examples
-from _sensing_reference import relay_states as reference
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vo2rig.sensing.hysteresis import plane_relays, relay_states
+
+from _hypothesis_budget import examples
+from _sensing_reference import relay_states as reference
 
 LATTICE = st.integers(30, 50).map(lambda k: k / 10.0)  # thresholds and inputs coincide often
 
