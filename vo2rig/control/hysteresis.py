@@ -305,10 +305,9 @@ def _features(temperature_C: np.ndarray, lo: float, h: float, n: int,
     A sample's weights are a signed sum of `overlap(peak, valley)` terms over its memory
     [M1, m1, M2, ...]: + (M1, lo) - (M1, m1) + (M2, m1) - ...; every term but the last
     depends on the memory's prefix alone, which stays the same while the memory's length
-    does (each sample moves only its last entry then). So the samples are taken in runs of
-    one prefix: its partial sum once, then the last term for the whole run as one array.
-    The sums are formed in the same order as term by term, so the values are exactly the
-    same.
+    does. So the partial sum is formed once per distinct prefix, and the last terms of all
+    rows as one array. The sums are formed in the same order as term by term, so the
+    values are exactly the same.
     """
     edges = lo + h * np.arange(n + 1)
     left, right = edges[:-1], edges[1:]
@@ -341,35 +340,41 @@ def _features(temperature_C: np.ndarray, lo: float, h: float, n: int,
 
     temps = np.clip(temperature_C, lo, lo + n * h).tolist()
     count = len(range(0, len(temps), step))
-    out = np.empty((count, len(ti)))
+    prefixes: dict[tuple[float, ...], int] = {}  # a memory's entries but the last -> index
+    partials: list[np.ndarray] = []
+    which = np.empty(count, dtype=np.int64)
+    a_in = np.empty(count)  # the last term's peak and valley per row
+    b_in = np.empty(count)
+    rising = np.empty(count, dtype=bool)
     stack: list[float] = []
-    runs: list[tuple[list[float], list[float]]] = []  # (memory at the run's start, inputs)
-    size = run = -1  # run: counts the changes of the memory's length (of its prefix)
-    recorded = -2
+    row = 0
     for k, t in enumerate(temps):
         if not stack:
             stack.append(t)
         else:
             _update(stack, t)
-        if len(stack) != size:
-            size = len(stack)
-            run += 1
         if k % step:
             continue
-        if run != recorded:
-            recorded = run
-            runs.append((list(stack), []))
-        runs[-1][1].append(stack[-1])
-    row = 0
-    for memory, inputs in runs:
-        u = np.array(inputs)
-        acc = partial(memory)
-        if len(memory) % 2:  # rising: + overlap(u, the last valley)
-            valley = memory[-2] if len(memory) > 1 else lo
-            out[row:row + len(u)] = acc + overlap(u, np.array([valley]))
-        else:  # falling: - overlap(the last peak, u)
-            out[row:row + len(u)] = acc - overlap(np.array([memory[-2]]), u)
-        row += len(u)
+        key = tuple(stack[:-1])
+        index = prefixes.get(key)
+        if index is None:
+            index = prefixes[key] = len(partials)
+            partials.append(partial(stack))
+        which[row] = index
+        if len(stack) % 2:  # rising: + overlap(the last peak, the valley before)
+            a_in[row], b_in[row] = stack[-1], stack[-2] if len(stack) > 1 else lo
+            rising[row] = True
+        else:  # falling: - overlap(the last peak, the last valley)
+            a_in[row], b_in[row] = stack[-2], stack[-1]
+            rising[row] = False
+        row += 1
+    out = np.empty((count, len(ti)))
+    table = np.array(partials).reshape(len(partials), len(ti))
+    for r0 in range(0, count, 2048):
+        r1 = min(count, r0 + 2048)
+        acc = table[which[r0:r1]]
+        last = overlap(a_in[r0:r1], b_in[r0:r1])
+        out[r0:r1] = np.where(rising[r0:r1, None], acc + last, acc - last)
     return out
 
 
@@ -497,11 +502,10 @@ def _with_reversal_rows(X: np.ndarray, Y: np.ndarray, s: FitSettings, lo: float,
 def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray:
     """The model's output along a temperature recording, from negative saturation.
 
-    The same numbers as `HysteresisModel.reset(t[0])` then `update(t_k)` per sample, formed
-    per run of samples whose memories share all entries but the last (as `_features`
-    does): the Preisach sum's terms but the last once per run, the last term and the
-    single-valued table for the run's samples as arrays, with the same operations in the
-    same order.
+    The same numbers as `HysteresisModel.reset(t[0])` then `update(t_k)` per sample: the
+    Preisach sum's terms but the last once per distinct prefix of the memory (as
+    `_features` does), the last terms and the single-valued table as arrays, with the same
+    operations in the same order.
     """
     model = HysteresisModel(params)
     t = np.asarray(temperature_C, float)
@@ -510,27 +514,28 @@ def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray
     model.reset(float(t[0]))
     stack = model.stack
     inputs = np.empty(len(t))
-    lasts = np.empty(len(t))
-    runs: list[tuple[int, list[float]]] = []  # (first sample, the memory there)
-    size = -1
+    partial = np.empty(len(t))
+    a_in = np.empty(len(t))  # the last term's peak and valley per sample
+    b_in = np.empty(len(t))
+    rising = np.empty(len(t), dtype=bool)
+    partials: dict[tuple[float, ...], float] = {}
     for k, v in enumerate(t.tolist()):
         if math.isfinite(v):  # as `update`: a non-finite input leaves the model as it is
             u = model.t_min if v < model.t_min else (model.t_max if v > model.t_max else v)
             model.input_C = u
             _update(stack, model._clip(u))
         inputs[k] = model.input_C
-        lasts[k] = stack[-1]
-        if len(stack) != size:  # the memory's entries but the last have changed
-            size = len(stack)
-            runs.append((k, list(stack)))
-    hyst = np.empty(len(t))
-    for r, (k0, memory) in enumerate(runs):
-        k1 = runs[r + 1][0] if r + 1 < len(runs) else len(t)
-        partial = model._sum(memory, len(memory) - 1)
-        u = lasts[k0:k1]
-        if len(memory) % 2:  # rising: + E(the last peak, the valley before)
-            valley = memory[-2] if len(memory) > 1 else model.lo
-            hyst[k0:k1] = partial + model.everett_array(u, np.full(len(u), valley))
+        key = tuple(stack[:-1])
+        p = partials.get(key)
+        if p is None:
+            p = partials[key] = model._sum(stack, len(stack) - 1)
+        partial[k] = p
+        if len(stack) % 2:  # rising: + E(the last peak, the valley before)
+            a_in[k], b_in[k] = stack[-1], stack[-2] if len(stack) > 1 else model.lo
+            rising[k] = True
         else:  # falling: - E(the last peak, the last valley)
-            hyst[k0:k1] = partial - model.everett_array(np.full(len(u), memory[-2]), u)
+            a_in[k], b_in[k] = stack[-2], stack[-1]
+            rising[k] = False
+    last = model.everett_array(a_in, b_in)
+    hyst = np.where(rising, partial + last, partial - last)
     return model.single_valued_array(inputs) + hyst
