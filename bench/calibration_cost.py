@@ -2,6 +2,7 @@
 
 Usage: python bench/calibration_cost.py [--draws nominal,7,0] [--repeat 1]
                                         [--baseline REF] [--blas-threads 1] [--json]
+                                        [--cascade-points multisine,step]
 
 A calibration is what a campaign computes per draw (`vo2rig.campaign.points.calibrate_draw`
 for a `robustness` held-out draw index; `vo2rig calibrate` on config/rig.yaml for
@@ -19,6 +20,11 @@ draw and repetition, so the machine's load affects both alike; the figures are C
 model file's text (without its `created` and `recording` lines, which carry the wall clock)
 and of the sweeps' samples (without the wall-clock column): equal hashes mean the same
 models and the same trajectories.
+
+`--cascade-points`: per lab-spread draw also `cascade`'s design (`design_draw`) and its
+points (`run_point`, full length, noise seed 1) for those experiments on the new side's
+calibration, old and new code again each in its own process; their CPU and whether the
+points' metrics and the design's file are the same.
 
 BLAS threads: numpy's least-squares and QR calls use OpenBLAS, by default with one thread
 per core. On a loaded machine those threads mostly spin (on this 2-core VM with a campaign
@@ -51,7 +57,7 @@ PARTS = ("record_cycle", "fit_all", "fit_actuation")
 
 
 def _text_hash(text: str) -> str:
-    text = re.sub(r"(?m)^(created|recording): .*\n", "", text)
+    text = re.sub(r"(?m)^ *(created|created_utc|recording): .*\n", "", text)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -108,8 +114,37 @@ def child(draw: str) -> dict[str, Any]:
         total = time.process_time() - t0
     parts = {k: round(v, 3) for k, v in times.items()}
     parts["other"] = round(total - sum(times.values()), 3)
-    return {"draw": draw, "cpu_s": round(total, 3), "parts": parts,
+    return {"draw": draw, "cpu_s": round(total, 3), "parts": parts, "model_text": text,
             "model_hash": _text_hash(text), "samples_hash": samples.hexdigest()[:16],
+            "code": str(Path(vo2rig.__file__).parent)}
+
+
+def child_points(draw: str, model_path: str, experiments: str) -> dict[str, Any]:
+    """`cascade` designed on the draw's calibration and run on those experiments: CPU."""
+    import vo2rig
+    from vo2rig.campaign import points as P
+    from vo2rig.campaign.spec import load_campaign
+
+    c = load_campaign(str(CAMPAIGN))
+    fam = c.family
+    text = Path(model_path).read_text()
+    with tempfile.TemporaryDirectory(prefix="vo2rig-bench-") as tmp:
+        d = P.design_draw(P.DesignTask(str(fam.path), fam.sha256, c.seed, int(draw), text,
+                                       tmp))
+        if not d["ok"]:
+            raise SystemExit(f"draw {draw}: {d['error']}")
+        metrics = hashlib.sha256(_text_hash(d["controller_text"]).encode())
+        cpu = {"design": round(d["cpu_s"], 3)}
+        for exp in experiments.split(","):
+            task = P.PointTask(str(fam.path), fam.sha256, c.seed, int(draw), exp, exp,
+                               "cascade", 1, tuple(sorted(c.spec.overrides.get(exp, {})
+                                                          .items())),
+                               text, None, d["controller_text"], tmp)
+            r = P.run_point(task)
+            cpu[exp] = round(r["cpu_s"], 3)
+            metrics.update(repr(sorted((k, v) for k, v in r.items() if k != "cpu_s"))
+                           .encode())
+    return {"draw": draw, "cpu_s": cpu, "hash": metrics.hexdigest()[:16],
             "code": str(Path(vo2rig.__file__).parent)}
 
 
@@ -120,13 +155,13 @@ def _extract(ref: str, into: Path) -> None:
         tar.extractall(into, filter="data")
 
 
-def _run(code: Path | None, draw: str, blas_threads: int) -> dict[str, Any]:
+def _run(code: Path | None, args: list[str], blas_threads: int) -> dict[str, Any]:
     env = dict(os.environ)
     if code is not None:
         env["PYTHONPATH"] = str(code) + os.pathsep + env.get("PYTHONPATH", "")
     if blas_threads > 0:
         env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = str(blas_threads)
-    out = subprocess.run([sys.executable, __file__, "--child", draw], env=env, cwd=ROOT,
+    out = subprocess.run([sys.executable, __file__, *args], env=env, cwd=ROOT,
                          check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -138,25 +173,42 @@ def main() -> int:
     parser.add_argument("--baseline", default=BASELINE)
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--cascade-points", default="")
     parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--child-points", nargs=3, help=argparse.SUPPRESS)
+    parser.add_argument("--save-model", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
-        print(json.dumps(child(args.child)))
+        res = child(args.child)
+        if args.save_model:
+            Path(args.save_model).write_text(res.pop("model_text"))
+        res.pop("model_text", None)
+        print(json.dumps(res))
+        return 0
+    if args.child_points is not None:
+        print(json.dumps(child_points(*args.child_points)))
         return 0
     rows: list[dict[str, Any]] = []
+    points: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="vo2rig-baseline-") as tmp:
-        _extract(args.baseline, Path(tmp))
-        for _ in range(args.repeat):
+        _extract(args.baseline, Path(tmp) / "code")
+        for rep in range(args.repeat):
             for draw in args.draws.split(","):
-                old = _run(Path(tmp), draw, args.blas_threads)
-                new = _run(None, draw, args.blas_threads)
-                if Path(old["code"]).parent != Path(tmp) or Path(new["code"]).parent != ROOT:
-                    raise SystemExit(f"the children ran the wrong code: {old['code']}, "
-                                     f"{new['code']}")
+                model = str(Path(tmp) / f"model-{draw}.yaml")
+                old = _run(Path(tmp) / "code", ["--child", draw], args.blas_threads)
+                new = _run(None, ["--child", draw, "--save-model", model], args.blas_threads)
+                for side, code in ((old, Path(tmp) / "code"), (new, ROOT)):
+                    if Path(side["code"]).parent != code:
+                        raise SystemExit(f"a child ran the wrong code: {side['code']}")
                 rows.append({"draw": draw, "old": old, "new": new})
                 if not args.json:
                     print(f"draw {draw}: old {old['cpu_s']:.2f} s, new {new['cpu_s']:.2f} s",
                           file=sys.stderr)
+                if args.cascade_points and draw != "nominal" and rep == 0:
+                    job = ["--child-points", draw, model, args.cascade_points]
+                    points.append({"draw": draw,
+                                   "old": _run(Path(tmp) / "code", job, args.blas_threads),
+                                   "new": _run(None, job, args.blas_threads)})
     keys = ("cpu_s", *PARTS, "other")
 
     def mean(side: str, key: str) -> float:
@@ -165,15 +217,17 @@ def main() -> int:
 
     same_models = all(r["old"]["model_hash"] == r["new"]["model_hash"] for r in rows)
     same_samples = all(r["old"]["samples_hash"] == r["new"]["samples_hash"] for r in rows)
+    same_cascade = all(p["old"]["hash"] == p["new"]["hash"] for p in points)
+    ok = same_models and same_samples and same_cascade
     summary = {"baseline": args.baseline, "blas_threads": args.blas_threads,
                "calibrations": len(rows),
                "mean_cpu_s": {k: {"old": round(mean("old", k), 2),
                                   "new": round(mean("new", k), 2)} for k in keys},
                "same_model_text": same_models, "same_trajectories": same_samples,
-               "rows": rows}
+               "same_cascade": same_cascade, "rows": rows, "cascade": points}
     if args.json:
         print(json.dumps(summary, indent=1))
-        return 0 if same_models and same_samples else 1
+        return 0 if ok else 1
     print(f"CPU per calibration, mean of {len(rows)} (draws {args.draws}), baseline "
           f"{args.baseline} vs this checkout, BLAS threads "
           f"{args.blas_threads or 'default'}:")
@@ -184,7 +238,11 @@ def main() -> int:
               f"{(o / n if n > 0 else float('nan')):8.2f}")
     print(f"  same model file text: {'yes' if same_models else 'NO'}; same sweep "
           f"trajectories: {'yes' if same_samples else 'NO'}")
-    return 0 if same_models and same_samples else 1
+    for p in points:
+        same = "same" if p["old"]["hash"] == p["new"]["hash"] else "DIFFERENT"
+        print(f"  cascade on draw {p['draw']}: CPU s old {p['old']['cpu_s']} new "
+              f"{p['new']['cpu_s']}; design and point metrics {same}")
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":
