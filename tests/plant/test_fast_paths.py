@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -85,6 +86,7 @@ def test_rig_feeds_its_film_as_every_step_would(dead_steps: int, reversed_wiring
         _same(fast, ref)
 
 
+@pytest.mark.slow
 def test_rig_through_a_full_cycle_of_ticks() -> None:
     """8 Hz ticks (8 internal steps each) heating into the transition and cooling back with
     reversals on the way: the film's memory grows and is wiped, as it is step by step."""
