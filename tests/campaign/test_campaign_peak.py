@@ -37,3 +37,25 @@ def test_a_weak_held_out_draw_calibrates_below_85C(tmp_path: Path) -> None:
     assert not fixed["ok"] and fixed["figures"]["peak_C"] is None
     assert "the 85 C peak was not reached" in fixed["error"]
     assert f"--peak-C {peak:g}" in fixed["error"]
+
+
+def test_campaign_tasks_run_with_one_blas_thread() -> None:
+    import numpy as np
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from vo2rig.campaign.points import BLAS_THREADS, _timed
+
+    np.linalg.qr(np.ones((4, 4)))  # BLAS loaded
+
+    @_timed
+    def task(_: object) -> dict[str, object]:
+        return {"threads": sorted({p["num_threads"] for p in threadpool_info()
+                                   if p["user_api"] == "blas"})}
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        out = task(None)
+        after = {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
+    assert BLAS_THREADS == 1 and out["threads"] == [1]
+    assert isinstance(out["cpu_s"], float)
+    # the caller's own setting is back afterwards (2, or 1 on a one-core machine)
+    assert after and after <= {1, 2}

@@ -136,14 +136,26 @@ def _finite(v: Any) -> float | None:
     return float(v) if isinstance(v, int | float) and math.isfinite(v) else None
 
 
+# Every task runs with one BLAS thread, wherever it runs (local worker processes, a Dask
+# worker, in-process). The fits' QR and least squares then sum in one order, so a draw's
+# calibration does not depend on how many cores the machine has; and with one worker per
+# core, BLAS threads of their own only oversubscribe the cores (on this project's 2-core VM
+# the self-sensing fit took 15-21 s CPU with two threads per worker against 5 s with one).
+BLAS_THREADS = 1
+
+
 def _timed(fn: Callable[[Any], dict[str, Any]]) -> Callable[[Any], dict[str, Any]]:
-    """The task's result with its CPU time, `cpu_s` (timing only: never in the table)."""
+    """The task's result with its CPU time, `cpu_s` (timing only: never in the table),
+    computed with BLAS_THREADS BLAS threads."""
 
     @functools.wraps(fn)
     def timed(task: Any) -> dict[str, Any]:
-        cpu = time.process_time()
-        out = fn(task)
-        out["cpu_s"] = time.process_time() - cpu
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
+            cpu = time.process_time()
+            out = fn(task)
+            out["cpu_s"] = time.process_time() - cpu
         return out
 
     return timed
