@@ -103,6 +103,8 @@ class HysteresisModel:
         table = np.zeros((n + 1, n + 1))
         table[1:, :n] = np.cumsum(above, axis=0)
         self._rows = table.tolist()
+        self._table = table
+        self._partials: dict[tuple[float, ...], float] = {}  # `_preisach`'s, per prefix
         self.lo = params.grid_start_C
         self.hi = params.grid_end_C
         self._h = params.grid_step_C
@@ -150,16 +152,67 @@ class HysteresisModel:
         return self._f[i] + (f - i) * (self._f[i + 1] - self._f[i])
 
     def _preisach(self, stack: Sequence[float]) -> float:
+        """sum_k E(M_k, m_{k-1}) - E(M_k, m_k) over the memory, in order.
+
+        All terms but the last depend on the memory's entries but the last, which the
+        inverse's trials (and successive ticks) mostly share: their sum is kept per such
+        prefix, and the result is that sum plus (rising) or minus (falling) the last term,
+        the same additions in the same order."""
+        n = len(stack)
+        key = tuple(stack[:-1])
+        partial = self._partials.get(key)
+        if partial is None:
+            if len(self._partials) >= 256:
+                self._partials.clear()
+            partial = self._partials[key] = self._sum(stack, n - 1)
+        if n % 2:
+            return partial + self.everett(stack[n - 1], stack[n - 2] if n > 1 else self.lo)
+        return partial - self.everett(stack[n - 2], stack[n - 1])
+
+    def _sum(self, stack: Sequence[float], terms: int | None = None) -> float:
+        """The first `terms` terms (default all: one per memory entry) of `_preisach`'s sum,
+        in order."""
         total = 0.0
         prev_min = self.lo
         n = len(stack)
+        todo = n if terms is None else terms
         for k in range(0, n, 2):
+            if todo <= 0:
+                break
             peak = stack[k]
             total += self.everett(peak, prev_min)
-            if k + 1 < n:
+            if k + 1 < n and todo > 1:
                 prev_min = stack[k + 1]
                 total -= self.everett(peak, prev_min)
+            todo -= 2
         return total
+
+    def everett_array(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """`everett` per element of a and b (the same operations, so the same numbers)."""
+        lo, h, last = self.lo, self._h, self._n
+        fa = (a - lo) / h
+        fb = (b - lo) / h
+        fa = np.where(fa < 0.0, 0.0, np.where(fa > last, float(last), fa))
+        fb = np.where(fb < 0.0, 0.0, np.where(fb > last, float(last), fb))
+        i = np.minimum(fa.astype(np.int64), last - 1)
+        j = np.minimum(fb.astype(np.int64), last - 1)
+        wa = fa - i
+        wb = fb - j
+        e = self._table
+        inside = (1.0 - wa) * ((1.0 - wb) * e[i, j] + wb * e[i, j + 1]) + wa * (
+            (1.0 - wb) * e[i + 1, j] + wb * e[i + 1, j + 1])
+        diagonal = np.where((j == i) & (wa > wb), (wa - wb) * e[i + 1, i], 0.0)
+        return np.where(j >= i, diagonal, inside)
+
+    def single_valued_array(self, t: np.ndarray) -> np.ndarray:
+        """`single_valued` per element of t (the same operations)."""
+        f = (t - self._f0) * self._fih
+        i = np.clip(np.where(f > 0.0, f, 0.0).astype(np.int64), 0, self._flast - 1)
+        nodes = np.asarray(self._f)
+        inside = nodes[i] + (f - i) * (nodes[i + 1] - nodes[i])
+        whole = np.where(f > 0.0, f, 0.0).astype(np.int64)
+        return np.where(f <= 0.0, nodes[0], np.where(whole >= self._flast,
+                                                     nodes[self._flast], inside))
 
     def _clip(self, u: float) -> float:
         return self.lo if u < self.lo else (self.hi if u > self.hi else u)
@@ -241,49 +294,88 @@ class HysteresisModel:
 # -- identification -------------------------------------------------------------------------
 
 
-def _features(temperature_C: np.ndarray, lo: float, h: float, n: int) -> np.ndarray:
+def _features(temperature_C: np.ndarray, lo: float, h: float, n: int,
+              step: int = 1) -> np.ndarray:
     """Per sample, the Preisach cell weights (lower triangle, row-major) for the memory.
 
     The output of the cell masses m is features @ m; the memory starts from negative
-    saturation at the first sample (the recordings start cold).
+    saturation at the first sample (the recordings start cold). Rows are the samples 0,
+    step, 2 step, ... (the memory follows every sample).
+
+    A sample's weights are a signed sum of `overlap(peak, valley)` terms over its memory
+    [M1, m1, M2, ...]: + (M1, lo) - (M1, m1) + (M2, m1) - ...; every term but the last
+    depends on the memory's prefix alone, which stays the same while the memory's length
+    does. So the partial sum is formed once per distinct prefix, and the last terms of all
+    rows as one array. The sums are formed in the same order as term by term, so the
+    values are exactly the same.
     """
     edges = lo + h * np.arange(n + 1)
-    tri = np.tril_indices(n)
-    diag_pos = np.flatnonzero(tri[0] == tri[1])
-    off = tri[0] != tri[1]
+    left, right = edges[:-1], edges[1:]
+    ti, tj = np.tril_indices(n)
+    diag = np.flatnonzero(ti == tj)
+    cols = ti[diag]
 
-    def overlap(a: float, b: float) -> np.ndarray:
-        fa = np.clip((a - edges[:-1]) / h, 0.0, 1.0)
-        fb = np.clip((edges[1:] - b) / h, 0.0, 1.0)
-        v = np.outer(fa, fb)[tri]
-        v[~off] = 0.0
-        v[diag_pos] = np.maximum(0.0, fa + fb - 1.0)
+    def overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Weights of the cells with alpha <= a and beta >= b, per row of a, b (K or 1)."""
+        fa = np.clip((a[:, None] - left) / h, 0.0, 1.0)
+        fb = np.clip((right - b[:, None]) / h, 0.0, 1.0)
+        v = fa[:, ti] * fb[:, tj]
+        v[:, diag] = np.maximum(0.0, fa[:, cols] + fb[:, cols] - 1.0)
         return v
 
-    out = np.zeros((len(temperature_C), len(tri[0])))
+    def partial(stack: list[float]) -> np.ndarray:
+        """The sum of every term but the last, for a memory with this prefix."""
+        acc = np.zeros(len(ti))
+        prev_min = lo
+        last = len(stack) - 1
+        for i in range(0, len(stack), 2):
+            if i == last:
+                break
+            acc += overlap(np.array([stack[i]]), np.array([prev_min]))[0]
+            if i + 1 == last:
+                break
+            prev_min = stack[i + 1]
+            acc -= overlap(np.array([stack[i]]), np.array([prev_min]))[0]
+        return acc
+
+    temps = np.clip(temperature_C, lo, lo + n * h).tolist()
+    count = len(range(0, len(temps), step))
+    prefixes: dict[tuple[float, ...], int] = {}  # a memory's entries but the last -> index
+    partials: list[np.ndarray] = []
+    which = np.empty(count, dtype=np.int64)
+    a_in = np.empty(count)  # the last term's peak and valley per row
+    b_in = np.empty(count)
+    rising = np.empty(count, dtype=bool)
     stack: list[float] = []
-    cache: dict[tuple[float, ...], np.ndarray] = {}
-    for k, t in enumerate(np.clip(temperature_C, lo, lo + n * h).tolist()):
+    row = 0
+    for k, t in enumerate(temps):
         if not stack:
             stack.append(t)
         else:
             _update(stack, t)
-        key = tuple(stack)
-        if key in cache:
-            out[k] = cache[key]
+        if k % step:
             continue
-        acc = np.zeros(len(tri[0]))
-        prev_min = lo
-        for i in range(0, len(stack), 2):
-            acc += overlap(stack[i], prev_min)
-            if i + 1 < len(stack):
-                prev_min = stack[i + 1]
-                acc -= overlap(stack[i], prev_min)
-        out[k] = acc
-        if len(cache) < 4096:
-            cache[key] = acc
+        key = tuple(stack[:-1])
+        index = prefixes.get(key)
+        if index is None:
+            index = prefixes[key] = len(partials)
+            partials.append(partial(stack))
+        which[row] = index
+        if len(stack) % 2:  # rising: + overlap(the last peak, the valley before)
+            a_in[row], b_in[row] = stack[-1], stack[-2] if len(stack) > 1 else lo
+            rising[row] = True
+        else:  # falling: - overlap(the last peak, the last valley)
+            a_in[row], b_in[row] = stack[-2], stack[-1]
+            rising[row] = False
+        row += 1
+    out = np.empty((count, len(ti)))
+    table = np.array(partials).reshape(len(partials), len(ti))
+    for r0 in range(0, count, 2048):
+        r1 = min(count, r0 + 2048)
+        acc = table[which[r0:r1]]
+        last = overlap(a_in[r0:r1], b_in[r0:r1])
+        out[r0:r1] = np.where(rising[r0:r1, None], acc + last, acc - last)
     return out
-
 
 
 @dataclass(frozen=True)
@@ -354,7 +446,7 @@ def fit_hysteresis(recordings: Sequence[tuple[np.ndarray, np.ndarray]],
     for t, y in recordings:
         t = np.asarray(t, float)
         y = np.asarray(y, float)
-        feats = _features(t, lo, h, n)[:: s.decimate]
+        feats = _features(t, lo, h, n, s.decimate)
         ts = t[:: s.decimate]
         blocks_x.append(np.hstack([hat_weights(ts, t_lo, tstep, nodes), feats]))
         blocks_y.append(y[:: s.decimate])
@@ -408,10 +500,42 @@ def _with_reversal_rows(X: np.ndarray, Y: np.ndarray, s: FitSettings, lo: float,
 
 
 def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray:
-    """The model's output along a temperature recording, from negative saturation."""
+    """The model's output along a temperature recording, from negative saturation.
+
+    The same numbers as `HysteresisModel.reset(t[0])` then `update(t_k)` per sample: the
+    Preisach sum's terms but the last once per distinct prefix of the memory (as
+    `_features` does), the last terms and the single-valued table as arrays, with the same
+    operations in the same order.
+    """
     model = HysteresisModel(params)
     t = np.asarray(temperature_C, float)
     if len(t) == 0:
         return np.zeros(0)
     model.reset(float(t[0]))
-    return np.fromiter((model.update(v) for v in t.tolist()), dtype=float, count=len(t))
+    stack = model.stack
+    inputs = np.empty(len(t))
+    partial = np.empty(len(t))
+    a_in = np.empty(len(t))  # the last term's peak and valley per sample
+    b_in = np.empty(len(t))
+    rising = np.empty(len(t), dtype=bool)
+    partials: dict[tuple[float, ...], float] = {}
+    for k, v in enumerate(t.tolist()):
+        if math.isfinite(v):  # as `update`: a non-finite input leaves the model as it is
+            u = model.t_min if v < model.t_min else (model.t_max if v > model.t_max else v)
+            model.input_C = u
+            _update(stack, model._clip(u))
+        inputs[k] = model.input_C
+        key = tuple(stack[:-1])
+        p = partials.get(key)
+        if p is None:
+            p = partials[key] = model._sum(stack, len(stack) - 1)
+        partial[k] = p
+        if len(stack) % 2:  # rising: + E(the last peak, the valley before)
+            a_in[k], b_in[k] = stack[-1], stack[-2] if len(stack) > 1 else model.lo
+            rising[k] = True
+        else:  # falling: - E(the last peak, the last valley)
+            a_in[k], b_in[k] = stack[-2], stack[-1]
+            rising[k] = False
+    last = model.everett_array(a_in, b_in)
+    hyst = np.where(rising, partial + last, partial - last)
+    return model.single_valued_array(inputs) + hyst
