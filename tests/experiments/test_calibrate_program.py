@@ -214,3 +214,13 @@ def test_peak_auto_gives_up_below_the_transition(tmp_path: Path,
     assert "the 85 C peak was not reached" in err and "no model was written" in err
     assert not out.exists()
     assert _runs_by_name(tmp_path / "runs") == ["sweep"]
+
+
+def test_a_clamp_alone_is_not_a_missed_peak_but_still_suggests_one() -> None:
+    t = np.arange(0, 600, 0.125)
+    ref = np.interp(t, [0, 100, 400, 600], [20, 20, 85, 85])
+    asked = np.where((t > 300) & (t < 340), -2.0, -0.5)  # 40 s clamped, the peak reached
+    check = check_program(_record(t, ref, ref + 0.4, asked, np.maximum(asked, -1.2)))
+    assert not any("not reached" in p for p in check.problems)
+    assert "clamped for 40 s" in check.problems[0]
+    assert check.suggested_peak_C == 82.0 and "--peak-C 82" in check.problems[-1]

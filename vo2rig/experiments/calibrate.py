@@ -161,8 +161,8 @@ PEAK_ATTEMPTS = 4
 
 def calibrate_adapting_peak(loaded: LoadedConfig, *, failed: ProgramNotFollowed | None = None,
                             **kwargs: Any) -> Calibration:
-    """`calibrate`; if the stage could not hold the major loop's peak at its current limit,
-    again with the lower peak the failed major loop suggests, up to PEAK_ATTEMPTS in all
+    """`calibrate`; if the stage could not hold a cycle's peak at its current limit, again
+    with the lower peak the failed cycle suggests, up to PEAK_ATTEMPTS in all
     (`calibrate --peak-C auto`, campaigns). The other cycles run only once the major loop
     followed its program, so a failed attempt costs one major-loop sweep. `failed`: how the
     first attempt failed when the caller already ran it (the batch calibration, on the same
@@ -177,8 +177,13 @@ def calibrate_adapting_peak(loaded: LoadedConfig, *, failed: ProgramNotFollowed 
                 if attempt == PEAK_ATTEMPTS - 1:
                     raise
                 exc = caught
-        suggested = exc.checks[0].suggested_peak_C
-        if len(exc.checks) > 1 or suggested is None or suggested < MIN_PEAK_C:
+        # any cycle that could not hold its peak (the minor loops also go to 85 C): the
+        # lowest peak suggested; a problem without a suggestion is not the peak's
+        suggestions = [c.suggested_peak_C for c in exc.checks if c.problems]
+        if not suggestions or None in suggestions:
+            raise exc
+        suggested = min(s for s in suggestions if s is not None)
+        if suggested < MIN_PEAK_C:
             raise exc
         kwargs = {**kwargs, "peak_C": suggested}
     raise AssertionError("unreachable")  # pragma: no cover

@@ -98,6 +98,7 @@ def check_program(data: RunData) -> ProgramCheck:
     suggested = None
     if peak < peak_asked - PEAK_TOLERANCE_C or longest_clamp > MAX_STRETCH_S:
         suggested = _holdable_peak(peak_asked, peak)
+    if peak < peak_asked - PEAK_TOLERANCE_C:
         why = ("the current source or its limit (safety.current_limit_A) cannot reach it"
                if longest_clamp > MAX_STRETCH_S else "the program ramps or holds too briefly "
                "for the stage, or the Peltier is not coupled to it")
