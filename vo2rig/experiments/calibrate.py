@@ -164,7 +164,7 @@ def calibrate_adapting_peak(loaded: LoadedConfig, *, failed: ProgramNotFollowed 
     """`calibrate`; if the stage could not hold a cycle's peak at its current limit, again
     with the lower peak the failed cycle suggests, up to PEAK_ATTEMPTS in all
     (`calibrate --peak-C auto`, campaigns). The other cycles run only once the major loop
-    followed its program, so a failed attempt costs one major-loop sweep. `failed`: how the
+    followed its program, so an attempt failed there costs one major-loop sweep. `failed`: how the
     first attempt failed when the caller already ran it (the batch calibration, on the same
     rig and cycles): it is not run again."""
     for attempt in range(PEAK_ATTEMPTS):
