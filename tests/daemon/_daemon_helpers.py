@@ -41,6 +41,14 @@ def env() -> dict[str, str]:
     return e
 
 
+def default_sigint() -> None:
+    """`preexec_fn` of a child a test stops with SIGINT, as a terminal's Ctrl-C would: SIGINT
+    back to its default. A background job of a non-interactive shell (a CI runner started
+    with `cmd &`) has SIGINT ignored, every child inherits that, and Python then installs no
+    KeyboardInterrupt handler, so the child would never see the test's Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def cli(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "vo2rig", *args], capture_output=True,
                           text=True, env=env(), timeout=timeout)

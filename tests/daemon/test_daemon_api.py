@@ -14,7 +14,7 @@ import pytest
 
 import vo2rig
 
-from _daemon_helpers import env, running_daemon
+from _daemon_helpers import default_sigint, env, running_daemon
 
 pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
 
@@ -68,7 +68,8 @@ def test_watch_names_the_temperature_unit_and_errors_are_the_apis(tmp_path: Path
             rig.start("waveform-temperature", expression="30 + t^2")
         rig.start("waveform-temperature")
         watch = subprocess.Popen([sys.executable, "-m", "vo2rig", "watch", "--socket",
-                                  str(d.socket)], stdout=subprocess.PIPE, text=True, env=env())
+                                  str(d.socket)], stdout=subprocess.PIPE, text=True, env=env(),
+                                 preexec_fn=default_sigint)
         lines = [watch.stdout.readline() for _ in range(3)]
         watch.send_signal(signal.SIGINT)
         watch.wait(timeout=10)

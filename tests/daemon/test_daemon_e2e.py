@@ -17,7 +17,7 @@ import pytest
 from vo2rig.cli.errors import EXIT_BUSY, EXIT_DAEMON_DOWN, EXIT_UNKNOWN, EXIT_USAGE
 from vo2rig.recording import load_run
 
-from _daemon_helpers import env, make_config, running_daemon
+from _daemon_helpers import default_sigint, env, make_config, running_daemon
 
 pytestmark = [pytest.mark.subprocess, pytest.mark.wallclock]
 
@@ -46,7 +46,8 @@ def test_start_status_watch_stop_runs(tmp_path: Path) -> None:
         assert status["fault"] is None
 
         watch = subprocess.Popen([sys.executable, "-m", "vo2rig", "watch", "--socket",
-                                  str(d.socket)], stdout=subprocess.PIPE, text=True, env=env())
+                                  str(d.socket)], stdout=subprocess.PIPE, text=True, env=env(),
+                                 preexec_fn=default_sigint)
         lines = [watch.stdout.readline() for _ in range(6)]
         watch.send_signal(signal.SIGINT)
         watch.wait(timeout=10)
