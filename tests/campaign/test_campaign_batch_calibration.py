@@ -79,6 +79,8 @@ def _same_table(batch: Path, scalar: Path) -> None:
     rows = {e: list(csv.DictReader((d / "results.csv").open()))
             for e, d in (("batch", batch), ("scalar", scalar))}
     assert len(rows["batch"]) == len(rows["scalar"]) == 3
+    # the table says at which peak each draw was calibrated
+    assert float(rows["scalar"][1]["cal_peak_C"]) < float(rows["scalar"][0]["cal_peak_C"]) == 85
     for b, s in zip(rows["batch"], rows["scalar"], strict=True):
         assert b.keys() == s.keys()
         for key in b:

@@ -59,6 +59,8 @@ BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("effort_sd_ma", "number", "SD of the controller's own output (mA)"),
     ("self_sensing_rmse_um", "number", "RMS of self-sensed minus PSD deflection (um)"),
     ("cal_ok", "boolean", "the draw's calibration succeeded"),
+    ("cal_peak_C", "number", "calibration: the cycles' peak temperature, 85 C or lower on a "
+     "stage that cannot hold it (`calibration.adapt_peak`); empty when it failed"),
     ("cal_max_error_um", "number", "calibration: polynomial model's max error, major loop"),
     ("cal_hysteresis_max_error_um", "number", "calibration: Preisach model's max error"),
     ("cal_hysteresis_rms_error_um", "number", "calibration: Preisach model's RMS error"),
@@ -142,7 +144,7 @@ def schema() -> dict[str, Any]:
     cols = [{"name": n, "type": t, "description": d} for n, t, d in BASE_COLUMNS]
     cols += [{"name": PARAM_PREFIX + p.name, "type": "number",
               "description": f"draw parameter: {p.doc}"} for p in PARAMETERS]
-    return {"format": "vo2rig-campaign-results", "format_version": 3, "columns": cols}
+    return {"format": "vo2rig-campaign-results", "format_version": 4, "columns": cols}
 
 
 def _stats(values: list[float]) -> dict[str, Any]:
