@@ -127,7 +127,8 @@ def calibrations(campaign: Campaign, as_json: bool) -> int:
                      == _sensing_part(res[False]["model_text"])})
     with_s = sum(r["cpu_s_with"] for r in rows)
     without_s = sum(r["cpu_s_without"] for r in rows)
-    result = {"campaign": campaign.name, "draws": len(rows), "load_average_start": load_start,
+    result: dict[str, Any] = {
+              "campaign": campaign.name, "draws": len(rows), "load_average_start": load_start,
               "load_average_end": os.getloadavg(), "draws_detail": rows,
               "cpu_s_per_draw_with": with_s / len(rows),
               "cpu_s_per_draw_without": without_s / len(rows),
