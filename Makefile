@@ -4,14 +4,39 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint venv clean service-deps firmware-deps board firmware-report \
-	web-deps web-report
+.PHONY: demo test test-fast test-latest lint lock venv clean sysdeps service-deps firmware-deps \
+	board firmware-report web-deps web-report
 
-$(STAMP): pyproject.toml
+# The venv holds exactly the lock's versions (requirements/test.txt, hashes checked), then
+# vo2rig itself, editable, without dependencies of its own choosing. `make lock` refreshes the
+# lock from pyproject's ranges; `make test-latest` tries the newest versions those ranges allow.
+LOCK := requirements/test.txt
+$(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
+	    --no-build-isolation -e .
 	touch $(STAMP)
+
+# uv resolves the ranges of pyproject.toml (extra `test`, which pulls in every other extra the
+# tests use) and the build requirement for CPython 3.11 on x86_64 Linux, with hashes
+UV ?= uv
+lock:
+	$(UV) pip compile pyproject.toml requirements/build.in --extra test --python-version 3.11 \
+	    --python-platform x86_64-unknown-linux-gnu --generate-hashes --no-emit-package vo2rig \
+	    --custom-compile-command "make lock" -q -o $(LOCK)
+
+# the newest versions pyproject's ranges allow, in a venv of their own, on the fast tier and
+# lint: what a lab's `pip install vo2rig` may resolve today
+LATEST := .venv-latest
+test-latest:
+	rm -rf $(LATEST) && $(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --disable-pip-version-check --upgrade \
+	    -e '.[test]'
+	$(LATEST)/bin/python -m pip freeze --exclude-editable > $(LATEST)/freeze.txt
+	$(LATEST)/bin/lint-imports && $(LATEST)/bin/ruff check vo2rig tests bench && $(LATEST)/bin/mypy
+	VO2RIG_HYPOTHESIS_PROFILE=fast env -u PYTHONDONTWRITEBYTECODE $(LATEST)/bin/python -m pytest \
+	    -m "$(FAST)" --timeout 60 -p no:cacheprovider
 
 venv: $(STAMP)
 
@@ -26,35 +51,43 @@ lint: $(STAMP)
 	$(BIN)/ruff check vo2rig tests bench
 	$(BIN)/mypy
 
-# everything: lint and every test tier
+# everything: the system packages, lint and every test tier, each phase timed; the last lines
+# are each phase's wall time and (from pytest) each tier's tests, summed time and wall span.
 # Bytecode is cached even where the environment says PYTHONDONTWRITEBYTECODE (as some
 # containers and CI images do): without the cache every run recompiles vo2rig and pytest
 # rewrites the asserts of every test module again, about half of `make test-fast`'s time,
 # and every `vo2rig` process a test starts compiles the package from source.
 PYTEST := env -u PYTHONDONTWRITEBYTECODE $(BIN)/python -m pytest
+# pytest-xdist workers: the tiers that mostly wait (wall clock, subprocesses, the board in its
+# emulator, the containers) overlap with those that compute; each container's tests stay on
+# one worker (--dist loadgroup, tests/service/conftest.py)
+WORKERS ?= 3
+TIMES := out/phase-times.txt
+TIMED := TIMES=$(TIMES) tools/timed
 
-test: $(STAMP) lint service-deps board web-deps
-	$(PYTEST)
+test:
+	@mkdir -p out && rm -f $(TIMES)
+	@$(TIMED) "venv (from the lock)" $(MAKE) --no-print-directory venv
+	@$(TIMED) "system packages" $(MAKE) --no-print-directory sysdeps
+	@$(TIMED) "board firmware" $(MAKE) --no-print-directory board
+	@$(TIMED) "lint" $(MAKE) --no-print-directory lint
+	@$(TIMED) "pytest, every tier" $(PYTEST) -n $(WORKERS) --dist loadgroup
 	@$(MAKE) --no-print-directory firmware-report
 	@$(MAKE) --no-print-directory web-report
+	@echo "phase                        wall time"; cat $(TIMES)
+
+# the system packages of the firmware, browser and (as root) container tiers, where missing
+sysdeps: firmware-deps web-deps service-deps
 
 # ---- the board firmware: cross toolchain, emulator harness, build ---------------------------
-# Installed with apt-get when missing and running as root; otherwise the packages are named
+# tools/sysdeps checks each prerequisite by what it provides and, as root, installs only the
+# missing ones (never nodejs/npm over a working node and npm); otherwise it names the packages
 # and the firmware-in-the-loop tests are reported NOT RUN (and fail under CI=true).
-FIRMWARE_APT := gcc-arm-none-eabi libnewlib-arm-none-eabi nodejs npm
 FIRMWARE_UF2 := firmware_bridge/build/board/vo2rig_board.uf2
 RP2040JS := firmware_bridge/sim/node_modules/rp2040js
 
 firmware-deps:
-	@if ! command -v arm-none-eabi-gcc >/dev/null || ! command -v npm >/dev/null \
-	    || [ ! -f /usr/lib/arm-none-eabi/newlib/libc.a ]; then \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	    echo "firmware: installing $(FIRMWARE_APT)"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(FIRMWARE_APT); \
-	  else \
-	    echo "firmware: missing packages; install them with: sudo apt-get install $(FIRMWARE_APT)"; \
-	  fi; \
-	fi
+	@tools/sysdeps firmware
 	@if command -v npm >/dev/null && [ ! -d $(RP2040JS) ]; then \
 	  npm ci --prefix firmware_bridge/sim --no-audit --no-fund --loglevel=error; fi
 
@@ -66,7 +99,7 @@ firmware-report:
 	@if [ ! -f $(FIRMWARE_UF2) ] || [ ! -d $(RP2040JS) ]; then \
 	  echo; echo "!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!"; \
 	  echo "!!  firmware-in-the-loop tests NOT RUN: no $(FIRMWARE_UF2) or no $(RP2040JS)"; \
-	  echo "!!  install: sudo apt-get install $(FIRMWARE_APT); then: make board"; \
+	  echo "!!  install what tools/sysdeps firmware names; then: make board"; \
 	  echo "!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!"; \
 	  if [ "$$CI" = true ]; then exit 1; fi; \
 	else echo "firmware-in-the-loop tests ran against $(FIRMWARE_UF2)"; fi
@@ -76,14 +109,7 @@ firmware-report:
 # none of its own). Chromium is installed with apt-get when missing and running as root;
 # otherwise it is named and the browser tests are NOT RUN (and fail under CI=true).
 web-deps:
-	@if ! command -v chromium >/dev/null; then \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-	    echo "web: installing chromium"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
-	  else \
-	    echo "web: no chromium; install it with: sudo apt-get install chromium"; \
-	  fi; \
-	fi
+	@tools/sysdeps web
 
 web-report:
 	@if ! command -v chromium >/dev/null; then \
@@ -101,14 +127,8 @@ test-fast: $(STAMP)
 # debootstrap and systemd-nspawn (package systemd-container). As root they are installed here;
 # otherwise the tier is reported NOT RUN at the end of the test output (and fails under CI=true).
 service-deps:
-	@if [ "$$(id -u)" = 0 ]; then \
-	  if ! command -v debootstrap >/dev/null || ! command -v systemd-nspawn >/dev/null; then \
-	    apt-get update -qq && \
-	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap systemd-container; \
-	  fi; \
-	else \
-	  echo "service-deps: not root: the service tier (tests/service) will be NOT RUN"; \
-	fi
+	@if [ "$$(id -u)" = 0 ]; then tools/sysdeps service; \
+	else echo "service-deps: not root: the service tier (tests/service) will be NOT RUN"; fi
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) $(LATEST) out

@@ -1,7 +1,9 @@
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -43,3 +45,30 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+
+
+# The closing table of the test run: each tier's tests, their summed time and the wall span from
+# the first start to the last end (under pytest-xdist the tiers overlap), so the change that
+# grows CI is visible. A test's tier is its first mark in this order, else "fast".
+TIERS = ("service", "hil", "subprocess", "wallclock", "slow")
+
+
+def pytest_terminal_summary(terminalreporter: Any) -> None:
+    spans: dict[str, list[float]] = {}
+    for reports in terminalreporter.stats.values():
+        for rep in reports:
+            start, stop = getattr(rep, "start", None), getattr(rep, "stop", None)
+            if start is None or stop is None or not hasattr(rep, "keywords"):
+                continue
+            tier = next((t for t in TIERS if t in rep.keywords), "fast")
+            s = spans.setdefault(tier, [math.inf, -math.inf, 0.0, 0.0])
+            s[0], s[1] = min(s[0], start), max(s[1], stop)
+            s[2] += stop - start
+            s[3] += rep.when == "call"
+    if not spans:
+        return
+    terminalreporter.write_line("tier         tests   summed s   wall span s")
+    for tier in ("fast", *reversed(TIERS)):
+        if tier in spans:
+            a, b, total, n = spans[tier]
+            terminalreporter.write_line(f"{tier:12s} {n:5.0f} {total:10.1f} {b - a:13.1f}")
