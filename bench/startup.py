@@ -8,6 +8,10 @@ alike); each side reports its best and median wall time and CPU time (user + sys
     .venv/bin/python bench/startup.py                      # simulate multisine --controller hinf
     .venv/bin/python bench/startup.py --runs 7 --importtime
     .venv/bin/python bench/startup.py --baseline HEAD~3 -- check-config
+    .venv/bin/python bench/startup.py --cli              # --help, status, check-config
+
+Every table has a third row, `python -c pass` in the same venv: the interpreter's own start-up,
+the floor no command can go below, timed in the same rounds.
 
 Each tree runs with its own config (`--config <tree>/config/rig.yaml` is added to commands
 that take it) and writes its runs into a temporary directory.
@@ -27,9 +31,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-BASELINE = "5e74868"  # before the start-up work: python-control and scipy.signal imported
+BASELINE = "e40e1aa"  # before the lazy rig-check limits and model-file numpy
 DEFAULT_COMMAND = ["simulate", "multisine", "--controller", "hinf"]
 TAKES_CONFIG_AND_OUT = {"simulate"}
+TAKES_CONFIG = {"check-config"}
 
 
 @dataclass
@@ -56,6 +61,8 @@ def command_for(tree: Path, command: list[str], runs: Path) -> list[str]:
     cmd = [sys.executable, "-m", "vo2rig", *command]
     if command and command[0] in TAKES_CONFIG_AND_OUT:
         cmd += ["--config", str(tree / "config" / "rig.yaml"), "--out", str(runs)]
+    elif command and command[0] in TAKES_CONFIG:
+        cmd += ["--config", str(tree / "config" / "rig.yaml")]
     return cmd
 
 
@@ -64,8 +71,16 @@ def env_for(tree: Path) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(tree)}
 
 
+# the commands a shell user and the tests start most, each with the exit code it gives here
+# (`status` with no daemon: 3)
+CLI_COMMANDS = (["--help"], ["status"], ["check-config"])
+CLI_EXIT = {"status": 3}
+BARE = "python -c pass"
+
+
 def run_once(side: Side, command: list[str], runs: Path) -> None:
-    cmd = command_for(side.tree, command, runs)
+    cmd = ([sys.executable, "-c", "pass"] if side.name == BARE
+           else command_for(side.tree, command, runs))
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=side.tree, env=env_for(side.tree),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -73,7 +88,7 @@ def run_once(side: Side, command: list[str], runs: Path) -> None:
     wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
     err = proc.stderr.read().decode() if proc.stderr else ""
-    if proc.returncode != 0:
+    if side.name != BARE and proc.returncode != CLI_EXIT.get(command[0] if command else "", 0):
         raise SystemExit(f"{side.name}: {' '.join(cmd)} exited {proc.returncode}:\n{err}")
     side.wall_s.append(wall)
     side.cpu_s.append(usage.ru_utime + usage.ru_stime)
@@ -112,6 +127,8 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=5, help="rounds (each runs both trees)")
     parser.add_argument("--importtime", action="store_true",
                         help="also profile each tree's imports once with -X importtime")
+    parser.add_argument("--cli", action="store_true",
+                        help="time each of " + ", ".join(" ".join(c) for c in CLI_COMMANDS))
     parser.add_argument("command", nargs="*", default=DEFAULT_COMMAND,
                         help="vo2rig arguments (default: %(default)s)")
     args = parser.parse_args()
@@ -124,22 +141,30 @@ def main() -> int:
             if not where.startswith(str(side.tree)):
                 raise SystemExit(f"{side.name}: vo2rig imported from {where}, not the tree")
         runs = tmp_path / "runs"
-        for i in range(args.runs):
-            for side in ((base, cur) if i % 2 == 0 else (cur, base)):
-                run_once(side, args.command, runs)
-        print(f"vo2rig {' '.join(args.command)}: {args.runs} runs each, interleaved")
-        print(f"  {'':24s} {'wall best':>10s} {'wall median':>12s} {'cpu best':>10s}")
-        for side in (base, cur):
-            median = statistics.median(side.wall_s)
-            print(f"  {side.name:24s} {min(side.wall_s):9.2f}s {median:11.2f}s"
-                  f" {min(side.cpu_s):9.2f}s")
-        print(f"  ratio this/baseline      {min(cur.wall_s) / min(base.wall_s):9.2f}x "
-              f"{statistics.median(cur.wall_s) / statistics.median(base.wall_s):11.2f}x "
-              f"{min(cur.cpu_s) / min(base.cpu_s):9.2f}x")
-        if args.importtime:
-            for side in (base, cur):
-                import_profile(side, args.command, runs, top=6)
+        for command in (CLI_COMMANDS if args.cli else [args.command]):
+            sides = [Side(base.name, base.tree), Side(cur.name, cur.tree), Side(BARE, REPO)]
+            compare(sides, command, runs, args.runs)
+            if args.importtime:
+                for side in sides[:2]:
+                    import_profile(side, command, runs, top=6)
     return 0
+
+
+def compare(sides: list[Side], command: list[str], runs: Path, rounds: int) -> None:
+    """`rounds` interleaved runs of each side (the order rotates), then the table."""
+    for i in range(rounds):
+        for k in range(len(sides)):
+            run_once(sides[(i + k) % len(sides)], command, runs)
+    base, cur = sides[0], sides[1]
+    print(f"vo2rig {' '.join(command)}: {rounds} runs each, interleaved")
+    print(f"  {'':24s} {'wall best':>10s} {'wall median':>12s} {'cpu best':>10s}")
+    for side in sides:
+        median = statistics.median(side.wall_s)
+        print(f"  {side.name:24s} {min(side.wall_s):9.3f}s {median:11.3f}s"
+              f" {min(side.cpu_s):9.3f}s")
+    print(f"  ratio this/baseline      {min(cur.wall_s) / min(base.wall_s):9.2f}x "
+          f"{statistics.median(cur.wall_s) / statistics.median(base.wall_s):11.2f}x "
+          f"{min(cur.cpu_s) / min(base.cpu_s):9.2f}x")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ def _bounded(lo: float, hi: float, what: str) -> type:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from vo2rig.experiments.rigcheck import PULSE_MAX_A, PULSE_MAX_S
+    from vo2rig.experiments.pulse_limits import PULSE_MAX_A, PULSE_MAX_S
 
     p = sub.add_parser("rig-check", help="check a rig's channels (and, with --pulse, its "
                                          "heating direction) before its first run")

@@ -28,12 +28,11 @@ from vo2rig.clock import Clock, VirtualClock, WallClock
 from vo2rig.config.rig import LoadedConfig, RigConfig
 from vo2rig.drivers.base import FLAG_ADC_OVERRANGE, FLAG_WATCHDOG_TRIPPED, Driver
 from vo2rig.experiments.bench import make_driver
+from vo2rig.experiments.pulse_limits import PULSE_MAX_A
 from vo2rig.sensing.channels import divider_resistance, psd_deflection, rtd_temperature
 from vo2rig.sensing.config import ChannelsConfig
 from vo2rig.sensing.psd_calibration import calibrated_channels
 
-PULSE_MAX_A = 0.5  # the largest pulse rig-check applies, whatever the limits allow
-PULSE_MAX_S = 60.0
 MAX_RISE_C = 20.0  # the pulse stops once the RTD is this far above its start
 ROOM_C = (15.0, 35.0)
 MIN_RISE_C = 1.0  # the pulse must move the RTD at least this much

@@ -21,13 +21,15 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final, Literal
+from typing import TYPE_CHECKING, Any, Final, Literal
 
-import numpy as np
 import yaml
 
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build, num, to_plain
+
+if TYPE_CHECKING:
+    import numpy as np
 
 FORMAT: Final = "vo2rig-self-sensing-models"
 FORMAT_VERSION = 3
@@ -166,6 +168,8 @@ class SensingModels:
 
     def feedforward_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(deflection_um, temperature_C) as arrays, for np.interp, or None if absent."""
+        import numpy as np  # here, not at the top: `check-config` reads model files without it
+
         if self.feedforward is None:
             return None
         return (np.asarray(self.feedforward.deflection_um, dtype=float),
