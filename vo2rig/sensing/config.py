@@ -70,7 +70,7 @@ class PsdConfig:
 
     sensitivity_V_per_um: float = num(0.111, ge=1e-4, le=100)
     offset_V: float = num(-3.885, ge=-10.24, le=10.24)
-    saturation_V: float = num(10.0, gt=0, le=10.24)
+    saturation_V: float = num(10.0, ge=0.01, le=10.24)  # a full scale below 10 mV is no PSD ADC
     # A file written by `vo2rig calibrate-psd` (relative to the rig config's directory): when
     # set, its sensitivity and offset replace the two above in the loop's conversion.
     calibration_file: str | None = None
