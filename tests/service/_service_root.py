@@ -25,7 +25,7 @@ from pathlib import Path
 
 SUITE = "bookworm"
 MIRROR = "http://deb.debian.org/debian"
-PACKAGES = ("systemd", "systemd-sysv", "dbus", "python3", "python3-venv", "sudo")
+PACKAGES = ("systemd", "systemd-sysv", "dbus", "python3", "python3-venv", "sudo", "make")
 # bump when the way the root is made changes (the cache key covers the package list too)
 RECIPE = 1
 CACHE = Path(os.environ.get("VO2RIG_TEST_ROOT_CACHE", "/var/cache/vo2rig-test-root"))

@@ -30,8 +30,31 @@ from _service_fixture import (
 from _service_install import install_script
 from _service_root import CACHE, booted, ensure_root, missing_tools
 
-_not_run: list[str] = []
-_ran: list[str] = []  # what the booted tier did, for the closing summary
+# What the booted tiers did (or why they did not run), for the closing summary: written to
+# files, since under pytest-xdist the fixtures run in workers and the summary in the controller
+NOTES = ARTIFACTS / "notes"
+
+
+class _Notes:
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+
+    def append(self, line: str) -> None:
+        NOTES.mkdir(parents=True, exist_ok=True)
+        with open(NOTES / f"{self.kind}-{os.getpid()}.txt", "a") as f:
+            f.write(line.replace("\n", " ") + "\n")
+
+    def lines(self) -> list[str]:
+        return [line for p in sorted(NOTES.glob(f"{self.kind}-*.txt"))
+                for line in p.read_text().splitlines()]
+
+
+_not_run, _ran = _Notes("not-run"), _Notes("ran")
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    if not hasattr(session.config, "workerinput"):  # the controller (or a run without xdist)
+        shutil.rmtree(NOTES, ignore_errors=True)
 HOST_CA = "/etc/ssl/certs/ca-certificates.crt"
 
 
@@ -43,17 +66,23 @@ def pytest_configure(config: pytest.Config) -> None:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     here = Path(__file__).parent
     for item in items:
-        if here in Path(str(item.fspath)).parents:
+        path = Path(str(item.fspath))
+        if here in path.parents:
             item.add_marker(pytest.mark.service)
+            # under pytest-xdist (--dist loadgroup) each container's tests share one worker,
+            # so each container boots once; the two containers boot on different workers
+            group = "fresh-machine" if path.name == "test_fresh_machine.py" else "service"
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 def pytest_terminal_summary(terminalreporter: Any) -> None:
-    for line in _ran:
+    for line in _ran.lines():
         terminalreporter.write_line(line, bold=True)
-    if _not_run:
+    not_run = _not_run.lines()
+    if not_run:
         bar = "!" * 78
         terminalreporter.write_line(bar, red=True, bold=True)
-        terminalreporter.write_line(f"SERVICE TIER NOT RUN: {_not_run[0]}", red=True, bold=True)
+        terminalreporter.write_line(f"SERVICE TIER NOT RUN: {not_run[0]}", red=True, bold=True)
         terminalreporter.write_line("run `make test` as root (it installs debootstrap and "
                                     "systemd-container) to boot the unit under systemd",
                                     red=True, bold=True)
@@ -70,13 +99,24 @@ def _unavailable() -> str | None:
 
 
 @pytest.fixture(scope="session")
-def service() -> Iterator[Service]:
+def service_available() -> None:
+    """Root and the container tools, or the tier is NOT RUN (an error under CI=true)."""
     reason = _unavailable()
     if reason:
         _not_run.append(reason)
         if os.environ.get("CI") == "true":
             pytest.fail(f"service tier cannot run under CI: {reason}", pytrace=False)
         pytest.skip(f"service tier NOT RUN: {reason}")
+
+
+@pytest.fixture(scope="session")
+def fresh_report() -> _Notes:
+    """Lines for the closing summary."""
+    return _ran
+
+
+@pytest.fixture(scope="session")
+def service(service_available: None) -> Iterator[Service]:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     (CACHE / "pip").mkdir(parents=True, exist_ok=True)
     (CACHE / "work").mkdir(parents=True, exist_ok=True)

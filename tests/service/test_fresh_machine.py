@@ -1,0 +1,94 @@
+"""The fresh-machine tier: the README's two commands in a freshly booted Debian root.
+
+A newcomer's machine has Python, make and the package registries, and nothing of vo2rig's.
+This tier boots the service tier's cached pristine root (an overlay on it: every run starts
+from the same fresh root), copies the checkout in (in CI a clean clone of the commit under
+test), and runs there, as root as on the project's machines: `make demo` (the first of the
+README's commands, verbatim), then `make lint` and `make test-fast` (the set-up and the first
+tiers of the second; its other tiers need the cross compiler, Chromium and a container of
+their own, which the host tiers run). Everything they install comes from the lock and the
+package registries; pip's download cache is shared with the host (a cache of the registry,
+not of an environment), so a repeated run downloads nothing again.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from _lockfile import LOCK, differences, pins
+from _service_fixture import ARTIFACTS, REPO, checkout_files
+from _service_root import CACHE, Container, booted, ensure_root
+
+HOST_CA = "/etc/ssl/certs/ca-certificates.crt"
+README = REPO / "README.md"
+HOME = "/root/vo2rig"
+
+
+def readme_commands() -> list[str]:
+    """The commands of the README's first code block, as a newcomer reads them."""
+    m = re.search(r"^```sh\n(.*?)^```", README.read_text(), re.S | re.M)
+    assert m, "README.md has no ```sh block"
+    return [line.split("#", 1)[0].strip() for line in m.group(1).splitlines()
+            if line.split("#", 1)[0].strip()]
+
+
+@pytest.fixture(scope="module")
+def fresh(service_available: None) -> Iterator[Container]:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    (CACHE / "pip").mkdir(parents=True, exist_ok=True)
+    (CACHE / "work").mkdir(parents=True, exist_ok=True)
+    pristine = ensure_root(ARTIFACTS / "debootstrap.log")
+    work = Path(tempfile.mkdtemp(prefix="fresh-", dir=CACHE / "work"))
+    try:
+        with booted(work / "c", pristine, [(str(CACHE / "pip"), "/root/.cache/pip")]) as c:
+            if Path(HOST_CA).is_file():  # the network's certificate authorities, as the host
+                c.write(HOST_CA, Path(HOST_CA).read_text())
+                c.write("/etc/pip.conf", f"[global]\ncert = {HOST_CA}\n")
+            dest = c.root / HOME.lstrip("/")
+            for f in checkout_files():
+                (dest / f).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(REPO / f, dest / f)
+            yield c
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _step(c: Container, command: str, timeout: float, log: list[str]) -> float:
+    t0 = time.monotonic()
+    r = c.run(f"cd {HOME} && {command}", timeout=timeout)
+    took = time.monotonic() - t0
+    out = r.stdout + r.stderr
+    log.append(f"$ {command}   ({took:.1f} s, exit {r.returncode})\n{out}")
+    (ARTIFACTS / "fresh-machine.log").write_text("\n".join(log))
+    assert r.returncode == 0, f"`{command}` on the fresh machine exited {r.returncode}:\n" \
+                              f"{out[-4000:]}"
+    return took
+
+
+def test_the_readme_commands_set_up_and_pass_on_a_fresh_machine(
+        fresh: Container, fresh_report: Any) -> None:
+    commands = readme_commands()
+    assert commands[:2] == ["make demo", "make test"], commands
+    # a fresh machine: no venv, no interpreter but Debian's, nothing of vo2rig's installed
+    assert fresh.run(f"test ! -e {HOME}/.venv && ! command -v vo2rig").returncode == 0
+    log: list[str] = []
+    times = {cmd: _step(fresh, cmd, timeout, log) for cmd, timeout in
+             (("make demo", 900), ("make lint", 300), ("make test-fast", 300))}
+    # what `make demo` promises: the table beside the paper's and the figures
+    table = fresh.run(f"cat {HOME}/out/reproduce/table.md").stdout
+    assert "| paper PID |" in table and "| sim cascade |" in table, table[:500]
+    for fig in ("step", "multisine", "multisine-noise"):
+        assert (fresh.root / HOME.lstrip("/") / "out" / "reproduce" / f"{fig}.png").is_file()
+    # the venv holds the lock's versions, checked inside as on any machine
+    freeze = fresh.run(f"{HOME}/.venv/bin/python -m pip freeze --all --exclude-editable").stdout
+    assert differences(pins(freeze), pins(LOCK.read_text())) == []
+    fresh_report.append("fresh-machine tier ran in a booted Debian root: "
+                        + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()))
