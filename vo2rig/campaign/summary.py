@@ -38,6 +38,7 @@ from vo2rig.campaign.points import CALIBRATION_FIGURES, METRICS, PARAM_PREFIX, P
 from vo2rig.campaign.spec import Campaign
 from vo2rig.plant.family import BY_NAME, PARAMETERS
 
+RESULTS_FORMAT_VERSION = 4  # results.schema.json's format_version (CHANGELOG.md)
 BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("point", "string", "point id: draw index:noise seed:experiment:controller"),
     ("draw_index", "integer", "the draw's index in its seed set"),
@@ -144,7 +145,8 @@ def schema() -> dict[str, Any]:
     cols = [{"name": n, "type": t, "description": d} for n, t, d in BASE_COLUMNS]
     cols += [{"name": PARAM_PREFIX + p.name, "type": "number",
               "description": f"draw parameter: {p.doc}"} for p in PARAMETERS]
-    return {"format": "vo2rig-campaign-results", "format_version": 4, "columns": cols}
+    return {"format": "vo2rig-campaign-results", "format_version": RESULTS_FORMAT_VERSION,
+            "columns": cols}
 
 
 def _stats(values: list[float]) -> dict[str, Any]:

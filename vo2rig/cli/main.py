@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_FOR_CODE, EXIT_RECORD_IO, CliError
+from vo2rig.cli.version import VersionAction
 from vo2rig.config.schema import ConfigError
 from vo2rig.daemon.client import ClientError
 from vo2rig.drivers.base import DriverError
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vo2rig", description="Self-sensing deflection control of a VO2 microbender."
     )
+    parser.add_argument("--version", action=VersionAction)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
