@@ -102,7 +102,7 @@ def test_unknown_name_lists_only_valid_names(rig_dir: Path) -> None:
     msg = str(exc.value)
     assert msg.endswith("unknown experiment 'nope' (available: calibrate, multisine, "
                         "multisine-noise, step, sweep, sweep-forc, sweep-minor, sysid, waveform, "
-                        "waveform-csv, waveform-temperature)")
+                        f"waveform-csv, waveform-temperature; looked in {rig_dir / 'experiments'})")
 
 
 def test_a_directory_named_like_an_experiment_is_unknown(rig_dir: Path) -> None:

@@ -132,5 +132,5 @@ def test_missing_explicit_config_is_an_error(capsys: pytest.CaptureFixture[str],
                                              tmp_path: Path) -> None:
     from vo2rig.config.schema import ConfigError
 
-    with pytest.raises(ConfigError, match="no such file"):
+    with pytest.raises(ConfigError, match="file not found"):
         _run(["design", "--controller", "pid", "--config", str(tmp_path / "x.yaml")], capsys)

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from vo2rig.config.builtin import find_in
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import DAY_S, SEED_MAX, ConfigError, build, num, to_plain
 from vo2rig.plant.family import MAX_DRAWS, Family, find_family, load_family
@@ -167,9 +168,12 @@ def load_campaign(path: str | Path) -> Campaign:
     data, _text = read_yaml(path)
     spec = build(CampaignFile, data, str(path))
     src = str(path)
-    fam_path = (find_family(spec.family, path.parent.parent)
-                if not spec.family.endswith((".yaml", ".yml")) and "/" not in spec.family
-                else path.parent / spec.family)
+    try:
+        fam_path = (find_family(spec.family, path.parent.parent)
+                    if not spec.family.endswith((".yaml", ".yml")) and "/" not in spec.family
+                    else path.parent / spec.family)
+    except ConfigError as exc:
+        raise ConfigError(src, "family", exc.detail) from None
     if not fam_path.exists():
         raise ConfigError(src, "family", f"no family file {fam_path}")
     family = load_family(fam_path)
@@ -236,11 +240,21 @@ def _sha_json(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
-def _dirs(family: Family) -> tuple[Path, Path]:
-    from vo2rig.experiments import definitions as defs
+class _Files:
+    """The experiment and controller files a campaign's points use (the base rig's own, then
+    the package's), by name."""
 
-    base = family.base
-    return (defs.experiments_dir(base.path), base.resolve(base.rig.control.controllers_dir))
+    def __init__(self, family: Family) -> None:
+        from vo2rig.experiments import definitions as defs
+
+        self.experiments = defs.experiments_dir(family.base.path)
+        self.controllers = family.base.controller_dirs()
+
+    def experiment(self, name: str) -> Path:
+        return find_in(self.experiments, f"{name}.yaml") or self.experiments[0] / f"{name}.yaml"
+
+    def controller(self, name: str) -> Path:
+        return find_in(self.controllers, f"{name}.yaml") or self.controllers[0] / f"{name}.yaml"
 
 
 def depends_for(spec: dict[str, Any], family: Family, seed: int,
@@ -248,19 +262,19 @@ def depends_for(spec: dict[str, Any], family: Family, seed: int,
     """What the points of campaign `spec` (as `to_plain` gives it) depend on (module doc)."""
     from vo2rig.campaign.points import PER_DRAW_DESIGN
 
-    exp_dir, ctrl_dir = _dirs(family)
+    files = _Files(family)
     overrides = spec.get("overrides") or {}
     common = {"family": family.sha256, "seed": seed, "seed_set": seed_set,
               "calibration": _calibration_settings(spec["calibration"]),
-              "sweep": _file_sha(exp_dir / "sweep.yaml"),
-              "sweep-forc": _file_sha(exp_dir / "sweep-forc.yaml")}
-    experiments = {e: {"file": _file_sha(exp_dir / f"{e}.yaml"),
+              "sweep": _file_sha(files.experiment("sweep")),
+              "sweep-forc": _file_sha(files.experiment("sweep-forc"))}
+    experiments = {e: {"file": _file_sha(files.experiment(e)),
                        "overrides": overrides.get(e, {})} for e in spec["experiments"]}
     controllers = {}
     for c in spec["controllers"]:
         per_draw = c in PER_DRAW_DESIGN
         controllers[c] = {
-            "file": "designed per draw" if per_draw else _file_sha(ctrl_dir / f"{c}.yaml"),
+            "file": "designed per draw" if per_draw else _file_sha(files.controller(c)),
             "engine": "scalar" if per_draw else spec.get("engine", "scalar")}
     plain: dict[str, Any] = json.loads(json.dumps(
         {"format": 2, "common": common, "experiments": experiments,
@@ -274,13 +288,12 @@ def _legacy_depends(meta: dict[str, Any], family: Family) -> dict[str, Any] | No
     spec = meta.get("spec")
     if not isinstance(spec, dict) or "seed" not in meta:
         return None
-    exp_dir, ctrl_dir = _dirs(family)
+    files = _Files(family)
     try:
         old = {"campaign": spec, "family": family.sha256,
-               "experiments": {e: _file_sha(exp_dir / f"{e}.yaml") for e in spec["experiments"]},
-               "controllers": {c: _file_sha(ctrl_dir / f"{c}.yaml")
-                               for c in spec["controllers"]},
-               "sweep": _file_sha(exp_dir / "sweep.yaml")}
+               "experiments": {e: _file_sha(files.experiment(e)) for e in spec["experiments"]},
+               "controllers": {c: _file_sha(files.controller(c)) for c in spec["controllers"]},
+               "sweep": _file_sha(files.experiment("sweep"))}
         if _sha_json(old) != meta.get("fingerprint"):
             return None
         depends = depends_for(spec, family, meta["seed"], meta.get("seed_set"))

@@ -28,11 +28,12 @@ from typing import Any, Protocol
 from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.bridge.emulator import COMMANDS, PtyEmulator
 from vo2rig.cli.errors import CliError
+from vo2rig.config.builtin import defaults_dir
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build
 from vo2rig.drivers.base import Driver, DriverError
 
-DEFAULT_CONFIG = "config/rig-serial.yaml"
+DEFAULT_CONFIG = "rig-serial.yaml"  # the package's (vo2rig.defaults), when --config is not given
 # The board's physics by default: the simulated rig of the config, on the wall clock.
 SIM_SPEC = "vo2rig.cli.bridge_emulator:sim_from_config"
 
@@ -132,7 +133,7 @@ def _open_fifo(path: str) -> int:
 def config_and_link(args: argparse.Namespace) -> tuple[str, str]:
     """The rig config an emulated board reads and the pty path it serves (`--link`, else
     the config's `driver.options.port`)."""
-    config_path = args.config or DEFAULT_CONFIG
+    config_path = args.config or str(defaults_dir() / DEFAULT_CONFIG)
     if args.config and not Path(config_path).exists():
         raise CliError(f"{config_path}: no such file")
     cfg = _load_driver_config(config_path, required=not args.link)

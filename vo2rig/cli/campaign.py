@@ -77,7 +77,8 @@ def run_family_sample(args: argparse.Namespace) -> int:
     if not 0 <= args.first < MAX_DRAWS:
         raise CliError(f"--first: expected 0 .. {MAX_DRAWS - 1}, got {args.first}")
     seed: int | str = int(args.seed) if re.fullmatch(r"\d+", args.seed) else args.seed
-    config_dir = find_config(args.config).parent if args.config else None
+    found = find_config(args.config) if args.config else None
+    config_dir = found.parent if found is not None else None
     path = find_family(args.family, config_dir)
     if not path.exists():
         raise CliError(f"{path}: no such family file", 2)

@@ -24,8 +24,20 @@ def run(args: argparse.Namespace) -> int:
     drv = loaded.rig.driver
     kind = "simulated" if drv.simulated else "hardware"
     print(f"{loaded.path}: ok (rig {loaded.rig.rig_id}, driver {drv.name}, {kind})")
+    _note_edits(loaded)
     _note_model(loaded)
     return 0
+
+
+def _note_edits(loaded: LoadedConfig) -> None:
+    """The lines `vo2rig init` marked for the lab to edit (`# EDIT: what`), one note each."""
+    import sys
+
+    for n, line in enumerate(loaded.text.splitlines(), 1):
+        if "# EDIT:" in line:
+            key = line.split("#", 1)[0].strip()
+            print(f"vo2rig: note: {loaded.path}:{n}: edit before the first run: {key}  "
+                  f"({line.split('# EDIT:', 1)[1].strip()})", file=sys.stderr)
 
 
 def _note_model(loaded: LoadedConfig) -> None:

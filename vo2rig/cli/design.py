@@ -21,8 +21,6 @@ from typing import Any
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
 from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
 
-DEFAULT_BASE = Path("config")  # where a rig config would live when there is none
-
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
@@ -83,12 +81,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _design_cascade(args: argparse.Namespace, cfg: ControlConfig, controllers_dir: Path) -> int:
     """`cascade`: from the rig's calibration (its model file's hysteresis model)."""
-    from vo2rig.config.rig import find_config, load_config
+    from vo2rig.config.rig import load_config
     from vo2rig.control.design import design_cascade_file
     from vo2rig.experiments.bench import load_sensing_models
     from vo2rig.experiments.controllers import actuation_params
 
-    loaded = load_config(args.config if args.config else find_config(None))
+    loaded = load_config(args.config, quiet=True)  # announced by _control_config
     models = load_sensing_models(loaded)
     res = design_cascade_file(cfg, actuation_params(models), controllers_dir=controllers_dir)
     if args.json:
@@ -112,20 +110,14 @@ def _design_cascade(args: argparse.Namespace, cfg: ControlConfig, controllers_di
 
 
 def _control_config(explicit: str | None) -> tuple[ControlConfig, Path]:
-    """(control section of the whole, validated rig config; directory paths are relative to)."""
-    from vo2rig.config.rig import find_config, load_config
-    from vo2rig.config.schema import ConfigError
+    """(control section of the whole, validated rig config; directory paths are relative to).
 
-    if explicit is None:
-        try:
-            path = find_config(None)
-        except ConfigError:  # no rig config anywhere: the paper's setup
-            return ControlConfig(), DEFAULT_BASE
-    else:
-        path = Path(explicit)
-        if not path.exists():
-            raise ConfigError(str(path), "", "no such file")
-    return load_config(path).rig.control, path.parent
+    With no config anywhere this is the built-in simulated rig (the paper's setup), whose
+    controllers are the package's own: a design that matches one writes nothing."""
+    from vo2rig.config.rig import load_config
+
+    loaded = load_config(explicit)
+    return loaded.rig.control, loaded.path.parent
 
 
 def _f(v: Any, fmt: str = ".4g", unit: str = "") -> str:

@@ -22,13 +22,14 @@ from typing import Any
 
 from vo2rig.cli.bridge_emulator import serve_emulator, sim_from_config
 from vo2rig.cli.errors import CliError
+from vo2rig.config.builtin import defaults_dir
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build
 from vo2rig.instruments.config import VisaOptions
 from vo2rig.instruments.transport import COMMANDS
 from vo2rig.sensing.config import ChannelsConfig
 
-DEFAULT_CONFIG = "config/rig-visa.yaml"
+DEFAULT_CONFIG = "rig-visa.yaml"  # the package's (vo2rig.defaults), when --config is not given
 
 
 def register(subparsers: Any) -> None:
@@ -69,7 +70,7 @@ def _load(path: str) -> tuple[VisaOptions, ChannelsConfig]:
 def run(args: argparse.Namespace) -> int:
     from vo2rig.instruments.emulator import build_emulator, socket_port
 
-    path = args.config or DEFAULT_CONFIG
+    path = args.config or str(defaults_dir() / DEFAULT_CONFIG)
     opts, channels = _load(path)
     try:
         ports = [socket_port(r.resource) for r in opts.roles().values()]

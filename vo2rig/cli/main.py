@@ -22,6 +22,8 @@ from vo2rig.recording.writer import RecordError
 # Each module defines `register(subparsers)`, which adds its sub-commands and
 # sets `func(args) -> int` on them.
 COMMAND_MODULES = (
+    "vo2rig.cli.init",
+    "vo2rig.cli.listing",
     "vo2rig.cli.check_config",
     "vo2rig.cli.drivers",
     "vo2rig.cli.plant",

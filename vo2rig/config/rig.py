@@ -1,16 +1,21 @@
 """The rig config: one YAML file, turned into frozen, validated objects at load.
 
-Lookup order: `--config`, else `$VO2RIG_CONFIG`, else `./config/rig.yaml`, else
-`/etc/vo2rig/rig.yaml`. Relative paths inside the file (model and controller
-files, the runs directory) are resolved against the file's own directory.
+Lookup order (every command and the Python API): `--config` (or the API's `config=`), else
+`$VO2RIG_CONFIG`, else `./rig.yaml`, else `./config/rig.yaml`, else `/etc/vo2rig/rig.yaml`,
+else the package's built-in simulated rig (`vo2rig.defaults`), which the commands announce
+once on stderr. Relative paths inside the file (model and controller files) are resolved
+against the file's own directory; experiments and controllers are looked for there first,
+then among the package's defaults (`vo2rig.config.builtin`).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vo2rig.config.builtin import defaults_dir, search_path
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, build
 from vo2rig.control.config import ControlConfig, TemperatureControlConfig
@@ -21,7 +26,9 @@ from vo2rig.plant.config import PlantConfig
 from vo2rig.recording.config import RecordingConfig
 from vo2rig.sensing.config import ChannelsConfig, SensingConfig
 
-DEFAULT_LOCATIONS = (Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
+DEFAULT_LOCATIONS = (Path("rig.yaml"), Path("config/rig.yaml"), Path("/etc/vo2rig/rig.yaml"))
+BUILTIN_NOTE = ("vo2rig: note: no rig config found (looked at {places}): using the built-in "
+                "simulated rig; `vo2rig init DIR` makes a rig directory of your own")
 
 
 @dataclass(frozen=True)
@@ -95,33 +102,73 @@ def _check_sections(rig: RigConfig) -> None:
 
 @dataclass(frozen=True)
 class LoadedConfig:
-    """A validated rig config with where it came from (for records and relative paths)."""
+    """A validated rig config with where it came from (for records and relative paths).
+
+    `builtin`: no config was found and the package's simulated rig was taken; its directory
+    is part of the installed package, so nothing is written there (`writable`)."""
 
     rig: RigConfig
     path: Path
     text: str
+    builtin: bool = False
 
     def resolve(self, relative: str) -> Path:
         p = Path(relative)
         return p if p.is_absolute() else (self.path.parent / p)
 
+    def controller_dirs(self) -> tuple[Path, ...]:
+        """Where saved controllers are looked for: the rig's `control.controllers_dir`, then
+        the package's (a rig's own file wins)."""
+        return search_path(self.resolve(self.rig.control.controllers_dir), "controllers")
 
-def find_config(explicit: str | os.PathLike[str] | None = None) -> Path:
+    def writable(self, relative: str, what: str) -> Path:
+        """`resolve(relative)` for a file a command writes (a model, a controller): refused on
+        the built-in rig, whose files belong to the installed package."""
+        if self.builtin:
+            raise ConfigError("", "", f"{what} would be written into the built-in "
+                              f"simulated rig of the installed package ({self.path.parent}): "
+                              f"make a rig directory with `vo2rig init DIR`, then run this "
+                              f"there or with --config DIR/rig.yaml")
+        return self.resolve(relative)
+
+
+def config_places() -> list[str]:
+    """The lookup order, as a user reads it."""
+    return ["--config", "$VO2RIG_CONFIG", *(f"./{p}" if not p.is_absolute() else str(p)
+                                            for p in DEFAULT_LOCATIONS)]
+
+
+def find_config(explicit: str | os.PathLike[str] | None = None) -> Path | None:
+    """The config file by the lookup order; None when none exists (the built-in rig then).
+
+    An explicit path or $VO2RIG_CONFIG is taken as it is (reading it names what is wrong);
+    the built-in rig is only for when nothing at all names a config."""
     if explicit:
         return Path(explicit)
     env = os.environ.get("VO2RIG_CONFIG")
     if env:
         return Path(env)
     for candidate in DEFAULT_LOCATIONS:
-        if candidate.exists():
+        if candidate.is_file():
             return candidate
-    raise ConfigError(
-        "vo2rig", "", "no config found: pass --config, set VO2RIG_CONFIG, or create "
-        "./config/rig.yaml or /etc/vo2rig/rig.yaml"
-    )
+    return None
 
 
-def load_config(explicit: str | os.PathLike[str] | None = None) -> LoadedConfig:
+_noted = False
+
+
+def load_config(explicit: str | os.PathLike[str] | None = None, *,
+                quiet: bool = False) -> LoadedConfig:
+    """The config by the lookup order, or the built-in simulated rig (noted once on stderr
+    unless `quiet`)."""
+    global _noted
     path = find_config(explicit)
+    builtin = path is None
+    if path is None:
+        path = defaults_dir() / "rig.yaml"
+        if not (quiet or _noted):
+            print(BUILTIN_NOTE.format(places=", ".join(config_places()[2:])), file=sys.stderr)
+            _noted = True
     data, text = read_yaml(path)
-    return LoadedConfig(rig=build(RigConfig, data, str(path)), path=path, text=text)
+    return LoadedConfig(rig=build(RigConfig, data, str(path)), path=path, text=text,
+                        builtin=builtin)

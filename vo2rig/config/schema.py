@@ -43,7 +43,7 @@ class ConfigError(ValueError):
         self.path = path
         self.detail = message
         where = f"{source}: {path}" if path else source
-        super().__init__(f"{where}: {message}")
+        super().__init__(f"{where}: {message}" if where else message)
 
 
 def num(

@@ -51,7 +51,8 @@ def pid_law(cfg: ControlConfig, dt_s: float, limits: Limits) -> PidLaw:
 
 
 def controller_models(
-    name: str, cfg: ControlConfig, dt_s: float, controllers_dir: str | Path | None = None
+    name: str, cfg: ControlConfig, dt_s: float,
+    controllers_dir: str | Path | tuple[Path, ...] | None = None,
 ) -> tuple[StateSpace, DiscreteController, dict[str, Any] | None]:
     """(continuous, discrete, provenance or None) for a controller name."""
     if name == "pid":
@@ -61,7 +62,7 @@ def controller_models(
         d = cfg.discretisation
         return k, discretise(k, dt_s, d.method, d.residualise_above_rad_s), None
     if name in SYNTHESISED:
-        from vo2rig.control.store import controller_path, load_controller
+        from vo2rig.control.store import find_controller, load_controller
 
-        return load_controller(controller_path(cfg, name, controllers_dir), name, cfg, dt_s)
+        return load_controller(find_controller(cfg, name, controllers_dir), name, cfg, dt_s)
     raise ValueError(f"unknown controller {name!r}")

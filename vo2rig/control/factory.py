@@ -20,7 +20,7 @@ def make_law(
     dt_s: float,
     *,
     branch_curve: tuple[Sequence[float], Sequence[float]] | None = None,
-    controllers_dir: str | Path | None = None,
+    controllers_dir: str | Path | tuple[Path, ...] | None = None,
     actuation: Any | None = None,
 ) -> Law:
     """A ready law for controller `name` at loop period `dt_s`.
@@ -68,11 +68,12 @@ def make_law(
 
 
 def cascade_law(cfg: ControlConfig, dt_s: float, limits: Limits,
-                controllers_dir: str | Path | None, actuation: Any | None) -> Law:
+                controllers_dir: str | Path | tuple[Path, ...] | None,
+                actuation: Any | None) -> Law:
     from vo2rig.control.cascade import CascadeLaw
-    from vo2rig.control.store import controller_path, hysteresis_fingerprint, load_cascade
+    from vo2rig.control.store import find_controller, hysteresis_fingerprint, load_cascade
 
     sha = None if actuation is None else hysteresis_fingerprint(actuation)
-    gains, hyst, _ = load_cascade(controller_path(cfg, "cascade", controllers_dir), cfg, dt_s,
+    gains, hyst, _ = load_cascade(find_controller(cfg, "cascade", controllers_dir), cfg, dt_s,
                                   sha)
     return CascadeLaw("cascade", gains, hyst, cfg.feedforward.peltier, limits)

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from vo2rig.config.builtin import tried
 from vo2rig.config.files import read_yaml
 from vo2rig.config.schema import ConfigError, to_plain
 from vo2rig.control.config import ControlConfig
@@ -47,6 +48,21 @@ def controller_path(
 ) -> Path:
     base = cfg.controllers_dir if controllers_dir is None else controllers_dir
     return Path(base) / f"{name}.yaml"
+
+
+def find_controller(cfg: ControlConfig, name: str,
+                    controllers_dir: str | Path | tuple[Path, ...] | None = None) -> Path:
+    """The saved controller `name` to load. `controllers_dir` is one directory, or a search
+    path (the rig's own, then the package's: `LoadedConfig.controller_dirs`) whose first file
+    wins; found in none of several, a ConfigError names each place tried."""
+    if not isinstance(controllers_dir, tuple):
+        return controller_path(cfg, name, controllers_dir)
+    paths = [controller_path(cfg, name, d) for d in controllers_dir]
+    for p in paths:
+        if p.is_file():
+            return p
+    raise ConfigError("", "", f"no saved controller {name!r} ({tried(paths)}); run "
+                      f"`vo2rig design --controller {name}` to create it")
 
 
 def design_fingerprint(cfg: ControlConfig, name: str) -> str:

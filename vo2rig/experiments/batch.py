@@ -138,7 +138,7 @@ def prepare_batch(loaded: LoadedConfig, experiment: str, controller: str,
     kind = defs.KINDS[exp.kind]
     pseeds = [None] * n if program_seeds is None else list(program_seeds)
     programs = [kind.program(exp.params, rig.loop.period_s, s) for s in pseeds]
-    cdir = loaded.resolve(rig.control.controllers_dir)
+    cdir = loaded.controller_dirs()
     # The batch reads a law's coefficients only (it never steps the object), so points
     # with the same calibration share one law.
     by_model: dict[int, Law] = {}

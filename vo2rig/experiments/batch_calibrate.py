@@ -255,7 +255,7 @@ def calibrate_batch(loaded: LoadedConfig, plants: Sequence[PlantConfig],
     if len(outs) != n:
         raise ValueError(f"expected {n} model paths (one per plant), got {len(outs)}")
     progs = cycle_programs(loaded, overrides, rig.loop.period_s)
-    cdir = loaded.resolve(rig.control.controllers_dir)
+    cdir = loaded.controller_dirs()
     law = bind_controller(CONTROLLER, "temperature", rig, cdir).law
     assert isinstance(law, TemperatureLaw)
     bench = BatchSweepBench(rig, plants, seeds)

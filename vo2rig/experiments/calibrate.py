@@ -134,6 +134,8 @@ def calibrate(loaded: LoadedConfig, *, out: str | None = None, runs_dir: str | N
     Raises ProgramNotFollowed as soon as the major loop did not follow its program, before
     the other cycles are recorded: their peaks are the same or lower. `recording_id`: what
     the model file names as its recording (default: the major loop's run id)."""
+    if out is None:  # refused before the sweeps, not after them
+        loaded.writable(loaded.rig.sensing.model_file, "the self-sensing model")
     simulated = loaded.rig.driver.simulated  # a simulated driver runs on the virtual clock
     clock = VirtualClock() if simulated else WallClock()
     cycles = {name: capped_program(loaded, name, overrides, peak_C)
@@ -248,7 +250,8 @@ def fit_records(loaded: LoadedConfig, major_data: RunData, minor_data: RunData |
                                   loaded.rig.sensing.error_smoothing_s)
         models = dataclasses.replace(models, actuation=act)
         result = dataclasses.replace(result, models=models)
-    model_path = Path(out) if out else loaded.resolve(loaded.rig.sensing.model_file)
+    model_path = Path(out) if out else loaded.writable(loaded.rig.sensing.model_file,
+                                                       "the self-sensing model")
     model_path.parent.mkdir(parents=True, exist_ok=True)
     save_models(model_path, models)
     progress.advance(1)

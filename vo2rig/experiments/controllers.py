@@ -24,6 +24,10 @@ if TYPE_CHECKING:
     from vo2rig.control.base import Law
 
 
+# where saved controllers are looked for: one directory, or the rig's then the package's
+Dirs = Path | tuple[Path, ...]
+
+
 class UnknownController(ValueError):
     """A controller the experiment does not run with; `kind` names the error for replies."""
 
@@ -37,7 +41,7 @@ class Binding:
     describe: dict[str, Any]
 
 
-def _deflection_law(name: str, rig: RigConfig, controllers_dir: Path,
+def _deflection_law(name: str, rig: RigConfig, controllers_dir: Dirs,
                     branch_curve: tuple[Any, Any] | None, extras: Extras) -> Binding:
     law = make_law(name, rig.control, rig.loop.period_s, branch_curve=branch_curve,
                    controllers_dir=controllers_dir, actuation=extras.actuation)
@@ -47,7 +51,7 @@ def _deflection_law(name: str, rig: RigConfig, controllers_dir: Path,
     return Binding(name, law, {"name": name, **law.describe()})
 
 
-def _temperature_law(name: str, rig: RigConfig, controllers_dir: Path,
+def _temperature_law(name: str, rig: RigConfig, controllers_dir: Dirs,
                      branch_curve: tuple[Any, Any] | None, extras: Extras) -> Binding:
     tc = rig.temperature_control
     peltier = PeltierMap(rig.control.feedforward.peltier) if tc.feedforward else None
@@ -55,7 +59,7 @@ def _temperature_law(name: str, rig: RigConfig, controllers_dir: Path,
     return Binding(name, law, law.describe())
 
 
-def _open_loop(name: str, rig: RigConfig, controllers_dir: Path,
+def _open_loop(name: str, rig: RigConfig, controllers_dir: Dirs,
                branch_curve: tuple[Any, Any] | None, extras: Extras) -> Binding:
     return Binding(name, None, {"name": "open-loop", "mode": "current"})
 
@@ -72,7 +76,7 @@ class Extras:
 @dataclass(frozen=True)
 class Controller:
     mode: str  # the program mode it runs: "deflection", "temperature" or "current"
-    bind: Callable[[str, RigConfig, Path, tuple[Any, Any] | None, Extras], Binding]
+    bind: Callable[[str, RigConfig, Dirs, tuple[Any, Any] | None, Extras], Binding]
 
 
 # Every controller by name: the deflection laws of `vo2rig.control` (their names are
@@ -84,7 +88,7 @@ CONTROLLERS: dict[str, Controller] = {
 }
 
 
-def bind_controller(name: str, mode: str, rig: RigConfig, controllers_dir: Path,
+def bind_controller(name: str, mode: str, rig: RigConfig, controllers_dir: Dirs,
                     branch_curve: tuple[Any, Any] | None = None, *,
                     extras: Extras | None = None) -> Binding:
     """The law for controller `name` on a program of `mode`.

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, NoReturn
 
+from vo2rig.config.builtin import find_in, search_path, tried
 from vo2rig.config.files import parse_yaml_value, read_yaml
 from vo2rig.config.schema import (
     DAY_S,
@@ -365,16 +366,49 @@ class UnknownExperiment(ConfigError):
     kind = "unknown_experiment"
 
 
-def experiments_dir(rig_config_path: Path) -> Path:
-    return rig_config_path.parent / "experiments"
+# Where experiments are looked for: the rig's `experiments/` beside its config, then the
+# package's (a rig's own file of the same name wins). Functions below take either one
+# directory or such a search path.
+Dirs = Path | tuple[Path, ...]
 
 
-def available(directory: Path) -> list[str]:
+def experiments_dir(rig_config_path: Path) -> tuple[Path, ...]:
+    return search_path(rig_config_path.parent / "experiments", "experiments")
+
+
+def _dirs(directory: Dirs) -> tuple[Path, ...]:
+    return (directory,) if isinstance(directory, Path) else directory
+
+
+def available(directory: Dirs) -> list[str]:
     """The experiments a name can select: `NAME.yaml` files whose NAME is a valid name."""
-    try:
-        return sorted(p.stem for p in directory.glob("*.yaml") if valid_name(p.stem))
-    except OSError:
-        return []
+    return sorted(listing(directory))
+
+
+def listing(directory: Dirs) -> dict[str, Path]:
+    """Each selectable experiment's file: the first directory that has it wins."""
+    out: dict[str, Path] = {}
+    for d in _dirs(directory):
+        try:
+            files = sorted(d.glob("*.yaml"))
+        except OSError:
+            continue
+        for p in files:
+            if valid_name(p.stem) and p.is_file():
+                out.setdefault(p.stem, p)
+    return out
+
+
+def find_experiment(directory: Dirs, name: str) -> Path:
+    """The file of experiment `name`, or UnknownExperiment naming each place tried."""
+    name = check_name(name)
+    dirs = _dirs(directory)
+    path = find_in(dirs, f"{name}.yaml")
+    if path is None:
+        names = ", ".join(available(dirs)) or "none"
+        raise UnknownExperiment("", "", f"unknown experiment {name!r} (available: "
+                                f"{names}; {tried(dirs)})")
+    return path
 
 
 def valid_name(name: object) -> bool:
@@ -502,7 +536,7 @@ def _check_waveform(p: WaveformParams, limits: RigLimits,
             fail("expression", f"at t = {t:g} s: expected a value within {span}, got {v:g}")
 
 
-def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None = None,
+def load_experiment(directory: Dirs, name: str, overrides: dict[str, Any] | None = None,
                     limits: RigLimits | None = None) -> Experiment:
     """The experiment `name` of `directory`, its parameters checked (against `limits` if given).
 
@@ -515,11 +549,7 @@ def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None
     if overrides and len(overrides) > MAX_OVERRIDES:
         raise ConfigError("set", "", f"expected at most {MAX_OVERRIDES} overrides, got "
                           f"{len(overrides)}")
-    path = directory / f"{name}.yaml"
-    if not path.is_file():
-        names = ", ".join(available(directory)) or "none"
-        raise UnknownExperiment(str(path), "",
-                                f"unknown experiment {name!r} (available: {names})")
+    path = find_experiment(directory, name)
     data, _ = read_yaml(path)
     source = str(path)
     spec = build(ExperimentFile, data, source)
@@ -532,7 +562,7 @@ def load_experiment(directory: Path, name: str, overrides: dict[str, Any] | None
         source = f"{path} (with --set)"
     built: Any = build(PARAMS[spec.kind], params, source, "params")
     if isinstance(built, WaveformParams):
-        built.load(directory, source)
+        built.load(path.parent, source)  # its CSV lies beside the experiment file
     if limits is not None:
         check_against_rig(spec.kind, built, limits, source)
     return Experiment(

@@ -153,9 +153,10 @@ class Session:
                 r = self.model_refused
                 raise ConfigError(r.source, r.path, r.detail)
             raise ConfigError(str(self.loaded.resolve(self.rig.sensing.model_file)), "",
-                              "no self-sensing model: run `vo2rig calibrate` first")
+                              "no self-sensing model (looked in this file only: a rig's model is "
+                              "never taken from elsewhere): run `vo2rig calibrate` first")
         binding = bind_controller(
-            ctrl, program.mode, self.rig, self.loaded.resolve(self.rig.control.controllers_dir),
+            ctrl, program.mode, self.rig, self.loaded.controller_dirs(),
             self.models.feedforward_arrays() if self.models is not None else None,
             extras=Extras(program=program, actuation=actuation_params(self.models)))
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S")

@@ -44,8 +44,9 @@ from pathlib import Path
 from statistics import NormalDist
 from typing import Any, ClassVar
 
+from vo2rig.config.builtin import defaults_dir, find_in, search_path, tried
 from vo2rig.config.files import read_yaml
-from vo2rig.config.rig import LoadedConfig, RigConfig, load_config
+from vo2rig.config.rig import LoadedConfig, RigConfig, find_config, load_config
 from vo2rig.config.schema import SEED_MAX, ConfigError, build, num, to_plain
 
 SEED_SETS = ("design", "held-out")
@@ -509,14 +510,15 @@ def _check_extremes(family: Family) -> None:
 
 
 def find_family(name: str, config_dir: Path | None = None) -> Path:
-    """A family file from a path, or a name looked up in `<config dir>/families/`."""
+    """A family file from a path, or a name looked up in `<config dir>/families/`, then among
+    the package's families; a name found nowhere is a ConfigError naming each place tried."""
     if name.endswith((".yaml", ".yml")) or "/" in name:
         return Path(name)
-    from vo2rig.config.rig import find_config
-
     if config_dir is None:
-        try:
-            config_dir = find_config().parent
-        except ConfigError:
-            config_dir = Path("config")
-    return config_dir / "families" / f"{name}.yaml"
+        found = find_config()
+        config_dir = found.parent if found is not None else defaults_dir()
+    dirs = search_path(config_dir / "families", "families")
+    path = find_in(dirs, f"{name}.yaml")
+    if path is None:
+        raise ConfigError("", "", f"unknown plant family {name!r} ({tried(dirs)})")
+    return path

@@ -83,7 +83,7 @@ class Settings:
     socket_path: Path
     guard: Guard
     runs_dir: Path | None = None  # None: the daemon's (from its status), else ./runs
-    experiments_dir: Path | None = None
+    experiments_dir: Path | tuple[Path, ...] | None = None
     config_error: str | None = None  # why no experiment list (the config did not load)
 
 
@@ -185,7 +185,8 @@ def _plain(x: Any) -> Any:
     return x
 
 
-def list_experiments(directory: Path | None, config_error: str | None) -> dict[str, Any]:
+def list_experiments(directory: Path | tuple[Path, ...] | None,
+                     config_error: str | None) -> dict[str, Any]:
     from vo2rig.config.schema import ConfigError
     from vo2rig.experiments.definitions import available, load_experiment
 

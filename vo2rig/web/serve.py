@@ -63,7 +63,8 @@ def bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-def serve(socket_path: Path, listen: str, runs_dir: Path | None, experiments_dir: Path | None,
+def serve(socket_path: Path, listen: str, runs_dir: Path | None,
+          experiments_dir: Path | tuple[Path, ...] | None,
           config_error: str | None, read_only_open: bool) -> int:
     import uvicorn
 
