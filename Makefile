@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-latest lint lock venv clean sysdeps service-deps firmware-deps \
+.PHONY: demo dist test test-fast test-latest lint lock venv clean sysdeps service-deps firmware-deps \
 	board firmware-report web-deps web-report
 
 # The venv holds exactly the lock's versions (requirements/test.txt, hashes checked), then
@@ -39,6 +39,12 @@ test-latest:
 	    -m "$(FAST)" --timeout 60 -p no:cacheprovider
 
 venv: $(STAMP)
+
+# the wheel and the sdist a lab installs (pip, pipx, a venv under /opt/vo2rig): the package
+# with its defaults inside (vo2rig/defaults); built with the lock's setuptools, no download
+dist: $(STAMP)
+	rm -rf dist && $(BIN)/python -m build --no-isolation --outdir dist . >/dev/null
+	@ls dist
 
 demo: $(STAMP)
 	$(BIN)/vo2rig plant characterize --plot out/plant.png
@@ -131,4 +137,4 @@ service-deps:
 	else echo "service-deps: not root: the service tier (tests/service) will be NOT RUN"; fi
 
 clean:
-	rm -rf $(VENV) $(LATEST) out
+	rm -rf $(VENV) $(LATEST) out dist

@@ -15,6 +15,7 @@ have no wall time per sample.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -71,17 +72,34 @@ def _pandas() -> Any:
 @dataclass(frozen=True)
 class Run:
     """One run record: `meta` (meta.json), `metrics` (metrics.json, None while running), the
-    samples as `data` (a DataFrame indexed by t_s) and the `units` of its columns."""
+    samples as `data` (a DataFrame indexed by t_s, built on first use: it needs pandas, the
+    rest of a Run does not) and the `units` of its columns."""
 
     path: Path
     meta: dict[str, Any]
     metrics: dict[str, Any] | None
-    data: pd.DataFrame
+    samples: dict[str, Any]  # column -> numpy array, as samples.csv holds them
     units: dict[str, str]
     flag_bits: dict[int, str]
     record_format: int
     shifted_s: float  # subtracted from an old record's t_s (0 for format 2)
     truncated_rows: int
+
+    @functools.cached_property
+    def data(self) -> pd.DataFrame:
+        """The samples as a DataFrame indexed by the run's time `t` (s), each column carrying
+        its unit in `attrs["unit"]`. Needs pandas."""
+        pd = _pandas()
+        df = _run_frame(pd)(self.samples)
+        if "flags" in df:
+            df["flags"] = df["flags"].astype(int)
+        if "wall_time_s" in df:
+            df["time_utc"] = pd.to_datetime(df["wall_time_s"], unit="s", utc=True)
+        df = df.set_index("t_s", drop=False)
+        df.index.name = "t"
+        df.attrs["units"] = {c: self.units.get(c, "") for c in df.columns}
+        df.attrs["run_id"] = self.run_id
+        return df
 
     @property
     def run_id(self) -> str:
@@ -123,8 +141,8 @@ class Run:
         return ds
 
     def __repr__(self) -> str:
-        return (f"Run({self.run_id!r}, outcome={self.outcome!r}, mode={self.mode!r}, "
-                f"{len(self.data)} samples)")
+        n = len(next(iter(self.samples.values()), ()))
+        return f"Run({self.run_id!r}, outcome={self.outcome!r}, mode={self.mode!r}, {n} samples)"
 
 
 def open_run(path: str | Path) -> Run:
@@ -132,7 +150,6 @@ def open_run(path: str | Path) -> Run:
 
     Raises RecordError naming the file when it is not a readable run record; a truncated
     last row (the writer died mid-line) is dropped and counted in `truncated_rows`."""
-    pd = _pandas()
     from vo2rig.config.schema import ConfigError
     from vo2rig.recording import load_run
 
@@ -156,17 +173,9 @@ def open_run(path: str | Path) -> Run:
     if fmt < 2 and t is not None and len(t):
         shifted = float(t[0])
         samples["t_s"] = t - shifted
-    df = _run_frame(pd)(samples)
-    if "flags" in df:
-        df["flags"] = df["flags"].astype(int)
-    if "wall_time_s" in df:
-        df["time_utc"] = pd.to_datetime(df["wall_time_s"], unit="s", utc=True)
+    if "wall_time_s" in samples:
         units["time_utc"] = "UTC"
-    df = df.set_index("t_s", drop=False)
-    df.index.name = "t"
-    df.attrs["units"] = {c: units.get(c, "") for c in df.columns}
-    df.attrs["run_id"] = meta.get("run_id") or Path(path).name
-    return Run(Path(path), meta, raw.metrics, df, units, flags, fmt, shifted,
+    return Run(Path(path), meta, raw.metrics, samples, units, flags, fmt, shifted,
                raw.truncated_rows)
 
 
