@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -142,6 +144,11 @@ def service(service_available: None) -> Iterator[Service]:
                 (dest / f).parent.mkdir(parents=True, exist_ok=True)
                 (dest / f).write_bytes((REPO / f).read_bytes())
                 (dest / f).chmod((REPO / f).stat().st_mode & 0o777)
+            # `make dist` as the lab engineer runs it: the wheel of the commit under test,
+            # which the README's install section installs (built here, with the lock's tools)
+            subprocess.run([sys.executable, "-m", "build", "--no-isolation", "--wheel",
+                            "--outdir", str(dest / "dist"), str(REPO)], check=True,
+                           capture_output=True, timeout=300)
             c.write(f"/home/{LAB_USER}/install.sh", install_script())
             c.run(f"chown -R {LAB_USER}: /home/{LAB_USER}", check=True)
             t1 = time.monotonic()

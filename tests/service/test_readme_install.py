@@ -10,7 +10,8 @@ from _service_install import BEGIN, END, README, ExtractError, install_block, in
 def test_the_readme_has_one_install_block_with_the_unit_and_enable() -> None:
     block = install_block(README.read_text())
     assert "systemctl enable --now vo2rig" in block
-    assert "pip install /opt/vo2rig" in block
+    assert "pip install dist/vo2rig-*-py3-none-any.whl" in block
+    assert "vo2rig init /etc/vo2rig" in block
     assert install_script().startswith("set -euxo pipefail\n")
 
 

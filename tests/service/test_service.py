@@ -182,11 +182,12 @@ def test_experiment_completes_and_is_recorded_in_the_state_directory(service: Se
     assert service.board.status_after(time.monotonic())["current_A"] == 0.0
 
 
-def test_deflection_runs_are_refused_with_the_simulators_model(service: Service) -> None:
+def test_deflection_runs_are_refused_until_the_rig_is_calibrated(service: Service) -> None:
+    # the rig directory `vo2rig init` made has no model: nothing falls back to the sim's
     _ensure_active(service)
     r = service.vo2rig("start step --controller pid", check=False)
     assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
-    assert "made on rig 'sim-rig'" in r.stderr and "vo2rig calibrate" in r.stderr, r.stderr
+    assert "no self-sensing model" in r.stderr and "vo2rig calibrate" in r.stderr, r.stderr
     assert service.status()["state"] == "idle"
 
 
@@ -319,7 +320,7 @@ def test_the_sandbox_holds(service: Service) -> None:
     for d in private:
         service.sh(f"touch {d}/outside-marker")
     r = service.sh(f"systemd-run --quiet --wait --pipe --collect {props} "
-                   "/opt/vo2rig/venv/bin/python /usr/local/lib/vo2rig-sandbox-probe.py "
+                   "/opt/vo2rig/bin/python /usr/local/lib/vo2rig-sandbox-probe.py "
                    + " ".join(writable + private + denied + [f"open:{DAQ}", "open:/dev/null"]
                               + [f"list:{d}" for d in private]), timeout=60)
     probe = json.loads(r.stdout)
@@ -353,7 +354,7 @@ def test_the_device_list_admits_the_board_and_nothing_else(service: Service) -> 
     assert {"char-ttyACM rw", "char-ttyUSB rw"} <= set(allow), allow
     props = " ".join(f"-p {shlex.quote(p)}" for p in _sandbox_properties(service))
     r = service.sh(f"systemd-run --quiet --wait --pipe --collect {props} "
-                   "/opt/vo2rig/venv/bin/python /usr/local/lib/vo2rig-sandbox-probe.py "
+                   "/opt/vo2rig/bin/python /usr/local/lib/vo2rig-sandbox-probe.py "
                    + " ".join(f"open:{d}" for d in [DAQ, *nodes]), timeout=60)
     opened = json.loads(r.stdout)["open"]
     # the board's port: the emulator's pty, admitted as every /dev/pts/* is under
