@@ -3,6 +3,7 @@
 Usage: python bench/calibration_cost.py [--draws nominal,7,0] [--repeat 1]
                                         [--baseline REF] [--blas-threads 1] [--json]
                                         [--cascade-points multisine,step]
+                                        [--cycles RATE,HOLD,SETTLE]
 
 A calibration is what a campaign computes per draw (`vo2rig.campaign.points.calibrate_draw`
 for a `robustness` held-out draw index; `vo2rig calibrate` on config/rig.yaml for
@@ -20,6 +21,12 @@ draw and repetition, so the machine's load affects both alike; the figures are C
 model file's text (without its `created` and `recording` lines, which carry the wall clock)
 and of the sweeps' samples (without the wall-clock column): equal hashes mean the same
 models and the same trajectories.
+
+`--cycles RATE,HOLD,SETTLE`: every draw's three cycles at that rate (C/s), hold and
+settle (s) instead of the full-size ones (the campaign's calibration settings for a draw,
+the sweep files' for `nominal`): the same code paths on shorter recordings, for the test
+that old and new code agree (`tests/experiments/test_calibration_cost_baseline.py`); the
+CPU figures are then not those of a campaign's calibration. Without it: full size.
 
 `--cascade-points`: per lab-spread draw also `cascade`'s design (`design_draw`) and its
 points (`run_point`, full length, noise seed 1) for those experiments on the new side's
@@ -67,7 +74,15 @@ def _samples_hash(run_dir: Path, into: Any) -> None:
             into.update(line.rsplit(",", 1)[0].encode())  # without wall_time_s
 
 
-def child(draw: str) -> dict[str, Any]:
+def _cycles(text: str) -> dict[str, float] | None:
+    """`--cycles RATE,HOLD,SETTLE` as the cycles' overrides (None: full size)."""
+    if not text:
+        return None
+    rate, hold, settle = (float(x) for x in text.split(","))
+    return {"rate_C_per_s": rate, "hold_s": hold, "settle_s": settle}
+
+
+def child(draw: str, cycles: str = "") -> dict[str, Any]:
     """One calibration in this process (the code on sys.path): CPU per part, hashes."""
     import vo2rig
     import vo2rig.experiments.calibrate as cal
@@ -99,15 +114,22 @@ def child(draw: str) -> dict[str, Any]:
 
             loaded = load_config(str(ROOT / "config" / "rig.yaml"))
             c = cal.calibrate_adapting_peak(loaded, out=str(Path(tmp) / "model.yaml"),
-                                            runs_dir=str(Path(tmp) / "runs"))
+                                            runs_dir=str(Path(tmp) / "runs"),
+                                            overrides=_cycles(cycles))
             text = Path(c.model_path).read_text()
         else:
+            import dataclasses
+
             from vo2rig.campaign.points import calibrate_draw
             from vo2rig.campaign.runner import _calibration_task
             from vo2rig.campaign.spec import load_campaign
 
-            res = calibrate_draw(_calibration_task(load_campaign(str(CAMPAIGN)), int(draw),
-                                                   tmp))
+            task = _calibration_task(load_campaign(str(CAMPAIGN)), int(draw), tmp)
+            short = _cycles(cycles)
+            if short is not None:  # fields of CalibrationTask that the baseline has too
+                task = dataclasses.replace(task, rate_C_per_s=short["rate_C_per_s"],
+                                           hold_s=short["hold_s"], settle_s=short["settle_s"])
+            res = calibrate_draw(task)
             if not res["ok"]:
                 raise SystemExit(f"draw {draw}: {res['error']}")
             text = res["model_text"]
@@ -174,12 +196,15 @@ def main() -> int:
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--cascade-points", default="")
+    parser.add_argument("--cycles", default="", metavar="RATE,HOLD,SETTLE",
+                        help="shortened cycles for every draw (default: full size)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--child-points", nargs=3, help=argparse.SUPPRESS)
     parser.add_argument("--save-model", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    _cycles(args.cycles)  # a malformed value fails here, not in a child
     if args.child is not None:
-        res = child(args.child)
+        res = child(args.child, args.cycles)
         if args.save_model:
             Path(args.save_model).write_text(res.pop("model_text"))
         res.pop("model_text", None)
@@ -195,8 +220,9 @@ def main() -> int:
         for rep in range(args.repeat):
             for draw in args.draws.split(","):
                 model = str(Path(tmp) / f"model-{draw}.yaml")
-                old = _run(Path(tmp) / "code", ["--child", draw], args.blas_threads)
-                new = _run(None, ["--child", draw, "--save-model", model], args.blas_threads)
+                job = ["--child", draw, *(["--cycles", args.cycles] if args.cycles else [])]
+                old = _run(Path(tmp) / "code", job, args.blas_threads)
+                new = _run(None, [*job, "--save-model", model], args.blas_threads)
                 for side, code in ((old, Path(tmp) / "code"), (new, ROOT)):
                     if Path(side["code"]).parent != code:
                         raise SystemExit(f"a child ran the wrong code: {side['code']}")
@@ -220,6 +246,7 @@ def main() -> int:
     same_cascade = all(p["old"]["hash"] == p["new"]["hash"] for p in points)
     ok = same_models and same_samples and same_cascade
     summary = {"baseline": args.baseline, "blas_threads": args.blas_threads,
+               "cycles": args.cycles or "full size",
                "calibrations": len(rows),
                "mean_cpu_s": {k: {"old": round(mean("old", k), 2),
                                   "new": round(mean("new", k), 2)} for k in keys},
@@ -228,9 +255,9 @@ def main() -> int:
     if args.json:
         print(json.dumps(summary, indent=1))
         return 0 if ok else 1
-    print(f"CPU per calibration, mean of {len(rows)} (draws {args.draws}), baseline "
-          f"{args.baseline} vs this checkout, BLAS threads "
-          f"{args.blas_threads or 'default'}:")
+    print(f"CPU per calibration, mean of {len(rows)} (draws {args.draws}, cycles "
+          f"{args.cycles or 'full size'}), baseline {args.baseline} vs this checkout, BLAS "
+          f"threads {args.blas_threads or 'default'}:")
     print(f"  {'part':<14} {'old s':>8} {'new s':>8} {'old/new':>8}")
     for k in keys:
         o, n = mean("old", k), mean("new", k)

@@ -1,8 +1,13 @@
 """`engine: batch` calibrates the draws in batches: the same calibrations as the scalar engine.
 
-A tiny campaign (3 design draws x pid x a shortened step, shortened calibration cycles) with
-each engine. Design draw 1 cannot hold the standard 85 C peak: the batch gives it to the
-scalar path, which lowers its peak.
+The smoke campaign with `engine: batch` (`smoke_batch`, tests/campaign/conftest.py: in
+process, into a directory holding draw 0's calibration, stopped once a point of draw 0
+came back and run again: draws 1 and 2 calibrated in one batch) against the scalar engine's run
+of it (`smoke`). Design draw 1 cannot hold the standard 85 C peak: the batch gives it to the
+scalar path, which lowers its peak from the batch's failed major loop on. The batch
+calibration with the reversal curves against `calibrate`:
+tests/experiments/test_batch_calibrate.py; on a campaign's full-size cycles and more draws:
+`python bench/campaign.py --batch-calibrations`.
 """
 
 from __future__ import annotations
@@ -10,32 +15,17 @@ from __future__ import annotations
 import csv
 import json
 import re
-from pathlib import Path
 from typing import Any
 
 import pytest
 
-from vo2rig.campaign.points import METRICS, calibrate_draws
-from vo2rig.campaign.runner import _calibration_task, read_calibrations, run_campaign
+from vo2rig.campaign.points import METRICS
+from vo2rig.campaign.runner import read_calibrations, read_points
 from vo2rig.campaign.spec import load_campaign
 
-REPO = Path(__file__).resolve().parents[2]
-FAMILY = REPO / "config" / "families" / "lab-spread.yaml"
-# under load (this 2-core VM with 10 runnable jobs) the two campaigns took 13 min
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
+from _campaign_helpers import BatchRun, SmokeRun
 
-BODY = """\
-family: {family}
-seed_set: design
-draws: 3
-controllers: [pid]
-experiments: [step]
-overrides:
-  step: {{hold_s: 10.0, initial_s: 40.0, settle_s: 3.0}}
-calibration: {{rate_C_per_s: 0.3, hold_s: 10.0, settle_s: 20.0}}
-engine: {engine}
-batch_size: 2
-"""
+pytestmark = pytest.mark.slow
 
 
 def _comparable(cal: dict[str, Any]) -> dict[str, Any]:
@@ -47,73 +37,81 @@ def _comparable(cal: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    d = tmp_path_factory.mktemp("batchcal")
-    outs = {}
-    for engine in ("scalar", "batch"):
-        spec = d / f"{engine}.yaml"
-        spec.write_text(BODY.format(family=FAMILY, engine=engine))
-        outs[engine] = d / engine
-        stats = run_campaign(load_campaign(spec), outs[engine], workers=2, figures=False)
-        assert stats.calibrations_computed == 3
-    return outs
-
-
-def test_batch_calibrations_equal_the_scalar_ones(runs: dict[str, Path]) -> None:
-    scalar = read_calibrations(runs["scalar"] / "calibrations")
-    batch = read_calibrations(runs["batch"] / "calibrations")
+def test_batch_calibrations_equal_the_scalar_ones(smoke: SmokeRun,
+                                                  smoke_batch: BatchRun) -> None:
+    scalar = read_calibrations(smoke.out / "calibrations")
+    batch = read_calibrations(smoke_batch.out / "calibrations")
     assert sorted(scalar) == sorted(batch) == [0, 1, 2]
+    # draws 1 and 2 by the batch engine (draw 0's is the scalar engine's file it was given)
+    assert [indices for indices, _ in _batches(smoke_batch.calls)] == [[1, 2]]
     for i in scalar:
         assert _comparable(batch[i]) == _comparable(scalar[i]), i
         assert batch[i]["ok"], batch[i]["error"]
         assert "recording: sweep-temperature-pid\n" in batch[i]["model_text"]
-    assert scalar[1]["figures"]["peak_C"] < 85.0 == scalar[0]["figures"]["peak_C"]
-    _same_table(runs["batch"], runs["scalar"])
+    assert scalar[1]["figures"]["peak_C"] < 85.0 == scalar[2]["figures"]["peak_C"]
+    _same_table(smoke_batch, smoke)
 
 
-def _same_table(batch: Path, scalar: Path) -> None:
+def _same_table(batch: BatchRun, scalar: SmokeRun) -> None:
     """results.csv of the two engines: the draws' parameters and calibration figures, the
     outcomes and ticks equal; the metrics to the scalar record's 4-decimal CSV (the points
-    themselves run through the batch loops: `tests/campaign/test_campaign_run.py`)."""
+    themselves run through the batch loops)."""
     rows = {e: list(csv.DictReader((d / "results.csv").open()))
-            for e, d in (("batch", batch), ("scalar", scalar))}
-    assert len(rows["batch"]) == len(rows["scalar"]) == 3
+            for e, d in (("batch", batch.out), ("scalar", scalar.out))}
+    n = len(load_campaign(batch.spec).points())
+    assert len(rows["batch"]) == len(rows["scalar"]) == n
     # the table says at which peak each draw was calibrated
-    assert float(rows["scalar"][1]["cal_peak_C"]) < float(rows["scalar"][0]["cal_peak_C"]) == 85
+    peaks = {int(r["draw_index"]): float(r["cal_peak_C"]) for r in rows["scalar"]}
+    assert peaks[1] < peaks[0] == peaks[2] == 85
     for b, s in zip(rows["batch"], rows["scalar"], strict=True):
         assert b.keys() == s.keys()
         for key in b:
-            if key in METRICS:
+            if key in METRICS and s[key]:
                 assert float(b[key]) == pytest.approx(float(s[key]), abs=1e-3), key
             else:
                 assert b[key] == s[key], key
 
 
-def test_the_weak_draw_goes_to_the_scalar_path(runs: dict[str, Path]) -> None:
-    campaign = load_campaign(runs["batch"].parent / "batch.yaml")
-    from vo2rig.campaign.points import CalibrationBatchTask
+def _batches(calls: list[tuple[str, Any, Any]]) -> list[tuple[list[int], dict[str, Any]]]:
+    return [([t.index for t in task.tasks], res) for name, task, res in calls
+            if name == "calibrate_draws"]
 
-    res = calibrate_draws(CalibrationBatchTask((_calibration_task(campaign, 1),)))
+
+def test_the_weak_draw_goes_to_the_scalar_path(smoke: SmokeRun, smoke_batch: BatchRun) -> None:
+    assert not _batches(smoke_batch.killed_calls)  # stopped before the batch came back
+    batches = _batches(smoke_batch.calls)
+    assert [indices for indices, _ in batches] == [[1, 2]]
+    # draw 1 is calibrated by the scalar path (from the batch's failed major loop on), draw 2
+    # by the batch form
+    res = batches[0][1]
     assert res["scalar_indices"] == [1]
-    want = read_calibrations(runs["scalar"] / "calibrations")[1]
-    assert _comparable(res["results"][0]) == _comparable(want)
+    want = read_calibrations(smoke.out / "calibrations")
+    for i, got in zip([1, 2], res["results"], strict=True):
+        assert _comparable(got) == _comparable(want[i]), i
+    assert res["results"][0]["figures"]["peak_C"] < 85.0 == res["results"][1]["figures"][
+        "peak_C"]
 
 
 def test_a_resumed_batch_campaign_recomputes_only_missing_calibrations(
-        runs: dict[str, Path]) -> None:
-    out = runs["batch"]
-    (out / "calibrations" / "2.json").unlink()
-    # as a kill before draw 2's batch came back: neither its calibration nor its points
-    rows = (out / "points.jsonl").read_text().splitlines()
-    (out / "points.jsonl").write_text("".join(f"{r}\n" for r in rows
-                                              if not json.loads(r)["point"].startswith("2:")))
-    before = {i: json.dumps(_comparable(c), sort_keys=True)
-              for i, c in read_calibrations(out / "calibrations").items()}
-    stats = run_campaign(load_campaign(out.parent / "batch.yaml"), out, workers=2,
-                         figures=False)
-    assert stats.calibrations_computed == 1 and stats.points_computed == 1
-    after = read_calibrations(out / "calibrations")
-    for i, text in before.items():
-        assert json.dumps(_comparable(after[i]), sort_keys=True) == text
-    _same_table(out, runs["scalar"])
+        smoke: SmokeRun, smoke_batch: BatchRun) -> None:
+    # stopped with a point of draw 0 done, before the batch of draws 1 and 2 came back:
+    # neither their calibrations nor their points
+    assert sorted(smoke_batch.before_calibrations) == ["0.json"]
+    before = smoke_batch.before_points
+    campaign = load_campaign(smoke_batch.spec)
+    assert len(before) == 1 and set(before) < {p.id for p in campaign.points_of(0)}
+    assert [name for name, _, _ in smoke_batch.killed_calls] == ["run_batch_points"]
+    out = smoke_batch.out
+    stats = smoke_batch.stats
+    n = len(campaign.points())
+    assert stats.calibrations_computed == 2
+    assert (stats.points_resumed, stats.points_computed) == (len(before), n - len(before))
+    # the finished calibration and points are kept as they were
+    for name, text in smoke_batch.before_calibrations.items():
+        assert (out / "calibrations" / name).read_bytes() == text, name
+    after = read_points(out / "points.jsonl")
+    for pid, row in before.items():
+        assert after[pid] == row
+    assert sorted(after) == sorted(p.id for p in campaign.points())
+    assert json.loads((out / "timing.json").read_text())["calibrations_computed"] == 2
+    _same_table(smoke_batch, smoke)

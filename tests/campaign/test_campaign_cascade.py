@@ -1,16 +1,18 @@
 """`cascade` in campaigns: designed once per draw from its calibration, resumable, extendable.
 
-A tiny campaign (2 design draws x pid, cascade x a shortened step) in-process; every variant
-must give byte-identical tables to the reference run. Draw 1 of `design` cannot be
-calibrated with the standard cycle (its stage clamps the current on the sweep), and these
-campaigns keep to it (`adapt_peak: false`): its cascade point is `calibration-failed`
-without a design.
+A tiny campaign (2 design draws x pid, cascade x a shortened step, calibrated on shortened
+cycles with the reversal curves: `_campaign_helpers.CYCLES`) in-process; every variant must
+give byte-identical tables to the reference run. Draw 1 of `design` cannot be calibrated
+with the standard cycle (its stage clamps the current on the sweep), and these campaigns
+keep to it (`adapt_peak: false`): its cascade point is `calibration-failed` without a
+design.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -23,9 +25,10 @@ from vo2rig.campaign.runner import read_calibrations, read_points, run_campaign
 from vo2rig.campaign.spec import load_campaign
 from vo2rig.config.schema import ConfigError
 
-REPO = Path(__file__).resolve().parents[2]
-FAMILY = REPO / "config" / "families" / "lab-spread.yaml"
-pytestmark = pytest.mark.slow
+from _campaign_helpers import CYCLES_YAML, FAMILY, REPO
+
+# under pytest-xdist the module's tests share one worker: the reference is computed once
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("campaign-cascade")]
 
 BODY = """\
 family: {family}
@@ -35,14 +38,18 @@ controllers: {controllers}
 experiments: [step]
 overrides:
   step: {{hold_s: 10.0, initial_s: 40.0, settle_s: 3.0}}
-calibration: {{adapt_peak: false}}
+calibration: {{adapt_peak: false, {cycles}}}
 """
 TABLES = ("results.csv", "summary.json", "summary.md")
 
 
 def _write(path: Path, controllers: str = "[pid, cascade]", extra: str = "") -> Path:
-    path.write_text(BODY.format(family=FAMILY, controllers=controllers) + extra)
+    path.write_text(_body(controllers) + extra)
     return path
+
+
+def _body(controllers: str = "[pid, cascade]") -> str:
+    return BODY.format(family=FAMILY, controllers=controllers, cycles=CYCLES_YAML)
 
 
 def _same(a: Path, b: Path) -> None:
@@ -129,13 +136,12 @@ def test_a_finished_campaign_redoes_nothing(reference) -> None:  # type: ignore[
 def test_a_changed_dependency_is_refused(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     out, _, _ = reference
     changed = tmp_path / "c.yaml"
-    changed.write_text(BODY.format(family=FAMILY, controllers="[pid, cascade]")
-                       .replace("hold_s: 10.0", "hold_s: 11.0"))
+    changed.write_text(_body().replace("hold_s: 10.0", "hold_s: 11.0"))
     with pytest.raises(ConfigError, match=r"changed experiment step \(file, overrides\)"):
         run_campaign(load_campaign(changed), out, workers=1, figures=False)
     other = tmp_path / "o.yaml"
-    other.write_text(BODY.format(family=FAMILY, controllers="[pid, cascade]")
-                     .replace("adapt_peak: false", "adapt_peak: false, rate_C_per_s: 0.3"))
+    assert "rate_C_per_s: 0.5," in _body()
+    other.write_text(_body().replace("rate_C_per_s: 0.5,", "rate_C_per_s: 0.3,"))
     with pytest.raises(ConfigError, match="changed calibration settings"):
         run_campaign(load_campaign(other), out, workers=1, figures=False)
 
@@ -170,6 +176,9 @@ def test_killed_and_restarted_gives_identical_results_and_no_tmp_leftovers(
         reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     ref, spec, _ = reference
     out = tmp_path / "killed"
+    # the reference's calibrations: killed among the design and the points (a fresh run of
+    # calibrations, design and points: test_one_worker_gives_identical_results)
+    shutil.copytree(ref / "calibrations", out / "calibrations")
     systmp = tmp_path / "systmp"
     systmp.mkdir()
     env = {**os.environ, "TMPDIR": str(systmp)}

@@ -28,6 +28,10 @@ def test_a_weak_held_out_draw_calibrates_below_85C(tmp_path: Path) -> None:
     v = campaign.family.draw(campaign.seed, 34).values
     assert v["ambient_C"] + v["heating_offset_C"] + 1.2 * v["heating_gain_C_per_A"] < 80
     task = _calibration_task(campaign, 34, str(tmp_path))
+    # on shortened cycles (this slow stage follows its lowered peak at 0.3 C/s, not at
+    # 0.5 C/s), without the reversal curves (the peak is lowered from the major loop's)
+    task = dataclasses.replace(task, rate_C_per_s=0.3, hold_s=5.0, settle_s=10.0,
+                               reversal_curves=False)
     adapted = calibrate_draw(task)
     assert adapted["ok"], adapted["error"]
     peak = adapted["figures"]["peak_C"]

@@ -1,6 +1,10 @@
 """The smoke campaign end to end: --json summary, kill and resume, Dask, worker counts.
 
-Every variant must give a byte-identical results.csv and summary.json to the reference run.
+Every variant must give a byte-identical results.csv and summary.json to the reference run
+(`smoke`, tests/campaign/conftest.py: the shipped smoke campaign on shortened calibration
+cycles, through the command line with two workers). The batch engine's table against it:
+`smoke_batch`. The full-size smoke campaign, both engines and worker counts side by side:
+`python bench/campaign.py [--engines]`.
 """
 
 from __future__ import annotations
@@ -8,6 +12,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,22 +25,9 @@ from vo2rig.campaign.runner import CampaignBusy, read_points, run_campaign
 from vo2rig.campaign.spec import load_campaign
 from vo2rig.config.schema import ConfigError
 
-REPO = Path(__file__).resolve().parents[2]
-SMOKE = REPO / "config" / "campaigns" / "robustness-smoke.yaml"
+from _campaign_helpers import REPO, BatchRun, SmokeRun, run_cli
+
 pytestmark = [pytest.mark.subprocess, pytest.mark.slow]
-
-
-def _campaign(out: Path, *extra: str, check: bool = True) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "vo2rig", "campaign", str(SMOKE), "--json",
-                           "--out", str(out), *extra], capture_output=True, text=True,
-                          timeout=900, cwd=REPO, check=check)
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:  # type: ignore[type-arg]
-    out = tmp_path_factory.mktemp("campaign") / "ref"
-    res = _campaign(out, "--workers", "2")
-    return out, json.loads(res.stdout)
 
 
 def _same(a: Path, b: Path) -> None:
@@ -43,11 +35,12 @@ def _same(a: Path, b: Path) -> None:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
-def test_smoke_json_prints_the_summary(reference) -> None:  # type: ignore[no-untyped-def]
-    out, doc = reference
-    campaign = load_campaign(SMOKE)
+def test_smoke_json_prints_the_summary(smoke: SmokeRun) -> None:
+    out, doc = smoke.out, smoke.doc
+    campaign = load_campaign(smoke.spec)
     n = len(campaign.points())
     assert doc["run"]["points_computed"] == n and doc["run"]["points_resumed"] == 0
+    assert doc["run"]["calibrations_computed"] == campaign.spec.draws
     s = doc["summary"]
     assert s["points"] == n == s["points_expected"]
     for e in s["experiments"]:
@@ -66,12 +59,15 @@ def test_smoke_json_prints_the_summary(reference) -> None:  # type: ignore[no-un
     assert len(list((out / "calibrations").glob("*.json"))) == campaign.spec.draws
 
 
-def test_killed_and_restarted_computes_only_missing_points(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    ref, _ = reference
+def test_killed_and_restarted_computes_only_missing_points(smoke: SmokeRun,
+                                                            tmp_path: Path) -> None:
     out = tmp_path / "killed"
-    n = len(load_campaign(SMOKE).points())
-    proc = subprocess.Popen([sys.executable, "-m", "vo2rig", "campaign", str(SMOKE), "--json",
-                             "--out", str(out), "--workers", "2", "--no-figures"],
+    n = len(load_campaign(smoke.spec).points())
+    # the reference's calibrations: killed among the points (the calibrations of a fresh
+    # campaign computed across worker counts and Dask: the tests below)
+    shutil.copytree(smoke.out / "calibrations", out / "calibrations")
+    proc = subprocess.Popen([sys.executable, "-m", "vo2rig", "campaign", str(smoke.spec),
+                             "--json", "--out", str(out), "--workers", "2", "--no-figures"],
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     deadline = time.monotonic() + 600
@@ -80,44 +76,48 @@ def test_killed_and_restarted_computes_only_missing_points(reference, tmp_path: 
             if len(read_points(out / "points.jsonl")) >= n // 2:
                 break
             assert proc.poll() is None, "finished before it could be killed"
-            time.sleep(0.05)
+            time.sleep(0.01)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the runner and its workers, at once
         proc.wait()
     before = read_points(out / "points.jsonl")
     assert n // 2 <= len(before) < n
     assert not (out / "results.csv").exists()
-    res = _campaign(out, "--workers", "2")
+    res = run_cli(smoke.spec, out, "--workers", "2", "--no-figures")
     run = json.loads(res.stdout)["run"]
+    assert run["calibrations_computed"] == 0
     assert run["points_resumed"] == len(before)
     assert run["points_computed"] == n - len(before)
     after = read_points(out / "points.jsonl")
     for pid, row in before.items():
         assert after[pid] == row
-    _same(ref, out)
+    _same(smoke.out, out)
 
 
-def test_dask_local_cluster_gives_identical_results(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_dask_local_cluster_gives_identical_results(smoke: SmokeRun, tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
-    ref, _ = reference
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
-        res = _campaign(tmp_path / "dask", "--scheduler", cluster.scheduler_address,
-                        "--no-figures")
+        res = run_cli(smoke.spec, tmp_path / "dask", "--scheduler", cluster.scheduler_address,
+                      "--no-figures")
     run = json.loads(res.stdout)["run"]
     assert run["scheduler"].startswith("tcp://") and run["workers"] == 2
-    _same(ref, tmp_path / "dask")
+    assert run["calibrations_computed"] == load_campaign(smoke.spec).spec.draws
+    _same(smoke.out, tmp_path / "dask")
 
 
-def test_one_worker_gives_identical_results(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    ref, _ = reference
-    _campaign(tmp_path / "one", "--workers", "1", "--no-figures")
-    _same(ref, tmp_path / "one")
+def test_one_worker_gives_identical_results(smoke: SmokeRun, tmp_path: Path) -> None:
+    # the reference's calibrations, the points with one worker (calibrations computed by
+    # one worker: test_campaign_cascade.py)
+    shutil.copytree(smoke.out / "calibrations", tmp_path / "one" / "calibrations")
+    res = run_cli(smoke.spec, tmp_path / "one", "--workers", "1", "--no-figures")
+    run = json.loads(res.stdout)["run"]
+    assert (run["calibrations_computed"], run["workers"]) == (0, 1)
+    _same(smoke.out, tmp_path / "one")
 
 
-def test_busy_and_foreign_directories_are_refused(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    ref, _ = reference
-    campaign = load_campaign(SMOKE)
+def test_busy_and_foreign_directories_are_refused(smoke: SmokeRun, tmp_path: Path) -> None:
+    campaign = load_campaign(smoke.spec)
     out = tmp_path / "busy"
     out.mkdir()
     fd = os.open(out / ".lock", os.O_CREAT | os.O_RDWR)
@@ -127,7 +127,7 @@ def test_busy_and_foreign_directories_are_refused(reference, tmp_path: Path) -> 
             run_campaign(campaign, out, workers=1)
     finally:
         os.close(fd)
-    meta = json.loads((ref / "campaign.json").read_text())
+    meta = json.loads((smoke.out / "campaign.json").read_text())
     meta["depends"]["common"]["family"] = "0" * 64  # another family, or its file changed
     (out / "campaign.json").write_text(json.dumps(meta))
     with pytest.raises(ConfigError, match="holds another campaign.*family or its base rig"):
@@ -136,9 +136,9 @@ def test_busy_and_foreign_directories_are_refused(reference, tmp_path: Path) -> 
     (out / "campaign.json").write_text(json.dumps(meta))
     with pytest.raises(ConfigError, match="holds another campaign"):
         run_campaign(campaign, out, workers=1)
-    bad = _campaign(tmp_path / "x", "--workers", "0", check=False)
+    bad = run_cli(smoke.spec, tmp_path / "x", "--workers", "0", check=False)
     assert bad.returncode == 2 and bad.stderr.startswith("vo2rig: --workers")
-    bad = _campaign(tmp_path / "x", "--scheduler", "http://x", check=False)
+    bad = run_cli(smoke.spec, tmp_path / "x", "--scheduler", "http://x", check=False)
     assert bad.returncode == 2 and "--scheduler" in bad.stderr
 
 
@@ -148,20 +148,15 @@ def test_a_truncated_last_line_is_dropped(tmp_path: Path) -> None:
     assert list(read_points(p)) == ["0:1:step:pid"]
 
 
-def test_batch_engine_agrees_with_the_scalar_pipeline(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_batch_engine_agrees_with_the_scalar_pipeline(smoke: SmokeRun,
+                                                      smoke_batch: BatchRun) -> None:
     import csv
 
-    ref, _ = reference
-    text = SMOKE.read_text().replace("../families/", f"{SMOKE.parent.parent}/families/")
-    spec = tmp_path / "robustness-smoke-batch.yaml"
-    spec.write_text(text + "engine: batch\n")
-    out = tmp_path / "batch"
-    subprocess.run([sys.executable, "-m", "vo2rig", "campaign", str(spec), "--json", "--out",
-                    str(out), "--workers", "2", "--no-figures"], capture_output=True,
-                   text=True, timeout=900, cwd=REPO, check=True)
-    a = list(csv.DictReader((ref / "results.csv").open()))
-    b = list(csv.DictReader((out / "results.csv").open()))
+    a = list(csv.DictReader((smoke.out / "results.csv").open()))
+    b = list(csv.DictReader((smoke_batch.out / "results.csv").open()))
     assert [r["point"] for r in a] == [r["point"] for r in b]
+    # the batch engine's points ran through the batch loops, not `simulate`
+    assert {name for name, _, _ in smoke_batch.calls} == {"calibrate_draws", "run_batch_points"}
     for x, y in zip(a, b, strict=True):
         assert (x["outcome"], x["ticks"], x["fault_code"]) == (y["outcome"], y["ticks"],
                                                                y["fault_code"])

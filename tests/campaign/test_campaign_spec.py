@@ -43,16 +43,22 @@ def test_shipped_campaigns_load() -> None:
     assert smoke.spec.calibration.reversal_curves is True  # the default: as `calibrate`
 
 
-@pytest.mark.timeout(1200)  # two calibrations, one with the hysteresis fit: ~25 s CPU
 def test_a_calibration_without_reversal_curves_keeps_the_assumed_self_sensing_weights() -> None:
+    """A robustness draw's calibration with and without the reversal curves, on shortened
+    cycles (`_campaign_helpers.CYCLES`). What leaving them out saves, on the campaign's
+    cycles: `python bench/campaign.py --calibrations --campaign
+    config/campaigns/robustness.yaml --draws 1` (CPU of each, side by side)."""
     import dataclasses
 
     from vo2rig.campaign.points import calibrate_draw
     from vo2rig.campaign.runner import _calibration_task
 
+    from _campaign_helpers import CYCLES
+
     full = load_campaign(CAMPAIGNS / "robustness.yaml")
     task = _calibration_task(full, 0)
     assert task.reversal_curves is True
+    task = dataclasses.replace(task, **CYCLES)
     without, with_ = (calibrate_draw(dataclasses.replace(task, reversal_curves=flag))
                       for flag in (False, True))
     assert without["ok"] and with_["ok"]
@@ -63,7 +69,6 @@ def test_a_calibration_without_reversal_curves_keeps_the_assumed_self_sensing_we
     assert "identification: reversal-curves" in with_["model_text"]
     assert "\nactuation: null" in without["model_text"]
     assert "kind: preisach-temperature" in with_["model_text"]
-    assert without["cpu_s"] < with_["cpu_s"] / 3
 
 
 @pytest.mark.parametrize(("body", "where", "what"), [

@@ -1,9 +1,20 @@
-"""The calibration's temperature sweeps on the batch rig against the scalar `calibrate`."""
+"""The calibration's temperature sweeps on the batch rig against the scalar `calibrate`.
+
+One batch calibration (`batch`: design draws 0 and 1 of lab-spread, the major loop and the
+reversal curves, without the minor loops, on shortened cycles) gives both the cycles'
+trajectories and the model files; draw 1 cannot hold the 85 C peak at the current limit.
+The campaign's batch engine (the major and minor loops, without the reversal curves) against
+the scalar one: tests/campaign/test_campaign_batch_calibration.py; with all three cycles,
+on the campaign's full-size cycles and more draws: `python bench/campaign.py
+--batch-calibrations`.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import re
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +30,12 @@ from vo2rig.control.feedforward import PeltierMap
 from vo2rig.control.temperature import TemperatureLaw
 from vo2rig.experiments.batch_calibrate import (
     KEPT,
+    BatchCalibration,
     BatchSweepBench,
+    CycleRun,
     _BatchTemperature,
     calibrate_batch,
     csv_rounded,
-    cycle_programs,
 )
 from vo2rig.experiments.bench import Bench
 from vo2rig.experiments.calibrate import calibrate, record_cycle
@@ -36,9 +48,14 @@ from _hypothesis_budget import examples
 REPO = Path(__file__).resolve().parents[2]
 LOADED = load_config(REPO / "config" / "rig.yaml")
 SMOKE = REPO / "config" / "campaigns" / "robustness-smoke.yaml"
-# shortened cycles that lab-spread stages still follow (the campaign's are 0.2 C/s, 20 s, 30 s)
-SHORT = {"rate_C_per_s": 0.3, "hold_s": 10.0, "settle_s": 20.0}
+# shortened cycles that design draw 0 still follows (the campaign's are 0.2 C/s, 20 s, 30 s;
+# tests/campaign/_campaign_helpers.py)
+SHORT = {"rate_C_per_s": 0.5, "hold_s": 5.0, "settle_s": 10.0}
 CYCLES = ("sweep", "sweep-minor", "sweep-forc")
+RECORDING = "sweep-temperature-pid"
+# the batch calibration's cycles here: the major loop, then the reversal curves (the minor
+# loops, validation only, run in the campaign tests)
+RUN = ("sweep", "sweep-forc")
 
 
 def _law() -> TemperatureLaw:
@@ -98,9 +115,10 @@ def _draws(indices: list[int]) -> tuple[LoadedConfig, list[LoadedConfig]]:
     return fam.base, loadeds
 
 
-def _scalar_cycles(loaded: LoadedConfig, overrides: dict[str, Any],
-                   tmp: Path) -> dict[str, dict[str, np.ndarray]]:
-    """The three cycles on one bench as `calibrate` records them, at full precision."""
+def _scalar_cycles(loaded: LoadedConfig, overrides: dict[str, Any], tmp: Path,
+                   names: Sequence[str] = CYCLES) -> dict[str, dict[str, np.ndarray]]:
+    """The cycles (default the three) on one bench as `calibrate` records them, at full
+    precision."""
     bench = Bench(loaded, VirtualClock(), runs_dir=str(tmp), self_sensing=False)
     rows: list[dict[str, float]] = []
 
@@ -112,7 +130,7 @@ def _scalar_cycles(loaded: LoadedConfig, overrides: dict[str, Any],
     out = {}
     bench.open()
     try:
-        for name in CYCLES:
+        for name in names:
             rows.clear()
             record_cycle(bench, name, overrides)
             t0 = rows[0]["t_s"]
@@ -123,20 +141,56 @@ def _scalar_cycles(loaded: LoadedConfig, overrides: dict[str, Any],
     return out
 
 
+@dataclass(frozen=True)
+class _Batch:
+    loadeds: list[LoadedConfig]  # the draws' rigs (noise seed 1)
+    outs: list[str]  # the model files the batch wrote
+    results: list[BatchCalibration]
+    cycles: dict[str, CycleRun]  # what the batch bench ran, per cycle
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory: pytest.TempPathFactory) -> _Batch:
+    """`calibrate_batch` on design draws 0 and 1 without the minor loops, and the cycles its
+    bench ran (a tap on `BatchSweepBench.run`, which it calls once per cycle)."""
+    base, loadeds = _draws([0, 1])
+    d = tmp_path_factory.mktemp("batchcal")
+    outs = [str(d / f"batch-{i}.yaml") for i in range(len(loadeds))]
+    cycles: dict[str, CycleRun] = {}
+    run = BatchSweepBench.run
+
+    def tap(self: BatchSweepBench, name: str, *args: Any) -> CycleRun:
+        cycles[name] = out = run(self, name, *args)
+        return out
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(BatchSweepBench, "run", tap)
+        res = calibrate_batch(base, [lo.rig.plant for lo in loadeds], outs, overrides=SHORT,
+                              minor_loops=False, recording_id=RECORDING)
+    return _Batch(loadeds, outs, res, cycles)
+
+
 @pytest.mark.slow
-def test_batch_sweeps_equal_the_scalar_calibration_cycles(tmp_path: Path) -> None:
-    base, loadeds = _draws([0, 1, 2])
-    progs = cycle_programs(base, SHORT, base.rig.loop.period_s)
-    law = _law()
-    bench = BatchSweepBench(base.rig, [lo.rig.plant for lo in loadeds])
-    runs = {name: bench.run(name, [progs[name]] * 3, [law] * 3) for name in CYCLES}
+@pytest.mark.xdist_group("batch-calibrate")  # one worker computes `batch`
+def test_batch_sweeps_equal_the_scalar_calibration_cycles(batch: _Batch,
+                                                         tmp_path: Path) -> None:
+    assert list(batch.cycles) == list(RUN)
+    limit = LOADED.rig.safety.current_limit_A
+    # draw 1's stage cannot hold 85 C: its major loop runs at the current limit, the law
+    # asking for more (the limiter's clamp), and the batch stops its plant after that cycle
+    # as `calibrate` stops (the other plants' cycles go on)
+    major = batch.cycles["sweep"].samples
+    assert np.max(np.abs(major["current_A"][1])) == limit < np.max(
+        np.abs(major["controller_A"][1]))
+    assert not batch.cycles["sweep-forc"].completed[1]
     worst: dict[str, float] = {}
-    for i, lo in enumerate(loadeds):
-        scalar = _scalar_cycles(lo, SHORT, tmp_path / str(i))
-        for name in CYCLES:
-            assert runs[name].completed[i]
+    for i, lo in enumerate(batch.loadeds):
+        names = RUN if i == 0 else ("sweep",)
+        scalar = _scalar_cycles(lo, SHORT, tmp_path / str(i), names)
+        for name in names:
+            assert batch.cycles[name].completed[i], (i, name)
             for col in KEPT:
-                got, want = runs[name].samples[col][i], scalar[name][col]
+                got, want = batch.cycles[name].samples[col][i], scalar[name][col]
                 assert got.shape == want.shape, (i, name, col)
                 err = float(np.max(np.abs(got - want)))
                 worst[col] = max(worst.get(col, 0.0), err)
@@ -152,25 +206,26 @@ def _strip_created(text: str) -> str:
 
 
 @pytest.mark.slow
-def test_batch_calibration_writes_the_scalar_model_files(tmp_path: Path) -> None:
+@pytest.mark.xdist_group("batch-calibrate")  # one worker computes `batch`
+def test_batch_calibration_writes_the_scalar_model_files(batch: _Batch, tmp_path: Path) -> None:
     # design draw 1 cannot hold the 85 C peak: the batch gives its major loop's checks back
-    base, loadeds = _draws([0, 1])
-    outs = [str(tmp_path / f"batch-{i}.yaml") for i in range(2)]
-    res = calibrate_batch(base, [lo.rig.plant for lo in loadeds], outs, overrides=SHORT,
-                          recording_id="sweep-temperature-pid")
+    res, outs, loadeds = batch.results, batch.outs, batch.loadeds
     scalar = calibrate(loadeds[0], out=str(tmp_path / "scalar-0.yaml"),
-                       runs_dir=str(tmp_path / "runs"), overrides=SHORT,
-                       recording_id="sweep-temperature-pid")
+                       runs_dir=str(tmp_path / "runs"), overrides=SHORT, minor_loops=False,
+                       recording_id=RECORDING)
     assert res[0].calibration is not None
     assert _strip_created(Path(outs[0]).read_text()) == _strip_created(
         scalar.model_path.read_text())
+    assert f"recording: {RECORDING}\n" in Path(outs[0]).read_text()
     assert res[0].calibration.result.summary() == scalar.result.summary()
-    assert res[0].calibration.checks[0].as_dict() | {"run": ""} == \
-        scalar.checks[0].as_dict() | {"run": ""}
+    assert [c.as_dict() | {"run": ""} for c in res[0].calibration.checks] == \
+        [c.as_dict() | {"run": ""} for c in scalar.checks]
+    assert len(scalar.checks) == 2 and scalar.forc_run is not None  # the reversal curves'
+    assert "kind: preisach-temperature" in Path(outs[0]).read_text()  # cascade's model
     assert res[1].calibration is None and res[1].reason == "program"
     with pytest.raises(ProgramNotFollowed) as failed:
         calibrate(loadeds[1], out=str(tmp_path / "scalar-1.yaml"),
-                  runs_dir=str(tmp_path / "runs"), overrides=SHORT)
+                  runs_dir=str(tmp_path / "runs"), overrides=SHORT, minor_loops=False)
     want = failed.value.checks[0]
     got = res[1].checks[0]
     assert got.suggested_peak_C == want.suggested_peak_C is not None
