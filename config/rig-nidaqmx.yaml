@@ -31,6 +31,10 @@ driver:
     ao_min_V: -5.0
     ao_max_V: 5.0
     current_limit_A: 1.0     # clamped here and flagged
+    current_channel: ai3     # the source's current monitor output: the measured current
+    current_monitor_V_per_A: 1.0  # its scale (without a monitor or shunt input: drop these
+    current_monitor_offset_V: 0.0 # three and set safety.actuator_check: off)
+    current_range_V: 5.0
     enable_line: port0/line0 # high while driving, low on safe/close
     timing: hardware         # hardware-timed single point; software: on demand, pacing: clock
     period_s: 0.125          # equal to loop.period_s

@@ -5,6 +5,12 @@ into sys.modules and returns the `FakeDaq` that records every task's configurati
 (the calls and their keyword arguments), every output written, and replays the analog
 input samples queued in `FakeDaq.samples` (film V, PSD V, RTD value). `fail` names
 calls that raise DaqError.
+
+A fourth analog input (the driver's `current_channel`) reads the current source's monitor:
+the source drives the analog output's volts / `source_V_per_A` while its enable line (if
+any) is high, none while `output_off` (a source disabled behind the driver's back) and at
+most `compliance_A` (a source at its voltage limit), and its monitor gives
+`monitor_V_per_A` volts per ampere.
 """
 
 from __future__ import annotations
@@ -47,6 +53,28 @@ class FakeDaq:
         self.last = (1.25, 0.0, 25.0)  # replayed when the queue is empty
         self.fail: set[str] = set()  # e.g. {"ai.read", "ao.write", "start", "add_ai_rtd_chan"}
         self.late = False
+        # the current source behind the analog output (config/rig-nidaqmx.yaml's)
+        self.source_V_per_A = 5.0
+        self.monitor_V_per_A = 1.0
+        self.output_off = False
+        self.compliance_A: float | None = None
+
+    def _latest(self, name: str) -> FakeTask | None:
+        return next((t for t in reversed(self.tasks) if t.name == name), None)
+
+    def source_current_A(self) -> float:
+        """What the current source drives now (see the module docstring)."""
+        ao, do = self._latest("vo2rig-ao"), self._latest("vo2rig-do")
+        if self.output_off or ao is None or not ao.written or (
+                do is not None and not (do.written and do.written[-1])):
+            return 0.0
+        current = float(ao.written[-1]) / self.source_V_per_A
+        if self.compliance_A is not None:
+            current = max(-self.compliance_A, min(self.compliance_A, current))
+        return current
+
+    def monitor_V(self) -> float:
+        return self.source_current_A() * self.monitor_V_per_A
 
     def task(self, name: str) -> FakeTask:
         return next(t for t in reversed(self.tasks) if t.name == name)  # the latest
@@ -138,10 +166,12 @@ class FakeTask:
         if self.closed:
             raise DaqError("task closed")
         self.daq.check(f"{self.kind}.read")
+        n = len(self.ai_channels.props)  # film, PSD, RTD and (with a current channel) the monitor
         if number_of_samples_per_channel is None:
-            return list(self.daq.next_sample())
-        rows = [self.daq.next_sample() for _ in range(number_of_samples_per_channel)]
-        return [[r[i] for r in rows] for i in range(3)]
+            return [*self.daq.next_sample(), self.daq.monitor_V()][:n]
+        rows = [(*self.daq.next_sample(), self.daq.monitor_V())
+                for _ in range(number_of_samples_per_channel)]
+        return [[r[i] for r in rows] for i in range(n)]
 
     def close(self) -> None:
         self.closed = True

@@ -1,8 +1,9 @@
 """The conformance suite (`vo2rig.drivers.conformance`) against every built-in driver.
 
 `sim` on the virtual clock (bare, and inside the fault-injection wrapper, whose disconnect
-is the broken link); `serial` against the emulated board over a pty (hil); `nidaqmx`
-against the fake `nidaqmx` module (tests/drivers/test_nidaqmx.py runs it there).
+is the broken link and whose output-off fault the hardware that stops driving); `serial`
+against the emulated board over a pty (hil), its physics behind the fault injector too;
+`nidaqmx` against the fake `nidaqmx` module (tests/drivers/test_nidaqmx.py runs it there).
 A driver that breaks the contract is caught: each check fails on a deliberately bad one.
 """
 
@@ -58,13 +59,17 @@ def test_sim_behind_the_fault_injector_conforms(
 
     check(conformance.Harness(make=make, period_s=RIG.loop.period_s, wait=clock.advance,
                               output_A=lambda d: d.inner.rig.thermal.current_A,
-                              break_link=unplug))
+                              break_link=unplug,
+                              stop_output=lambda d: d.inject("output-off"),
+                              restore_output=lambda d: d.clear()))
 
 
 @pytest.fixture
 def board(tmp_path: Path) -> Iterator[PtyEmulator]:
-    """The emulated board on a pty, its physics the simulated rig on the wall clock."""
-    inner = SimDriver(plant=RIG.plant, channels=RIG.channels, clock=WallClock())
+    """The emulated board on a pty, its physics the simulated rig on the wall clock (behind
+    the fault injector: the Peltier circuit's faults)."""
+    inner = FaultInjectingDriver(SimDriver(plant=RIG.plant, channels=RIG.channels,
+                                           clock=WallClock()), ())
     emu = PtyEmulator(inner, tmp_path / "ttyVO2", seed=1, scan_reuse_s=0.0)
     emu.start_thread()
     try:
@@ -82,11 +87,13 @@ def test_serial_against_the_emulated_board_conforms(
     def mute(d: Driver) -> None:  # the board stops answering (a hung board, a cut cable)
         board.muted_until = time.monotonic() + 3600
 
+    inner: Any = board.inner
     check(conformance.Harness(
         make=lambda: SerialDriver(options=options, channels=RIG.channels, clock=WallClock()),
         period_s=RIG.loop.period_s, wait=lambda s: time.sleep(0.01),
-        output_A=lambda d: board.inner.rig.thermal.current_A,  # type: ignore[attr-defined]
-        break_link=mute, ride_through_reads=options.max_missed_ticks))
+        output_A=lambda d: inner.inner.rig.thermal.current_A,
+        break_link=mute, ride_through_reads=options.max_missed_ticks,
+        stop_output=lambda d: inner.inject("output-off"), restore_output=lambda d: inner.clear()))
 
 
 class _Careless:
@@ -94,7 +101,9 @@ class _Careless:
 
     def __init__(self, flaw: str) -> None:
         self.flaw = flaw
-        self.current_A = 0.0
+        self.current_A = 0.0  # what the hardware drives
+        self.commanded_A = 0.0
+        self.output = True
         self.sample = RawSample()
         self.reads = 0
 
@@ -106,7 +115,7 @@ class _Careless:
         s = self.sample
         s.t_s, s.film_V, s.psd_V, s.rtd_ohm = float(self.reads), 1.0, 0.0, 110.0
         s.film_V = float("nan") if self.flaw == "nan" else 1.0
-        s.current_A = self.current_A
+        s.current_A = self.commanded_A if self.flaw == "echo" else self.current_A
         if self.flaw == "slow":
             time.sleep(0.011)
         return s
@@ -118,13 +127,16 @@ class _Careless:
             return
         if abs(current_A) == float("inf"):
             raise DriverError("refused")
-        self.current_A = current_A
+        self.commanded_A = current_A
+        self.current_A = current_A if self.output else 0.0
 
     def safe(self) -> None:
         if self.flaw == "safe":
             raise OSError("port gone")
         if self.flaw != "safe-keeps":
             self.current_A = 0.0
+        if self.flaw == "safe-latches":  # its output off for good: later writes drive nothing
+            self.output = False
 
     def close(self) -> None:
         if self.flaw != "close":
@@ -140,6 +152,10 @@ class _Careless:
     ("nan", conformance.read_returns_finite_samples, "non-finite or non-numeric fields: "
      "film_V=nan"),
     ("safe-keeps", conformance.write_is_reported_and_safe_zeroes_it, "after safe()"),
+    ("safe-latches", conformance.write_after_safe_drives_again, "write(-0.05) after safe(): "
+     "read() reports 0.0 A after 4 reads, expected -0.05"),
+    ("echo", conformance.measured_current_is_measured, "read() reports -0.05 A, expected 0 "
+     "(the command echoed is not a measurement)"),
     ("safe", conformance.safe_never_raises, "safe() before open() raised OSError: port gone"),
     ("close", conformance.close_is_idempotent_and_leaves_zero_current, "after close(): the "
      "hardware side sees -0.05"),
@@ -150,12 +166,37 @@ class _Careless:
 def test_the_suite_catches_a_driver_that_breaks_the_contract(
         flaw: str, check: Callable[[conformance.Harness], None], message: str) -> None:
     h = conformance.Harness(make=lambda: _Careless(flaw), period_s=0.01,
-                            output_A=lambda d: d.current_A)  # type: ignore[attr-defined]
+                            output_A=lambda d: d.current_A,  # type: ignore[attr-defined]
+                            stop_output=_stop)
     with pytest.raises(conformance.ConformanceError, match=re.escape(message)):
         check(h)
 
 
+def _stop(d: Any) -> None:
+    d.output = False
+    d.current_A = 0.0
+
+
+def test_a_driver_that_cannot_measure_reports_nan_and_passes() -> None:
+    class Blind(_Careless):
+        measures_current = False
+
+        def read(self) -> RawSample:
+            s = super().read()
+            s.current_meas_A = float("nan")
+            return s
+
+    h = conformance.Harness(make=lambda: Blind(""), period_s=0.05,
+                            output_A=lambda d: d.current_A,  # type: ignore[attr-defined]
+                            stop_output=_stop)
+    assert conformance.run_all(h) == {c.__name__: None for c in conformance.CHECKS}
+    with pytest.raises(conformance.ConformanceError, match="expected NaN, never the command"):
+        conformance.read_returns_finite_samples(conformance.Harness(
+            make=lambda: _Careless(""), measures_current=False))
+
+
 def test_a_careful_driver_passes_every_check() -> None:
     h = conformance.Harness(make=lambda: _Careless(""), period_s=0.05,
-                            output_A=lambda d: d.current_A)  # type: ignore[attr-defined]
+                            output_A=lambda d: d.current_A,  # type: ignore[attr-defined]
+                            stop_output=_stop)
     assert conformance.run_all(h) == {c.__name__: None for c in conformance.CHECKS}

@@ -89,6 +89,9 @@ def test_the_example_config_makes_these_tasks(daq: FakeDaq, rig: RigConfig) -> N
                                          "rtd_type": "CUSTOM", "resistance_config": "FOUR_WIRE",
                                          "current_excit_source": "INTERNAL",
                                          "current_excit_val": 0.001, "r_0": r0}),
+        ("add_ai_voltage_chan", "Dev1/ai3", {"name_to_assign_to_channel": "current",
+                                             "terminal_config": "DIFF", "min_val": -5.0,
+                                             "max_val": 5.0}),
         ("cfg_samp_clk_timing", "", {"rate": 8.0, "sample_mode": "HW_TIMED_SINGLE_POINT"}),
     ]
     rtd = daq.task("vo2rig-ai").ai_channels["rtd"]
@@ -308,5 +311,7 @@ def test_nidaqmx_conforms(check: Callable[[conformance.Harness], None], timing: 
     check(conformance.Harness(
         make=lambda: NidaqmxDriver(options=opts, channels=rig.channels, clock=WallClock()),
         period_s=rig.loop.period_s, output_A=volts_as_current,
-        break_link=lambda d: daq.fail.add("ai.read")))
+        break_link=lambda d: daq.fail.add("ai.read"),
+        stop_output=lambda d: setattr(daq, "output_off", True),
+        restore_output=lambda d: setattr(daq, "output_off", False)))
     assert not math.isnan(volts_as_current(None))

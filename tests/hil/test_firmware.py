@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from vo2rig.bridge import protocol as p
 from vo2rig.bridge.config import SerialDriverConfig
 from vo2rig.bridge.core import WF_ADC_STALE, WF_DAC_FAULT
 from vo2rig.bridge.serial_driver import SerialDriver
+from vo2rig.drivers import conformance
 from vo2rig.drivers.base import DriverError
 
 from _hil_helpers import REPO, Emulator, emulator, serial_config
@@ -111,13 +112,14 @@ def test_the_firmware_answers_each_shared_host_frame_as_the_vectors_say(
         assert after == before + 1
 
 
-def _driver(board: Emulator) -> SerialDriver:
+def _driver(board: Emulator, open_: bool = True) -> SerialDriver:
     import yaml
 
     data = yaml.safe_load(board.config.read_text())  # type: ignore[attr-defined]
     section = data["driver"]["options"]
     drv = SerialDriver(SerialDriverConfig(**section))
-    drv.open()
+    if open_:
+        drv.open()
     return drv
 
 
@@ -164,6 +166,21 @@ def _driving(drv: SerialDriver, board: Emulator, current_A: float, timeout_s: fl
             return True
         time.sleep(0.1)
     return False
+
+
+# The driver conformance checks of the output's lifecycle and the measured current, against
+# the flashed firmware: its DAC drives the plant, its current monitor (ADS1115) reads it back.
+LIFECYCLE = (conformance.open_leaves_zero_current, conformance.read_returns_finite_samples,
+             conformance.write_is_reported_and_safe_zeroes_it,
+             conformance.write_after_safe_drives_again)
+
+
+@pytest.mark.parametrize("check", LIFECYCLE, ids=conformance.check_id)
+def test_the_firmware_conforms_in_its_lifecycle_and_measured_current(
+        board: Emulator, check: Callable[[conformance.Harness], None]) -> None:
+    check(conformance.Harness(
+        make=lambda: _driver(board, open_=False), wait=lambda s: time.sleep(0.05),
+        output_A=lambda d: _status(board, 0.12)["current_A"], settle_reads=10))
 
 
 @pytest.mark.parametrize("fault, flag, words", [

@@ -3,7 +3,8 @@
 # Each device lists, as exact dialogue strings, the commands of its model's SCPI manual that
 # the visa driver may send; anything else is a command error (-113 in the error queue, bit 5
 # in *ESR?), so a dialect table that sends a command its model lacks fails at open. Readings
-# come as the `:FETC?;*ESR?` message the driver sends each tick.
+# come as the `:FETC?;*ESR?` message the driver sends each tick (a source's with its output
+# state and compliance between: `:FETC?;:OUTP?;:SENS:VOLT:PROT:TRIP?;*ESR?`).
 spec: "1.1"
 
 devices:
@@ -40,7 +41,8 @@ devices:
     properties:
       level:
         default: "0"
-        getter: {q: ":FETC?;*ESR?", r: "{:s};0"}
+        # the source's tick: its read-back, output on, not in compliance, no error bits
+        getter: {q: ":FETC?;:OUTP?;:SENS:VOLT:PROT:TRIP?;*ESR?", r: "{:s};1;0;0"}
         setter: {q: ":SOUR:CURR:LEV {:s}"}
         specs: {type: str}
       compliance:
@@ -193,7 +195,7 @@ devices:
     error: *errors
     dialogues:
       - {q: "*IDN?", r: "ACME,TEC-SOURCE-METER 9000,0001,1.0"}
-      - {q: ":READ?;*ESR?", r: "+0.00000000E+00;0"}
+      - {q: ":READ?;:OUTP?;:SOUR:VOLT:PROT:TRIP?;*ESR?", r: "+0.00000000E+00;1;0;0"}
       - q: "*RST"
       - q: "*CLS"
       - q: ':SENS:FUNC "CURR"'
@@ -222,7 +224,7 @@ devices:
     properties:
       level:
         default: "0"
-        getter: {q: ":FETC?;*ESR?", r: "{:s};0"}
+        getter: {q: ":FETC?;:OUTP?;:SOUR:VOLT:PROT:TRIP?;*ESR?", r: "{:s};1;0;0"}
         setter: {q: ":SOUR:CURR {:s}"}
         specs: {type: str}
       compliance:

@@ -79,7 +79,7 @@ def test_four_models_open_read_write_and_switch_the_output_off() -> None:
         assert source.query(":OUTP?") == "ON"
         drv.safe()
         assert source.query(":OUTP?") == "OFF"
-        assert source.query(":FETC?;*ESR?") == "0.000000E+00;0"
+        assert source.query(":FETC?;:OUTP?;:SENS:VOLT:PROT:TRIP?;*ESR?") == "0.000000E+00;1;0;0"
         counters = drv.health().counters
         assert counters["reads"] == 3 and counters["tick_io_us"] > 0
     finally:

@@ -36,7 +36,7 @@ class FakeRig:
     def read(self) -> RawSample:
         self.reads += 1
         return RawSample(film_V=divider_voltage(CH.divider, 5e4), psd_V=1.5, rtd_ohm=110.0,
-                         current_A=self.current_A)
+                         current_meas_A=self.current_A)
 
     def write(self, current_A: float) -> None:
         self.current_A = current_A

@@ -42,5 +42,7 @@ def test_visa_against_the_emulated_instruments_conforms(
     check(conformance.Harness(
         make=lambda: VisaDriver(options=opts, channels=ChannelsConfig(), clock=WallClock()),
         wait=lambda s: time.sleep(0.01),
-        output_A=lambda d: source.level_A if source.output else 0.0,
-        break_link=stall, ride_through_reads=opts.max_missed_ticks))
+        output_A=lambda d: source.driven_A(),
+        break_link=stall, ride_through_reads=opts.max_missed_ticks,
+        # the source's output goes off at its front panel, behind the driver's back
+        stop_output=lambda d: emu.command("output-off current_source")))

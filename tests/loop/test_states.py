@@ -87,18 +87,20 @@ def test_every_fault_kind_changes_the_read_it_is_scheduled_on(kind: FaultKind) -
         sim = SimDriver(SimDriverConfig(), RIG.plant, RIG.channels, clock)
         drv = FaultInjectingDriver(sim, injections, sleep=clock.advance)
         drv.open()
+        drv.write(-0.5)  # the actuator's faults change the current that flows
         out: list[object] = []
         for k in range(4):
             clock.sleep_until(k * 0.125)
             try:
                 s = drv.read()
-                out.append((s.film_V, s.psd_V, s.rtd_ohm, s.flags, s.t_s))
+                out.append((s.film_V, s.psd_V, s.rtd_ohm, s.current_meas_A, s.flags, s.t_s))
             except DriverError as exc:
                 out.append(str(exc))
         return out, clock.now()
 
     clean, t_clean = reads([])
-    faulty, t_faulty = reads([Injection(kind, at_read=2, delay_s=0.05, value=150.0)])
+    value = 0.2 if kind is FaultKind.COMPLIANCE else 150.0  # A that flow; the RTD's ohms
+    faulty, t_faulty = reads([Injection(kind, at_read=2, delay_s=0.05, value=value)])
     assert faulty[:2] == clean[:2]  # nothing before the scheduled read
     changed = faulty[2] != clean[2] or t_faulty > t_clean
 

@@ -323,7 +323,7 @@ class BoardSim(PtyEmulator):
                                          "current_A": 99.0}})
             return
         self._to_harness({"analog": {"film_V": s.film_V, "rtd_ohm": s.rtd_ohm,
-                                     "psd_V": s.psd_V, "current_A": s.current_A}})
+                                     "psd_V": s.psd_V, "current_A": s.current_meas_A}})
 
     # -- the link and commands -----------------------------------------------------
 

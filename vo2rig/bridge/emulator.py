@@ -126,7 +126,7 @@ class DriverBoardIO:
         c.film = ch.quantize(s.film_V, ch.FILM.bits, ch.FILM.ranges[f], 1e6)
         c.psd = ch.quantize(s.psd_V, ch.PSD.bits, ch.PSD.ranges[p], 1e6)
         c.rtd = ch.quantize(s.rtd_ohm, ch.RTD.bits, ch.RTD.ranges[r], 1e6)
-        c.cur = ch.quantize(s.current_A, ch.CURRENT.bits, ch.CURRENT.ranges[0], 1e6)
+        c.cur = ch.quantize(s.current_meas_A, ch.CURRENT.bits, ch.CURRENT.ranges[0], 1e6)
         return c
 
 

@@ -117,6 +117,8 @@ class SerialDriver:
     """
 
     simulated: ClassVar[bool] = False
+    # i_meas_uA of every sample: the board's current monitor (INA240 across 50 mOhm)
+    measures_current: ClassVar[bool] = True
     Options: ClassVar[type] = SerialDriverConfig
 
     def __init__(
@@ -521,7 +523,7 @@ class SerialDriver:
         s.film_V = int(v[p.S_FILM]) / 1e6
         s.psd_V = int(v[p.S_PSD]) / 1e6
         s.rtd_ohm = int(v[p.S_RTD]) / 1e6
-        s.current_A = int(v[p.S_IMEAS]) / 1e6
+        s.current_meas_A = int(v[p.S_IMEAS]) / 1e6  # the board's current monitor
         s.flags = int(v[p.S_FLAGS]) & _WIRE_FLAGS
         self.counters["board_rx_bad"] = int(v[p.S_RXBAD])
         self._have_sample = True

@@ -8,6 +8,20 @@ the real board.
 
 Sign convention of the actuator: the current is the Peltier current in
 amperes as the current source drives it; negative current heats.
+
+Two currents: the loop commands one (`write`), the driver measures one
+(`RawSample.current_meas_A`: the source's read-back, the board's current
+monitor, a DAQ input on a shunt), and the loop's safety layer trips
+`actuator_mismatch` when they part. A driver that cannot measure the current
+says so (`measures_current = False` on its class, or a `measures_current`
+property on its options when that depends on them) and reports NaN; the rig
+config must then switch the check off (`safety.actuator_check: off`).
+
+The output's lifecycle: `open` leaves the output enabled at zero current;
+`safe` zeroes the current (a source may switch its output off); the next
+`write` of a non-zero current after `safe` drives it again (a source whose
+output `safe` switched off switches it on), so the run after an abort, a stop
+or a fault reset drives current like the first one.
 """
 
 from __future__ import annotations
@@ -18,14 +32,17 @@ from typing import Protocol, runtime_checkable
 # The sample type and its status bits live below the drivers (the simulated rig fills one too).
 from vo2rig.sensing.raw import (
     FLAG_ADC_OVERRANGE,
+    FLAG_COMPLIANCE,
     FLAG_CURRENT_LIMITED,
+    FLAG_OUTPUT_OFF,
     FLAG_STALE,
     FLAG_WATCHDOG_TRIPPED,
     RawSample,
 )
 
-__all__ = ["FLAG_ADC_OVERRANGE", "FLAG_CURRENT_LIMITED", "FLAG_STALE", "FLAG_WATCHDOG_TRIPPED",
-           "Driver", "DriverError", "Health", "RawSample"]
+__all__ = ["FLAG_ADC_OVERRANGE", "FLAG_COMPLIANCE", "FLAG_CURRENT_LIMITED", "FLAG_OUTPUT_OFF",
+           "FLAG_STALE", "FLAG_WATCHDOG_TRIPPED", "Driver", "DriverError", "Health", "RawSample",
+           "measures_current"]
 
 
 class DriverError(RuntimeError):
@@ -44,19 +61,32 @@ class Driver(Protocol):
     """What every DAQ driver provides. All methods are called from the loop thread."""
 
     def open(self) -> None:
-        """Connect and configure; on return the current is zero."""
+        """Connect and configure; on return the output is enabled at zero current."""
 
     def read(self) -> RawSample:
-        """Acquire one sample (raises DriverError). The object is reused."""
+        """Acquire one sample, the measured current with it (raises DriverError). The object
+        is reused."""
 
     def write(self, current_A: float) -> None:
-        """Command the Peltier current (raises DriverError)."""
+        """Command the Peltier current (raises DriverError); after `safe` it drives again."""
 
     def safe(self) -> None:
-        """Command zero current. Best effort: never raises."""
+        """Command zero current (the output may go off). Best effort: never raises."""
 
     def close(self) -> None:
         """Leave the hardware with zero current and release it. Idempotent."""
 
     def health(self) -> Health:
         """Link state and counters (frames, errors, reconnects)."""
+
+
+def measures_current(driver_class: type, options: object = None) -> bool:
+    """Whether a driver of this class, with these options, measures the Peltier current.
+
+    The options' `measures_current` (a property of drivers where it depends on them, such
+    as a DAQ with or without a current input) wins over the class's; a class that says
+    nothing is taken at the contract's word (its samples carry the current it measures)."""
+    on_options = getattr(options, "measures_current", None)
+    if isinstance(on_options, bool):
+        return on_options
+    return bool(getattr(driver_class, "measures_current", True))

@@ -38,6 +38,10 @@ class FaultKind(enum.StrEnum):
     DISCONNECT = "disconnect"  # every read and write from then on raises DriverError
     HOT = "hot"  # the RTD reads as `value` ohms (e.g. an over-temperature)
     WATCHDOG = "watchdog"  # the board's watchdog flag is set in the sample
+    # the actuator: the current the Peltier gets (and the driver measures) is not the command
+    OUTPUT_OFF = "output-off"  # the source's output is off: no current, FLAG_OUTPUT_OFF
+    COMPLIANCE = "compliance"  # at its voltage limit: at most |value| A flows, FLAG_COMPLIANCE
+    PELTIER_OPEN = "peltier-open"  # the module or its wiring is open: no current, compliance
 
 
 # The schema checks `kind` against the enumeration's values (one message naming them all).
@@ -55,7 +59,8 @@ class FaultConfig:
     at_read: int = num(0, ge=0, le=10**9)  # 0-based index of the first affected read
     reads: int = num(1, ge=1, le=10**9)
     delay_s: float = num(0.0, ge=0, le=60)
-    value: float = num(0.0, ge=-1e9, le=1e9)  # the raw channel value (ohm for `hot`)
+    # the raw channel value (ohm for `hot`), or the most current that flows (`compliance`)
+    value: float = num(0.0, ge=-1e9, le=1e9)
 
     def __post_init__(self) -> None:
         try:

@@ -14,8 +14,13 @@ Each check builds fresh drivers with `Harness.make`, closes what it opened, and 
 `ConformanceError` (an AssertionError) saying what the driver did instead. The checks:
 
 - open leaves zero current;
-- read returns a RawSample with finite fields (and time that does not run backwards);
-- write is reported back by read, and safe returns it to zero;
+- read returns a RawSample with finite fields (and time that does not run backwards); a
+  driver that cannot measure the current (`measures_current = False`) reports NaN for it;
+- write is reported back by read (the measured current), and safe returns it to zero;
+- after safe, a write drives current again: the hardware really sources the second value
+  (the run after an abort, a stop or a fault reset);
+- the measured current is measured, not the command echoed: when the hardware stops
+  driving (the harness's `stop_output`), read reports no current;
 - safe never raises (before open, twice, after close, after the link broke);
 - close is idempotent and leaves zero current;
 - errors surface as DriverError (a non-finite current is refused; a broken link, when
@@ -33,6 +38,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 from vo2rig.drivers.base import Driver, DriverError, Health, RawSample
+from vo2rig.drivers.base import measures_current as class_measures_current
 
 __all__ = ["CHECKS", "ConformanceError", "Harness", "check_id", "run_all"]
 
@@ -55,7 +61,12 @@ class Harness:
         raise); None skips that part of the DriverError check.
     ride_through_reads: reads a driver may answer (stale) after the link broke before it
         must raise DriverError (the serial driver's `max_missed_ticks`).
-    settle_reads: reads after a write until `read().current_A` must report it.
+    settle_reads: reads after a write until `read().current_meas_A` must report it.
+    measures_current: whether the driver measures the current; None: as its class (and
+        its `options`, where it has them) says (`vo2rig.drivers.base.measures_current`).
+    stop_output: makes the hardware stop driving current behind the driver's back (the
+        source's output switched off, the Peltier disconnected); `restore_output` undoes
+        it. None skips the check that the measured current is measured.
     """
 
     make: Callable[[], Driver]
@@ -67,6 +78,14 @@ class Harness:
     break_link: Callable[[Driver], None] | None = None
     ride_through_reads: int = 0
     settle_reads: int = 3
+    measures_current: bool | None = None
+    stop_output: Callable[[Driver], None] | None = None
+    restore_output: Callable[[Driver], None] | None = None
+
+    def measures(self, drv: Driver) -> bool:
+        if self.measures_current is not None:
+            return self.measures_current
+        return class_measures_current(type(drv), getattr(drv, "options", None))
 
 
 def _fail(what: str) -> ConformanceError:
@@ -89,8 +108,9 @@ def _tick(h: Harness, drv: Driver) -> RawSample:
 
 
 def _check_zero(h: Harness, drv: Driver | None, sample: RawSample | None, when: str) -> None:
-    if sample is not None and abs(sample.current_A) > h.tolerance_A:
-        raise _fail(f"{when}: read() reports {sample.current_A!r} A, expected 0")
+    if (sample is not None and drv is not None and h.measures(drv)
+            and not abs(sample.current_meas_A) <= h.tolerance_A):
+        raise _fail(f"{when}: read() reports {sample.current_meas_A!r} A, expected 0")
     if drv is not None and h.output_A is not None:
         out = h.output_A(drv)
         if not (math.isfinite(out) and abs(out) <= h.tolerance_A):
@@ -103,17 +123,18 @@ def open_leaves_zero_current(h: Harness) -> None:
         _check_zero(h, drv, _tick(h, drv), "after open()")
 
 
-_FIELDS = ("t_s", "film_V", "psd_V", "rtd_ohm", "current_A")
+_FIELDS = ("t_s", "film_V", "psd_V", "rtd_ohm")
 
 
 def read_returns_finite_samples(h: Harness) -> None:
     with _opened(h) as drv:
         last_t = -math.inf
+        fields = (*_FIELDS, "current_meas_A") if h.measures(drv) else _FIELDS
         for i in range(5):
             s = _tick(h, drv)
             if not isinstance(s, RawSample):
                 raise _fail(f"read() returned {type(s).__name__}, expected RawSample")
-            bad = [f"{f}={getattr(s, f)!r}" for f in _FIELDS
+            bad = [f"{f}={getattr(s, f)!r}" for f in fields
                    if not (isinstance(getattr(s, f), int | float)
                            and math.isfinite(getattr(s, f)))]
             if bad:
@@ -124,32 +145,85 @@ def read_returns_finite_samples(h: Harness) -> None:
             if s.t_s < last_t:
                 raise _fail(f"read() #{i + 1}: t_s ran backwards ({last_t!r} -> {s.t_s!r})")
             last_t = s.t_s
+            if not h.measures(drv) and not math.isnan(s.current_meas_A):
+                raise _fail(f"read() #{i + 1}: current_meas_A={s.current_meas_A!r} from a "
+                            f"driver that does not measure the current (measures_current is "
+                            f"False): expected NaN, never the command passed off as measured")
 
 
 def _settled(h: Harness, drv: Driver, target_A: float) -> RawSample:
     s = _tick(h, drv)
+    if not h.measures(drv):
+        for _ in range(h.settle_reads):
+            s = _tick(h, drv)
+        return s
     for _ in range(h.settle_reads):
-        if abs(s.current_A - target_A) <= h.tolerance_A:
+        if abs(s.current_meas_A - target_A) <= h.tolerance_A:
             break
         s = _tick(h, drv)
     return s
+
+
+def _check_driving(h: Harness, drv: Driver, when: str) -> None:
+    """After a write of the test current: read and the hardware side both report it."""
+    s = _settled(h, drv, h.test_current_A)
+    if h.measures(drv) and not abs(s.current_meas_A - h.test_current_A) <= h.tolerance_A:
+        raise _fail(f"{when}: read() reports {s.current_meas_A!r} A after "
+                    f"{h.settle_reads + 1} reads, expected {h.test_current_A!r}")
+    if h.output_A is not None:
+        out = h.output_A(drv)
+        if not abs(out - h.test_current_A) <= h.tolerance_A:
+            raise _fail(f"{when}: the hardware side sees {out!r} A, expected "
+                        f"{h.test_current_A!r}")
 
 
 def write_is_reported_and_safe_zeroes_it(h: Harness) -> None:
     with _opened(h) as drv:
         _tick(h, drv)
         drv.write(h.test_current_A)
-        s = _settled(h, drv, h.test_current_A)
-        if abs(s.current_A - h.test_current_A) > h.tolerance_A:
-            raise _fail(f"write({h.test_current_A!r}): read() reports {s.current_A!r} A after "
-                        f"{h.settle_reads + 1} reads")
-        if h.output_A is not None:
-            out = h.output_A(drv)
-            if abs(out - h.test_current_A) > h.tolerance_A:
-                raise _fail(f"write({h.test_current_A!r}): the hardware side sees {out!r} A")
+        _check_driving(h, drv, f"write({h.test_current_A!r})")
         drv.safe()
         _check_zero(h, drv, None, "after safe()")
         _check_zero(h, drv, _settled(h, drv, 0.0), "after safe()")
+
+
+def write_after_safe_drives_again(h: Harness) -> None:
+    """The output's lifecycle: write, safe, write again; the second current really flows
+    (a source whose output safe() switched off switches it on), each time."""
+    with _opened(h) as drv:
+        _tick(h, drv)
+        for attempt in range(2):
+            drv.write(h.test_current_A)
+            _check_driving(h, drv, f"write({h.test_current_A!r}) "
+                                   f"{'after safe()' if attempt else 'after open()'}")
+            drv.safe()
+            _check_zero(h, drv, _settled(h, drv, 0.0), "after safe()")
+            drv.write(0.0)  # an idle tick after the abort: zero stays zero
+            _check_zero(h, drv, _settled(h, drv, 0.0), "write(0.0) after safe()")
+
+
+def measured_current_is_measured(h: Harness) -> None:
+    """With the hardware not driving (its output off behind the driver's back), read
+    reports no current while the command stands: it measures, it does not echo."""
+    if h.stop_output is None:
+        return
+    with _opened(h) as drv:
+        if not h.measures(drv):
+            return
+        _tick(h, drv)
+        drv.write(h.test_current_A)
+        _check_driving(h, drv, f"write({h.test_current_A!r})")
+        h.stop_output(drv)
+        try:
+            drv.write(h.test_current_A)
+            s = _settled(h, drv, 0.0)
+            if not abs(s.current_meas_A) <= h.tolerance_A:
+                raise _fail(f"the hardware stopped driving, the command stands at "
+                            f"{h.test_current_A!r} A: read() reports {s.current_meas_A!r} A, "
+                            f"expected 0 (the command echoed is not a measurement)")
+        finally:
+            if h.restore_output is not None:
+                h.restore_output(drv)
 
 
 def safe_never_raises(h: Harness) -> None:
@@ -275,6 +349,8 @@ CHECKS: tuple[Callable[[Harness], None], ...] = (
     open_leaves_zero_current,
     read_returns_finite_samples,
     write_is_reported_and_safe_zeroes_it,
+    write_after_safe_drives_again,
+    measured_current_is_measured,
     safe_never_raises,
     close_is_idempotent_and_leaves_zero_current,
     errors_are_driver_errors,

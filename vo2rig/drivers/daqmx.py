@@ -14,7 +14,12 @@ Channels (names relative to `device`):
 - Peltier current: an analog output voltage into the current source's modulation
   input, V = modulation_offset_V + modulation_V_per_A * I, the current clamped to
   `current_limit_A` (flagged) and the voltage to ao_min_V .. ao_max_V; optionally a
-  digital line (`enable_line`) that enables the source.
+  digital line (`enable_line`) that enables the source;
+- measured current (`current_channel`, optional): an analog input on the source's
+  current monitor output or a shunt amplifier, I = (V - current_monitor_offset_V) /
+  current_monitor_V_per_A. Without it the driver cannot measure the current
+  (`NidaqmxOptions.measures_current` is false, the samples carry NaN) and the rig
+  config must say `safety.actuator_check: off`.
 
 Every exit path (safe, close, a failed open, an error on a write) leaves 0 V on the
 analog output and the enable line cleared, best effort, never raising from safe().
@@ -74,6 +79,11 @@ class NidaqmxOptions:
     ao_min_V: float = num(-10.0, ge=-10, le=10)
     ao_max_V: float = num(10.0, ge=-10, le=10)
     current_limit_A: float = num(1.0, gt=0, le=SOURCE_MAX_A, doc="clamped here and flagged")
+    # the measured current: an AI on the source's monitor output or a shunt amplifier
+    current_channel: str | None = None
+    current_monitor_V_per_A: float = num(1.0, gt=0, le=1000, doc="the monitor's volts per A")
+    current_monitor_offset_V: float = num(0.0, ge=-1, le=1, doc="the monitor's volts at 0 A")
+    current_range_V: float = num(10.0, gt=0, le=10, doc="current_channel: AI range +- this")
     enable_line: str | None = None  # e.g. port0/line0: high while driving, low on safe
     timing: Literal["hardware", "software"] = "software"
     period_s: float = num(0.125, ge=1e-3, le=10, doc="the sample clock (timing: hardware)")
@@ -90,6 +100,11 @@ class NidaqmxOptions:
         if self.timing == "hardware" and self.averaging_samples != 1:
             raise ValueError(f"averaging_samples: expected 1 with timing: hardware (one sample "
                              f"per tick of the sample clock), got {self.averaging_samples}")
+
+    @property
+    def measures_current(self) -> bool:
+        """Only with a current input (vo2rig.drivers.base.measures_current reads this)."""
+        return self.current_channel is not None
 
     def check_rig(self, rig: Any) -> None:
         pacing, period = rig.loop.scheduler.pacing, rig.loop.period_s
@@ -111,6 +126,8 @@ class NidaqmxDriver:
     """Registered as `nidaqmx` (hardware: the wall clock only); `nidaqmx` imported at open."""
 
     simulated: ClassVar[bool] = False
+    # not without a current input; with `current_channel` its options say True
+    measures_current: ClassVar[bool] = False
     Options: ClassVar[type] = NidaqmxOptions
 
     def __init__(self, *, options: NidaqmxOptions, channels: Any, clock: Any) -> None:
@@ -191,6 +208,11 @@ class NidaqmxDriver:
                 ai.add_ai_voltage_chan(self._phys(o.rtd_channel), name_to_assign_to_channel="rtd",
                                        terminal_config=term, min_val=-o.sense_range_V,
                                        max_val=o.sense_range_V)
+            if o.current_channel is not None:
+                ai.add_ai_voltage_chan(self._phys(o.current_channel),
+                                       name_to_assign_to_channel="current",
+                                       terminal_config=term, min_val=-o.current_range_V,
+                                       max_val=o.current_range_V)
             if o.timing == "hardware":
                 self._ai.timing.cfg_samp_clk_timing(
                     rate=1.0 / o.period_s, sample_mode=c.AcquisitionType.HW_TIMED_SINGLE_POINT)
@@ -244,11 +266,12 @@ class NidaqmxDriver:
                 if self._ai.wait_for_next_sample_clock(timeout=o.read_timeout_s):
                     self.counters["late_sample_clocks"] += 1
                 values = self._ai.read(timeout=o.read_timeout_s)
-                film, psd, rtd = (float(v) for v in values)
+                film, psd, rtd, *monitor = (float(v) for v in values)
             else:
                 n = o.averaging_samples
                 data = self._ai.read(number_of_samples_per_channel=n, timeout=o.read_timeout_s)
-                film, psd, rtd = (math.fsum(float(v) for v in ch) / len(ch) for ch in data)
+                film, psd, rtd, *monitor = (math.fsum(float(v) for v in ch) / len(ch)
+                                            for ch in data)
         except Exception as exc:
             self._note(exc)
             raise DriverError(f"nidaqmx driver: read failed: {type(exc).__name__}: {exc}") from exc
@@ -260,10 +283,13 @@ class NidaqmxDriver:
             rtd_ohm = math.inf
         s = self._sample
         s.t_s = self.clock.now() if self.clock is not None else time.monotonic()
-        s.film_V, s.psd_V, s.rtd_ohm, s.current_A = film, psd, rtd_ohm, self._current_A
+        s.film_V, s.psd_V, s.rtd_ohm = film, psd, rtd_ohm
+        s.current_meas_A = ((monitor[0] - o.current_monitor_offset_V) / o.current_monitor_V_per_A
+                            if monitor else math.nan)
         flags = FLAG_CURRENT_LIMITED if self._limited else 0
         if (abs(film) >= o.film_range_V or abs(psd) >= o.psd_range_V
-                or not math.isfinite(rtd_ohm)):
+                or not math.isfinite(rtd_ohm)
+                or (monitor and abs(monitor[0]) >= o.current_range_V)):
             flags |= FLAG_ADC_OVERRANGE
             self.counters["overrange"] += 1
             if not math.isfinite(rtd_ohm):

@@ -23,6 +23,7 @@ class SimDriver:
     (the rig's `plant:` section; the registry passes it to drivers that accept it)."""
 
     simulated: ClassVar[bool] = True
+    measures_current: ClassVar[bool] = True  # the simulated source's own current
     Options: ClassVar[type] = SimDriverConfig
 
     def __init__(

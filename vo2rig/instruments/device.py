@@ -9,7 +9,10 @@ when a source's level or output changes.
 `InstrumentDevice` is one instrument: its selected functions and settings,
 its source output, its error queue and event status register, one pending
 measurement and the time it takes (NPLC / line frequency, doubled by
-autozero, plus the model's overhead). It knows nothing of SCPI text
+autozero, plus the model's overhead). A source drives its level into the
+Peltier's resistance (`load_ohm`) up to its compliance voltage: past it (a
+high-resistance load, an open module) it drives what the voltage allows, reads
+that back and reports compliance, as a source-measure unit does. It knows nothing of SCPI text
 (`vo2rig.instruments.scpi`) or sockets (`vo2rig.instruments.transport`).
 """
 
@@ -33,6 +36,7 @@ OVERHEAD_S = {"keithley-2400": 0.002, "keithley-2000": 0.002, "keithley-dmm6500"
               "keysight-34465a": 0.001, "scpi-99": 0.001}
 AUTORANGE_S = 0.01  # an autoranging reading's extra time (the emulator's assumption)
 ERROR_QUEUE = 20  # SCPI error queue length; past it the last entry is -350 "Queue overflow"
+PELTIER_OHM = 2.0  # the emulated Peltier module's resistance (1 A needs 2 V of compliance)
 
 # the quantities an emulated instrument's function can measure
 QUANTITIES = ("film_ohm", "rtd_ohm", "rtd_C", "psd_V", "current_A")
@@ -78,7 +82,7 @@ class RigBackend:
         ch = self.channels
         self._scan = {"film_ohm": divider_resistance(ch.divider, s.film_V), "rtd_ohm": s.rtd_ohm,
                       "rtd_C": rtd_temperature(ch.rtd, s.rtd_ohm), "psd_V": s.psd_V,
-                      "current_A": s.current_A}
+                      "current_A": s.current_meas_A}
         return self._scan
 
     def set_current(self, current_A: float) -> None:
@@ -117,6 +121,7 @@ class InstrumentDevice:
     level_A: float = 0.0
     source_range_A: float = 1.0
     compliance_V: float = 21.0
+    load_ohm: float = PELTIER_OHM  # what the source drives into (inf: an open Peltier)
     esr: int = 0
     errors: deque[tuple[int, str]] = field(default_factory=deque)
     pending: Measurement | None = None
@@ -201,7 +206,7 @@ class InstrumentDevice:
     def _value(self, function: str, scan: dict[str, float]) -> float:
         key = self._key(function)
         if key == "curr":
-            return self.level_A if self.output else 0.0
+            return self.driven_A()  # the source's read-back: what flows
         quantity = self.quantities.get(key or "")
         if quantity is None:
             return 0.0  # measures nothing connected
@@ -241,14 +246,31 @@ class InstrumentDevice:
 
     # -- sourcing ---------------------------------------------------------------------------
 
+    def driven_A(self) -> float:
+        """The current that flows: the level, or what the compliance voltage drives into the
+        load; 0 with the output off."""
+        if not self.output:
+            return 0.0
+        most = self.compliance_V / self.load_ohm if self.load_ohm > 0 else math.inf
+        return math.copysign(min(abs(self.level_A), most), self.level_A)
+
+    def in_compliance(self) -> bool:
+        return self.output and abs(self.level_A) * self.load_ohm > self.compliance_V * (1 + 1e-9)
+
     def set_level(self, current_A: float) -> None:
         if abs(current_A) > self.source_range_A * 1.05:
             self.error(-222, "Data out of range")
             return
         self.level_A = current_A
         if self.output:
-            self.rig.set_current(current_A)
+            self.rig.set_current(self.driven_A())
 
     def set_output(self, on: bool) -> None:
         self.output = on
-        self.rig.set_current(self.level_A if on else 0.0)
+        self.rig.set_current(self.driven_A())
+
+    def set_load(self, ohm: float) -> None:
+        """The Peltier's resistance (a fault: inf is an open module or its wiring)."""
+        self.load_ohm = ohm
+        if self.output:
+            self.rig.set_current(self.driven_A())

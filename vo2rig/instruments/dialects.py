@@ -53,6 +53,9 @@ class Dialect:
     output_on: str = ""
     output_off: str = ""
     output_query: str = ""
+    # "1" while the source is at its compliance voltage (drives less than its level); empty:
+    # the model does not say
+    compliance_trip_query: str = ""
     # an SMU reads back its source and measures alongside it: the reply's elements
     elements: str = ""  # template with {f}: the elements of the reply (FORM:ELEM)
     element_order: tuple[str, ...] = ()  # the order the instrument sends its elements in
@@ -87,6 +90,7 @@ KEITHLEY_2400 = Dialect(
     output_on=":OUTP ON",
     output_off=":OUTP OFF",
     output_query=":OUTP?",
+    compliance_trip_query=":SENS:VOLT:PROT:TRIP?",
     elements=":FORM:ELEM {f}",
     element_order=("VOLT", "CURR", "RES"),
 )
@@ -156,6 +160,7 @@ SCPI_99 = Dialect(
     output_on=":OUTP ON",
     output_off=":OUTP OFF",
     output_query=":OUTP?",
+    compliance_trip_query=":SOUR:VOLT:PROT:TRIP?",
 )
 
 DIALECTS: dict[str, Dialect] = {d.name: d for d in (KEITHLEY_2400, KEITHLEY_2000,

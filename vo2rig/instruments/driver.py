@@ -12,12 +12,18 @@ One tick's read is one query per instrument: with `pipelined` every meter is
 triggered first (`INIT`, no reply) and then each is fetched, so the
 integrations overlap; the fetch carries `*ESR?` in the same message
 (`:FETC?;*ESR?`), so an instrument's error bits and its power-on bit come
-with every reading at no extra round trip. An error bit reads the error
+with every reading at no extra round trip. The source's fetch also asks its
+output state and, where the dialect has the query, whether it is at its
+compliance voltage (`:FETC?;:OUTP?;:SENS:VOLT:PROT:TRIP?;*ESR?`): the sample
+carries FLAG_OUTPUT_OFF and FLAG_COMPLIANCE beside the source's read-back of
+its current, which is the measured current. An error bit reads the error
 queue (`SYST:ERR?`) and raises DriverError with the instrument's message; the
 power-on bit (the instrument was reset) raises DriverError; a timeout or a
 lost connection raises DriverError; a reply that does not parse is ridden
 through `max_bad_replies` times (the last values, flagged stale). `safe` and
-`close` switch the source's output off and read it back.
+`close` switch the source's output off and read it back; the next `write` of
+a non-zero current after `safe` sets the level and switches the output on
+again (read back), so the run after an abort or a stop drives current.
 
 The film's resistance is reported as the divider voltage the channels config
 turns back into the same resistance, and an RTD read in degrees C as its
@@ -35,7 +41,9 @@ from typing import Any, ClassVar
 from vo2rig.clock import Clock
 from vo2rig.drivers.base import (
     FLAG_ADC_OVERRANGE,
+    FLAG_COMPLIANCE,
     FLAG_CURRENT_LIMITED,
+    FLAG_OUTPUT_OFF,
     FLAG_STALE,
     DriverError,
     Health,
@@ -94,6 +102,11 @@ class Instrument:
     missed: int = 0  # consecutive timeouts
     suspect: int = 0  # ticks left to drain the input first
     values: list[float] = field(default_factory=list)
+    # the tick's queries (set by plan_instruments): the reading, the source's state, *ESR?
+    fetch_query: str = ""
+    read_query: str = ""
+    status_fields: int = 0  # the source's state replies between the readings and *ESR?
+    status_flags: int = 0  # FLAG_OUTPUT_OFF / FLAG_COMPLIANCE from the last good reply
 
     @property
     def label(self) -> str:
@@ -127,6 +140,14 @@ def plan_instruments(options: VisaOptions) -> list[Instrument]:
         if len(inst.roles) > 1 and not inst.dialect.elements:
             raise DriverError(f"{inst.label}: the {inst.dialect.name} dialect returns one "
                               "reading per trigger; give each role its own instrument")
+        d = inst.dialect
+        state = ""
+        if inst.source is not None:
+            queries = [q for q in (d.output_query, d.compliance_trip_query) if q]
+            state = "".join(f";{q}" for q in queries)
+            inst.status_fields = len(queries)
+        inst.fetch_query = f"{d.fetch}{state};*ESR?"
+        inst.read_query = f"{d.read}{state};*ESR?"
     return list(by_resource.values())
 
 
@@ -183,6 +204,7 @@ class VisaDriver:
     """The rig's channels from SCPI instruments over VISA; see the module docstring."""
 
     simulated: ClassVar[bool] = False
+    measures_current: ClassVar[bool] = True  # the source reads back the current it drives
     Options: ClassVar[type] = VisaOptions
 
     def __init__(self, *, options: VisaOptions, channels: ChannelsConfig, clock: Clock,
@@ -198,6 +220,7 @@ class VisaDriver:
         self._source = next(i for i in self.instruments if i.source is not None)
         self._src_role: CurrentSourceRole = self._source.source  # type: ignore[assignment]
         self._output_off_checked = True
+        self._off_by_safe = False  # safe() switched the output off: a write switches it on
         self._limited = False
         self._fault = ""
         self._tick_io_s = 0.0
@@ -317,6 +340,7 @@ class VisaDriver:
         if self._query(inst, d.output_query) not in ("1", "ON"):
             raise DriverError(f"{inst.label}: the output did not switch on")
         self._output_off_checked = False
+        self._off_by_safe = False
         self._check_queue(inst, "switching the output on")
 
     def _check_queue(self, inst: Instrument, doing: str) -> None:
@@ -353,7 +377,6 @@ class VisaDriver:
         started = time.perf_counter()
         s = self._sample
         s.flags = FLAG_CURRENT_LIMITED if self._limited else 0  # the last write's clamp
-        tail = ";*ESR?"
         try:
             for inst in self.instruments:
                 if inst.suspect:
@@ -362,9 +385,10 @@ class VisaDriver:
                 for inst in self.instruments:
                     self._write(inst, inst.dialect.init)
             for inst in self.instruments:
-                d = inst.dialect
-                reply = self._reply(inst, (d.fetch if self.options.pipelined else d.read) + tail)
+                reply = self._reply(inst, inst.fetch_query if self.options.pipelined
+                                    else inst.read_query)
                 s.flags |= FLAG_STALE if reply is None else self._take(inst, reply)
+                s.flags |= inst.status_flags
         except DriverError as exc:
             self._fault = str(exc)
             raise
@@ -390,13 +414,27 @@ class VisaDriver:
         return reply
 
     def _take(self, inst: Instrument, reply: str) -> int:
-        """Parse `values;esr` into the instrument's values; the sample's flags."""
-        head, _, esr_text = reply.rpartition(";")
+        """Parse `values[;output;compliance];esr` into the instrument's values and state;
+        the sample's flags."""
+        parts = reply.split(";")
         try:
-            esr = int(esr_text)
-            values = [float(v) for v in head.split(",")]
-            if len(values) != len(inst.roles) or not head:
+            if len(parts) != inst.status_fields + 2 or not parts[0]:
                 raise ValueError(reply)
+            esr = int(parts[-1])
+            values = [float(v) for v in parts[0].split(",")]
+            if len(values) != len(inst.roles):
+                raise ValueError(reply)
+            status = 0
+            if inst.status_fields:
+                output = parts[1].strip().upper()
+                if output not in ("0", "1", "ON", "OFF"):
+                    raise ValueError(reply)
+                status = 0 if output in ("1", "ON") else FLAG_OUTPUT_OFF
+                if inst.status_fields > 1:
+                    tripped = parts[2].strip()
+                    if tripped not in ("0", "1"):
+                        raise ValueError(reply)
+                    status |= FLAG_COMPLIANCE if tripped == "1" else 0
         except ValueError:
             self.counters["bad_replies"] += 1
             inst.stale_replies += 1
@@ -413,6 +451,7 @@ class VisaDriver:
             self._raise_queue(inst, "measuring")
         inst.stale_replies = 0
         inst.values = values
+        inst.status_flags = status
         return FLAG_ADC_OVERRANGE if any(abs(v) >= OVERLOAD for v in values) else 0
 
     def _drain(self, inst: Instrument) -> None:
@@ -435,7 +474,7 @@ class VisaDriver:
             for (name, role), value in zip(inst.roles, inst.values, strict=True):
                 over = abs(value) >= OVERLOAD
                 if name == "current_source":
-                    s.current_A = value
+                    s.current_meas_A = value  # the source's read-back (an overload as is)
                 elif name == "film_ohmmeter":
                     # an open film (overload) reads at the excitation: resistance inf
                     s.film_V = ch.divider.excitation_V if over else divider_voltage(
@@ -461,6 +500,8 @@ class VisaDriver:
         self._limited = value != current_A
         try:
             self._write(self._source, self._source.dialect.level.format(value=value))
+            if self._off_by_safe and value != 0.0:
+                self._output_on_again(self._source)
         except DriverError as exc:
             self._fault = str(exc)
             raise
@@ -487,8 +528,21 @@ class VisaDriver:
                 self._output_off_checked = False
                 self._fault = f"cannot switch the source off: {exc}; reconnected: {again}"
 
+    def _output_on_again(self, inst: Instrument) -> None:
+        """After safe(): the output on at the level just set, read back (DriverError if it
+        stays off). Once per run, on its first non-zero current."""
+        d = inst.dialect
+        self._write(inst, d.output_on)
+        state = self._query(inst, d.output_query)
+        if state not in ("1", "ON"):
+            raise DriverError(f"{inst.label}: the output did not switch on again (reads "
+                              f"{state!r} after {d.output_on})")
+        self._off_by_safe = False
+        self._output_off_checked = False
+
     def _output_off(self, inst: Instrument) -> None:
         d = inst.dialect
+        self._off_by_safe = True  # from here on the output is off or in doubt
         self._write(inst, d.level.format(value=0.0))
         self._write(inst, d.output_off)
         state = self._query(inst, d.output_query)

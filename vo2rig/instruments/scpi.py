@@ -57,7 +57,8 @@ def _table(device: InstrumentDevice) -> list[tuple[re.Pattern[str], str]]:
     if d.can_source:
         rows += [(d.compliance_query, "compliance_query"), (d.level, "level"),
                  (d.output_on, "output_on"), (d.output_off, "output_off"),
-                 (d.output_query, "output_query")]
+                 (d.output_query, "output_query"),
+                 (d.compliance_trip_query, "compliance_trip_query")]
     if d.elements:
         rows.append((d.elements, "elements"))
     return [(_pattern(t), kind) for t, kind in rows if t]
@@ -178,6 +179,8 @@ class ScpiParser:
             dev.set_output(kind == "output_on")
         elif kind == "output_query":
             return "1" if dev.output else "0"
+        elif kind == "compliance_trip_query":
+            return "1" if dev.in_compliance() else "0"
         return None
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import random
 import selectors
 import socket
@@ -35,6 +36,9 @@ garbage [N] [WHO]   answer the next N queries with garbage (default 1)
 error [CODE] [WHO]  put an error in the queue (default -222 "Data out of range")
 drop [WHO]          close the connections (the client must reconnect)
 reset [WHO]         power-cycle: settings lost, output off, the power-on bit in *ESR?
+output-off [WHO]    a source's output goes off (front panel, interlock), settings kept
+load OHMS [WHO]     the Peltier a source drives has OHMS (default 2; high: compliance,
+                    inf: an open module or wiring)
 status              print a status line now
 help                list the commands
 quit                stop the emulator"""
@@ -170,7 +174,8 @@ class LanServer:
         if not words:
             return ""
         cmd, args = words[0].lower(), words[1:]
-        nargs = {"stall": 1, "garbage": 1, "error": 1, "drop": 0, "reset": 0}
+        nargs = {"stall": 1, "garbage": 1, "error": 1, "drop": 0, "reset": 0,
+                 "output-off": 0, "load": 1}
         if cmd in ("status", "help", "quit"):
             if cmd == "status":
                 self._emit(self.status())
@@ -195,6 +200,8 @@ class LanServer:
             return "error: stall S [WHO], 0 <= S <= 3600"
         if cmd == "garbage" and numbers and not 1 <= numbers[0] <= 1000:
             return "error: garbage N [WHO], 1 <= N <= 1000"
+        if cmd == "load" and (not numbers or not 0 < numbers[0] <= math.inf):
+            return "error: load OHMS [WHO], OHMS > 0 (inf: open)"
         targets = self._targets(rest[0] if rest else None)
         if isinstance(targets, str):
             return targets
@@ -215,6 +222,11 @@ class LanServer:
                 s.drops += 1
             elif cmd == "reset":
                 s.parser.device.reset(power_on=True)
+            elif cmd in ("output-off", "load") and s.parser.device.dialect.can_source:
+                if cmd == "load":
+                    s.parser.device.set_load(numbers[0])
+                else:
+                    s.parser.device.set_output(False)
         return f"ok {line.strip()}"
 
     # -- status -------------------------------------------------------------------------
@@ -229,7 +241,9 @@ class LanServer:
             "inner_errors": self.rig.inner_errors,
             "instruments": {s.name: {
                 "port": s.port, "output": s.parser.device.output,
-                "level_A": s.parser.device.level_A, "lines": s.parser.lines,
+                "level_A": s.parser.device.level_A, "driven_A": s.parser.device.driven_A(),
+                "load_ohm": (s.parser.device.load_ohm if math.isfinite(s.parser.device.load_ohm)
+                             else "inf"), "lines": s.parser.lines,
                 "undefined": s.parser.undefined, "replies": s.replies,
                 "errors_queued": len(s.parser.device.errors),
                 "stalled": now < s.stalled_until, "resets": s.parser.device.resets,

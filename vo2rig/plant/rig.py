@@ -123,6 +123,6 @@ class SimRig:
         out.psd_V = v_psd
         out.rtd_ohm = (rtd_resistance(ch.rtd, self.thermal.temperature_C + offsets.rtd_C)
                        + ncfg.rtd_ohm * noise())
-        out.current_A = self.thermal.current_A
+        out.current_meas_A = self.thermal.current_A  # the ideal monitor: what the source drives
         out.flags = flags
         return out
