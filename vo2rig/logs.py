@@ -30,7 +30,7 @@ def configure(level: int = logging.INFO) -> None:
 
 
 _WARN = {"fault", "overrun", "handler_error", "subscriber_dropped", "metrics_error",
-         "realtime"}
+         "realtime", "actuator_check_off"}
 
 
 def event_logger(component: str) -> Callable[..., None]:

@@ -275,6 +275,10 @@ def test_a_failed_analog_write_is_a_driver_error_and_safe_never_raises(daq: Fake
      "safety.current_limit_A: expected at most driver.options.current_limit_A = 0.5 (what "
      "the driver can source), got 1"),
     ({"driver.options.volts_per_A": 5.0}, "driver.options.volts_per_A: unknown key"),
+    ({"driver.options.current_channel": None},
+     "safety.actuator_check: driver 'nidaqmx' (with these options) cannot measure the Peltier "
+     "current, so the loop cannot see whether the current it commands flows: give the driver "
+     "a current input if it has one, or set safety.actuator_check: off"),
 ])
 def test_wrong_options_are_named(change: dict[str, object], message: str) -> None:
     import yaml
@@ -289,6 +293,32 @@ def test_wrong_options_are_named(change: dict[str, object], message: str) -> Non
     with pytest.raises(ConfigError) as err:
         build(RigConfig, data, "rig-nidaqmx.yaml")
     assert str(err.value).startswith(f"rig-nidaqmx.yaml: {message}"), str(err.value)
+
+
+def test_without_a_current_input_it_reports_nan_and_runs_with_the_check_off_and_a_warning(
+        daq: FakeDaq, tmp_path: Path) -> None:
+    import yaml
+
+    from vo2rig.config.rig import LoadedConfig
+    from vo2rig.experiments.bench import Bench
+
+    data = yaml.safe_load(EXAMPLE.read_text())
+    del data["driver"]["options"]["current_channel"]
+    data.setdefault("safety", {})["actuator_check"] = "off"
+    rig = build(RigConfig, data, "rig-nidaqmx.yaml")
+    assert not rig.driver.measures_current and NidaqmxDriver.measures_current is False
+    events: list[tuple[str, dict[str, object]]] = []
+    bench = Bench(LoadedConfig(rig, tmp_path / "rig.yaml", ""), WallClock(),
+                  runs_dir=str(tmp_path / "runs"), log=lambda e, **kw: events.append((e, kw)))
+    assert [e for e, _ in events] == ["actuator_check_off"]
+    assert "not compared with the command" in str(events[0][1]["warning"])
+    assert bench.cycle.safety.actuator is None
+    bench.open()
+    try:
+        assert math.isnan(bench.driver.read().current_meas_A)
+        assert len(daq.task("vo2rig-ai").ai_channels.props) == 3
+    finally:
+        bench.close()
 
 
 def test_the_nidaqmx_driver_is_hardware_refused_on_the_virtual_clock(rig: RigConfig) -> None:

@@ -91,6 +91,12 @@ def _check_sections(rig: RigConfig) -> None:
     if lim.max_A > limit + 1e-12:
         raise ValueError(f"control.limits.max_A: expected at most safety.current_limit_A = "
                          f"{limit:g}, got {lim.max_A:g}")
+    if rig.safety.actuator_check == "on" and not rig.driver.measures_current:
+        raise ValueError(f"safety.actuator_check: driver {rig.driver.name!r} (with these "
+                         f"options) cannot measure the Peltier current, so the loop cannot see "
+                         f"whether the current it commands flows: give the driver a current "
+                         f"input if it has one, or set safety.actuator_check: off to run "
+                         f"without the check")
 
 
 @dataclass(frozen=True)

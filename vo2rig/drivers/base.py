@@ -29,6 +29,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
+# What a driver class (and its options) says about measuring the current: beside the config.
+from vo2rig.drivers.config import measures_current
+
 # The sample type and its status bits live below the drivers (the simulated rig fills one too).
 from vo2rig.sensing.raw import (
     FLAG_ADC_OVERRANGE,
@@ -79,14 +82,3 @@ class Driver(Protocol):
     def health(self) -> Health:
         """Link state and counters (frames, errors, reconnects)."""
 
-
-def measures_current(driver_class: type, options: object = None) -> bool:
-    """Whether a driver of this class, with these options, measures the Peltier current.
-
-    The options' `measures_current` (a property of drivers where it depends on them, such
-    as a DAQ with or without a current input) wins over the class's; a class that says
-    nothing is taken at the contract's word (its samples carry the current it measures)."""
-    on_options = getattr(options, "measures_current", None)
-    if isinstance(on_options, bool):
-        return on_options
-    return bool(getattr(driver_class, "measures_current", True))

@@ -144,6 +144,18 @@ def check_driver_class(cls: Any, what: str) -> Any:
     return cls
 
 
+def measures_current(driver_class: type, options: object = None) -> bool:
+    """Whether a driver of this class, with these options, measures the Peltier current.
+
+    The options' `measures_current` (a property of drivers where it depends on them, such
+    as a DAQ with or without a current input) wins over the class's; a class that says
+    nothing is taken at the contract's word (its samples carry the current it measures)."""
+    on_options = getattr(options, "measures_current", None)
+    if isinstance(on_options, bool):
+        return on_options
+    return bool(getattr(driver_class, "measures_current", True))
+
+
 def load_factory(factory: str) -> Any:
     """The class a `factory: "package.module:ClassName"` names (ValueError at `factory`)."""
     module_name, sep, attr = factory.partition(":")
@@ -251,6 +263,11 @@ class DriverSection:
     def simulated(self) -> bool:
         """True: the driver runs on the virtual clock (simulate, calibrate, reproduce)."""
         return bool(self.driver_class.simulated)
+
+    @property
+    def measures_current(self) -> bool:
+        """Whether the driver measures the Peltier current (its class, or its options)."""
+        return measures_current(self.driver_class, self.options)
 
     @property
     def name(self) -> str:

@@ -100,6 +100,11 @@ class Bench:
             SelfSensingEstimator(self.models, rig.sensing) if self.models else NoEstimator()
         )
         self.driver = driver or make_driver(rig, clock, seed=sim_seed, delta=delta)
+        if rig.safety.actuator_check == "off":
+            self.log("actuator_check_off", driver=rig.driver.name,
+                     warning="safety.actuator_check is off: the measured Peltier current is "
+                             "not compared with the command (an output that is off, a source "
+                             "in compliance or an open Peltier goes unnoticed)")
         # the conversions the loop applies: the config's, with the PSD calibration file's
         self.channels = calibrated_channels(rig.channels, loaded.resolve)
         self.cycle = ControlCycle(self.driver, self.channels, self.estimator,

@@ -50,6 +50,16 @@ class SafetyConfig:
     # much, or the RTD temperature this much (see vo2rig.loop.safety.Stuck)
     stuck_current_A: float = num(0.1, gt=0, le=SOURCE_MAX_A)
     stuck_temperature_C: float = num(2.0, gt=0, le=50)
+    # The measured Peltier current against the command, every tick (vo2rig.loop.safety.
+    # ActuatorCheck): `off` only for a driver that cannot measure it (a warning at start).
+    actuator_check: Literal["on", "off"] = field(default="on", metadata={"doc": (
+        "compare the measured Peltier current with the command every tick; off: the driver "
+        "cannot measure it (then required), with a warning at start")})
+    actuator_tolerance_A: float = num(0.05, gt=0, le=SOURCE_MAX_A, doc=(
+        "the measured current may differ from the command (the last two ticks') this much"))
+    actuator_time_s: float = num(0.5, ge=0, le=60, doc=(
+        "... for this long before actuator_mismatch trips; a measurement that is no number "
+        "(NaN, INF, an overload code) trips at once"))
 
     def __post_init__(self) -> None:
         if self.temperature_min_C >= self.temperature_max_C:

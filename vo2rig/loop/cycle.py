@@ -116,7 +116,7 @@ class TickRecord:
 
     __slots__ = ("k", "t_s", "reference", "deflection_self_um", "deflection_actual_um",
                  "resistance_ohm", "temperature_C", "controller_A", "noise_A", "current_A",
-                 "lateness_s", "compute_s", "io_s", "flags", "state")
+                 "current_meas_A", "lateness_s", "compute_s", "io_s", "flags", "state")
 
     def __init__(self) -> None:
         self.k = 0
@@ -124,6 +124,9 @@ class TickRecord:
         self.deflection_self_um = self.deflection_actual_um = 0.0
         self.resistance_ohm = self.temperature_C = 0.0
         self.controller_A = self.noise_A = self.current_A = 0.0
+        # the current the driver measured with this tick's sample (the previous command's
+        # response; NaN from a driver that cannot measure it)
+        self.current_meas_A = 0.0
         self.lateness_s = self.compute_s = 0.0
         self.io_s = 0.0  # of compute_s, the time inside driver.read and driver.write
         self.flags = 0
@@ -269,7 +272,10 @@ class ControlCycle:
 
         # 2. raw channels -> engineering units
         s.t_s = t_s
-        s.current_A = self.limiter.last  # being applied while this sample was taken
+        s.current_A = self.limiter.last  # commanded while this sample was taken
+        s.current_prev_A = self.limiter.before
+        s.current_meas_A = rec.current_meas_A = raw.current_meas_A
+        s.flags = raw.flags
         s.film_V, s.psd_V, s.rtd_ohm = raw.film_V, raw.psd_V, raw.rtd_ohm
         s.resistance_ohm = divider_resistance(self.ch.divider, raw.film_V)
         s.temperature_C = rtd_temperature(self.ch.rtd, raw.rtd_ohm)
@@ -326,7 +332,15 @@ class ControlCycle:
         if applied != command + noise:
             rec.flags |= FLAG_CLAMPED
         if run is not None and run.law is not None and self.state == RUNNING:
-            run.law.applied(applied - noise)  # what the law actually got, for anti-windup
+            # what the law actually got, for anti-windup: the measured current while it has
+            # not followed the command for more than a tick (the integrator must not wind up
+            # against a source that does not drive; one glitched reading changes nothing),
+            # else what the loop applies
+            actuator = self.safety.actuator
+            if actuator is not None and actuator.since_s < t_s:
+                run.law.applied(s.current_meas_A - noise)
+            else:
+                run.law.applied(applied - noise)
 
         # 8. write
         write_started = time.perf_counter()

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from vo2rig.loop.config import SafetyConfig
+from vo2rig.sensing.raw import FLAG_COMPLIANCE, FLAG_OUTPUT_OFF
 
 # Fault codes: stable strings for records, status and exit messages.
 OVER_TEMPERATURE = "over_temperature"
@@ -30,6 +31,7 @@ SCHEDULER = "scheduler_overrun"
 BOARD_WATCHDOG = "board_watchdog"
 EXCEPTION = "exception"
 RECORD_IO = "record_io"  # the run record cannot be written (disk full, I/O error)
+ACTUATOR_MISMATCH = "actuator_mismatch"  # the measured current does not follow the command
 
 
 @dataclass(frozen=True)
@@ -54,14 +56,18 @@ class SampleView:
     """The converted sample the checks look at (filled in place each tick)."""
 
     __slots__ = ("t_s", "film_V", "psd_V", "rtd_ohm", "resistance_ohm", "temperature_C",
-                 "deflection_actual_um", "deflection_self_um", "current_A")
+                 "deflection_actual_um", "deflection_self_um", "current_A", "current_prev_A",
+                 "current_meas_A", "flags")
 
     def __init__(self) -> None:
         self.t_s = 0.0
         self.film_V = self.psd_V = self.rtd_ohm = 0.0
         self.resistance_ohm = self.temperature_C = 0.0
         self.deflection_actual_um = self.deflection_self_um = 0.0
-        self.current_A = 0.0  # the Peltier current applied while the sample was taken
+        self.current_A = 0.0  # the Peltier current commanded while the sample was taken
+        self.current_prev_A = 0.0  # ... and the tick before (a measurement may lag a tick)
+        self.current_meas_A = 0.0  # the current the driver measured with the sample
+        self.flags = 0  # the sample's RawSample flags
 
 
 class NotANumber(Check):
@@ -206,10 +212,86 @@ class Stuck(Check):
         return None
 
 
+class ActuatorCheck(Check):
+    """The Peltier current the driver measures against the one the loop commands.
+
+    A measurement that is no number (NaN, INF, SCPI's 9.9E37 overload and 9.91E37 not-a-
+    number codes, 1E308) trips at once. Otherwise the measured current must lie within
+    `actuator_tolerance_A` of the command in force when the sample was taken, or of the
+    one before it (a source or its monitor may lag one tick; the slew limit moves the
+    command up to 0.25 A a tick), and a mismatch trips once it lasted `actuator_time_s`.
+    The message names the reason: `output off` (the source says so), `open Peltier` (at
+    its compliance voltage with no current), `compliance` (at it with some), `no current`
+    (none flows and the source does not say why: off or open), `reversed` (the other
+    sign), `wrong range` (a decade off, or limited below the command without compliance),
+    `current without command`, or the plain difference.
+    """
+
+    name = ACTUATOR_MISMATCH
+    PLAUSIBLE_A = 100.0  # no Peltier source of this rig drives more: beyond, not a reading
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.tolerance_A = cfg.actuator_tolerance_A
+        self.time_s = cfg.actuator_time_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.since_s = math.inf  # when the present mismatch began (inf: none)
+
+    def test(self, s: SampleView) -> str | None:
+        m = s.current_meas_A
+        if not -self.PLAUSIBLE_A <= m <= self.PLAUSIBLE_A:  # NaN fails both
+            return (f"measured current not a measurement: the driver reads {m!r} A for a "
+                    f"command of {s.current_A:.3f} A (NaN, INF or an overload code): the "
+                    "source's read-back or the current monitor is broken")
+        a, b, tol = s.current_A, s.current_prev_A, self.tolerance_A
+        lo, hi = (a, b) if a <= b else (b, a)
+        if lo - tol <= m <= hi + tol:
+            self.since_s = math.inf
+            return None
+        if self.since_s == math.inf:
+            self.since_s = s.t_s
+        if s.t_s - self.since_s < self.time_s - 1e-9:
+            return None
+        return self.reason(a, m, s.flags) + (f" (for {s.t_s - self.since_s:.2f} s, "
+                                             f"tolerance {tol:g} A)")
+
+    def reason(self, cmd: float, m: float, flags: int) -> str:
+        """Why the measured current `m` is not the command `cmd`, in words."""
+        tol = self.tolerance_A
+        what = f"measured {m:.3f} A for a command of {cmd:.3f} A"
+        if flags & FLAG_OUTPUT_OFF:
+            return (f"output off: the source reports its output off, {what}: switched off at "
+                    "the source (front panel, interlock) behind the driver")
+        if flags & FLAG_COMPLIANCE:
+            if abs(m) <= tol:
+                return (f"open Peltier: the source is at its compliance voltage and no current "
+                        f"flows, {what}: the module or its wiring is open")
+            return (f"compliance: the source is at its compliance voltage, {what}: the "
+                    "Peltier circuit's resistance is too high for the source's compliance_V")
+        if abs(cmd) <= tol:
+            return (f"current without command: {what}: the source does not follow (local "
+                    "control, a stuck DAC, a monitor offset)")
+        if abs(m) <= tol:
+            return (f"no current: {what}: the source's output is off or the Peltier circuit "
+                    "is open (this source does not say which)")
+        if m * cmd < 0:
+            return f"reversed: {what}: the Peltier's or the source's leads are swapped"
+        decades = math.log10(abs(m / cmd))
+        if round(decades) != 0 and abs(decades - round(decades)) < 0.05:
+            return (f"wrong range: {what}, 1e{round(decades):+d} of it: the source's range or "
+                    "the read-back's scale is off by that factor")
+        if abs(m) < abs(cmd):
+            return (f"wrong range: {what}: the source delivers less without reporting "
+                    "compliance (its range or limit below the command)")
+        return f"mismatch: {what}"
+
+
 class Safety:
     def __init__(self, cfg: SafetyConfig, self_sensing: bool = True) -> None:
         self.cfg = cfg
         self.stuck = Stuck(cfg)
+        self.actuator = ActuatorCheck(cfg) if cfg.actuator_check == "on" else None
         # NaN first: every later check compares numbers
         self.checks: tuple[Check, ...] = (
             NotANumber(),
@@ -217,11 +299,14 @@ class Safety:
             FilmCircuit(cfg),
             PsdSaturation(cfg),
             DeflectionRange(cfg, self_sensing),
+            *((self.actuator,) if self.actuator is not None else ()),
             self.stuck,
         )
 
     def reset(self) -> None:
         self.stuck.reset()
+        if self.actuator is not None:
+            self.actuator.reset()
 
     def check(self, s: SampleView) -> Fault | None:
         for c in self.checks:
@@ -238,10 +323,11 @@ class OutputLimiter:
         self.limit = cfg.current_limit_A
         self.max_step = cfg.slew_limit_A_per_s * period_s
         self.last = 0.0
+        self.before = 0.0  # the output of the call before the last
         self.clamps = 0
 
     def reset(self, last_A: float = 0.0) -> None:
-        self.last = last_A
+        self.last = self.before = last_A
 
     def apply(self, current_A: float) -> float:
         u = current_A
@@ -256,5 +342,6 @@ class OutputLimiter:
             u = -self.limit
         if u != current_A:
             self.clamps += 1
+        self.before = self.last
         self.last = u
         return u

@@ -124,7 +124,8 @@ class NoiseConfig:
 
     film_V: float = num(50e-6, ge=0, le=1)
     film_adc_bits: int = num(16, ge=8, le=32)
-    film_adc_full_scale_V: float = num(4.096, gt=0, le=100)
+    # at least 1 mV: a full scale of 5e-324 V (which "> 0" let through) has an LSB of 0
+    film_adc_full_scale_V: float = num(4.096, ge=1e-3, le=100)
     psd_um: float = num(0.1, ge=0, le=100)  # near the PSD's 0.2 um spot resolution
     psd_adc_bits: int = num(16, ge=8, le=32)
     rtd_ohm: float = num(0.005, ge=0, le=100)
