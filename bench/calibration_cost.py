@@ -18,8 +18,9 @@ checkout. Each calibration runs in its own process, old and new one after the ot
 draw and repetition, so the machine's load affects both alike; the figures are CPU seconds
 (`time.process_time`, inside the process: start-up excluded). Both also print a hash of the
 model file's text (without its `created` and `recording` lines, which carry the wall clock)
-and of the sweeps' samples (without the wall-clock column): equal hashes mean the same
-models and the same trajectories.
+and of the sweeps' samples (the columns of record format 2, without the wall-clock column;
+format 3's `current_cmd_A` is format 2's `current_A`): equal hashes mean the same models and
+the same trajectories.
 
 `--cascade-points`: per lab-spread draw also `cascade`'s design (`design_draw`) and its
 points (`run_point`, full length, noise seed 1) for those experiments on the new side's
@@ -61,10 +62,21 @@ def _text_hash(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+# The columns both record formats share, by their format-2 names (format 3 calls `current_A`
+# `current_cmd_A` and adds `current_meas_A`): the trajectories compared across them.
+_SHARED = ("t_s", "reference", "deflection_self_um", "deflection_actual_um", "resistance_ohm",
+           "temperature_C", "controller_A", "noise_A", "current_A", "lateness_ms", "flags")
+
+
 def _samples_hash(run_dir: Path, into: Any) -> None:
     with open(run_dir / "samples.csv") as f:
+        header = ["current_A" if c == "current_cmd_A" else c
+                  for c in f.readline().rstrip("\n").split(",")]
+        keep = [header.index(c) for c in _SHARED]  # without wall_time_s, current_meas_A
+        into.update(",".join(_SHARED).encode())
         for line in f:
-            into.update(line.rsplit(",", 1)[0].encode())  # without wall_time_s
+            fields = line.rstrip("\n").split(",")
+            into.update(",".join(fields[i] for i in keep).encode())
 
 
 def child(draw: str) -> dict[str, Any]:

@@ -18,7 +18,7 @@ from vo2rig.loop.cycle import (
     FLAG_TRIPPED,
     TickRecord,
 )
-from vo2rig.recording import FLAG_BITS, RunWriter, column_units
+from vo2rig.recording import FLAG_BITS, RECORD_FORMAT, RunWriter, column_units
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -31,10 +31,12 @@ def _record(path: Path, mode: str = "temperature", start_s: float = 5000.0) -> P
         rec.t_s = start_s + 0.125 * k
         rec.reference = 40.0
         rec.temperature_C = 39.0 + 0.1 * k
+        rec.current_cmd_A = -0.1 * k
+        rec.current_meas_A = -0.1 * (k - 1) if k else 0.0  # a tick behind
         rec.flags = FLAG_CLAMPED if k == 3 else (FLAG_SENSING_INVALID | FLAG_TRIPPED) * (k == 5)
         w.record(rec)
     w.close()
-    w.write_meta({"record_format": 2, "run_id": path.name, "mode": mode,
+    w.write_meta({"record_format": RECORD_FORMAT, "run_id": path.name, "mode": mode,
                   "reference_unit": "C", "units": column_units(mode),
                   "flags": {str(b): n for b, n in FLAG_BITS.items()},
                   "t0_unix_s": w.t0_unix_s, "outcome": "completed"})
@@ -49,11 +51,14 @@ def test_open_run_starts_at_zero_with_units_and_wall_times(tmp_path: Path) -> No
     run = vo2rig.open_run(_record(tmp_path / "r"))
     df = run.data
     assert df["t_s"].tolist() == [0.125 * k for k in range(8)]  # not the loop's 5000 s
-    assert run.shifted_s == 0.0 and run.record_format == 2
+    assert run.shifted_s == 0.0 and run.record_format == 3
     assert df["reference"].attrs["unit"] == "C"  # a temperature program's reference
     assert df["temperature_C"].attrs["unit"] == "C"
     assert df["deflection_actual_um"].attrs["unit"] == "um"
-    assert df.attrs["units"]["current_A"] == "A" and run.units["lateness_ms"] == "ms"
+    assert df["current_cmd_A"].attrs["unit"] == df["current_meas_A"].attrs["unit"] == "A"
+    assert df["current_cmd_A"].tolist() == pytest.approx([-0.1 * k for k in range(8)])
+    assert df["current_meas_A"].tolist() == pytest.approx([0.0, *(-0.1 * k for k in range(7))])
+    assert run.units["lateness_ms"] == "ms" and "current_A" not in df
     # a filtered frame keeps its units
     assert df[df["t_s"] > 0.3]["reference"].attrs["unit"] == "C"
     # each sample's wall time, the first one the run's t0
@@ -95,6 +100,28 @@ def test_an_old_record_is_shifted_to_zero_and_keeps_its_units(tmp_path: Path) ->
     assert run.data["reference"].attrs["unit"] == "um"
     assert run.flags["clamped"].tolist() == [False, True, False, False]
     assert "time_utc" not in run.data
+    # its one current column was the command; it measured none
+    assert run.data["current_cmd_A"].attrs["unit"] == "A" and "current_A" not in run.data
+    assert run.data["current_meas_A"].isna().all()
+
+
+def test_a_format_2_record_reads_its_current_as_the_command(tmp_path: Path) -> None:
+    d = tmp_path / "v2"
+    d.mkdir()
+    header = ("t_s,reference,deflection_self_um,deflection_actual_um,resistance_ohm,"
+              "temperature_C,controller_A,noise_A,current_A,lateness_ms,flags,wall_time_s")
+    rows = [f"{0.125 * k:.4f},20,1,1,1e5,30,-0.2,0,-0.2,0.1,0,{1.7e9 + 0.125 * k:.3f}"
+            for k in range(3)]
+    (d / "samples.csv").write_text("\n".join([header, *rows]) + "\n")
+    units = {c: "A" if c.endswith("_A") else "" for c in header.split(",")}
+    (d / "meta.json").write_text(json.dumps({"record_format": 2, "units": units,
+                                             "outcome": "completed"}))
+    run = vo2rig.open_run(d)
+    assert list(run.data.columns[6:10]) == ["controller_A", "noise_A", "current_cmd_A",
+                                            "current_meas_A"]
+    assert run.data["current_cmd_A"].tolist() == [-0.2] * 3
+    assert run.data["current_meas_A"].isna().all()
+    assert run.units["current_cmd_A"] == run.units["current_meas_A"] == "A"
 
 
 def test_a_bad_directory_is_one_error_of_the_api(tmp_path: Path) -> None:

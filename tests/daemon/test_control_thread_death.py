@@ -85,7 +85,7 @@ def test_killed_server_process_stops_the_run_and_the_watchdog_and_exits_1(
     assert [t for t in pings if t > killed_at + 0.3] == []  # pings stopped at once
     run = load_run(run_dir)
     assert run.meta["outcome"] == "stopped"
-    assert abs(run["current_A"]).max() > 0.0 and run["current_A"][-1] == 0.0
+    assert abs(run["current_cmd_A"]).max() > 0.0 and run["current_cmd_A"][-1] == 0.0
     assert not d.socket.exists()  # nothing answers there any more: the daemon removed it
 
 
@@ -121,7 +121,7 @@ def test_server_thread_death_ends_its_process_and_the_daemon_stops_the_run(
     lost = next(e for e in events if e["event"] == "control_lost")
     assert "exited with status 1" in lost["error"], lost
     run = load_run(run_dir)
-    assert run.meta["outcome"] == "stopped" and run["current_A"][-1] == 0.0
+    assert run.meta["outcome"] == "stopped" and run["current_cmd_A"][-1] == 0.0
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -144,7 +144,7 @@ def test_sigterm_or_sigint_ends_both_processes_and_removes_the_socket(
     assert not d.socket.exists()
     assert "control_lost" not in [e["event"] for e in events]
     run = load_run(run_dir)
-    assert run.meta["outcome"] == "stopped" and run["current_A"][-1] == 0.0
+    assert run.meta["outcome"] == "stopped" and run["current_cmd_A"][-1] == 0.0
 
 
 def test_server_process_dies_with_a_killed_daemon(tmp_path: Path) -> None:

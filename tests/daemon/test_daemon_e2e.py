@@ -40,7 +40,8 @@ def test_start_status_watch_stop_runs(tmp_path: Path) -> None:
         assert status["state"] == "running" and status["experiment"] == "step"
         assert status["controller"] == "pid" and 0 < status["progress"] < 1
         for key in ("t_s", "reference_um", "deflection_self_um", "deflection_actual_um",
-                    "temperature_C", "resistance_ohm", "current_A"):
+                    "temperature_C", "resistance_ohm", "current_cmd_A", "current_meas_A",
+                    "current_A"):
             assert key in status["last"]
         assert set(status["loop"]) >= {"lateness_p99_ms", "compute_p99_ms", "overruns"}
         assert status["fault"] is None
@@ -52,7 +53,7 @@ def test_start_status_watch_stop_runs(tmp_path: Path) -> None:
         watch.send_signal(signal.SIGINT)
         watch.wait(timeout=10)
         assert "ref_um" in lines[0]
-        assert all(len(ln.split()) == 7 for ln in lines[1:]), lines
+        assert all(len(ln.split()) == 8 for ln in lines[1:]), lines
         times = [float(ln.split()[0]) for ln in lines[1:]]
         assert all(abs((b - a) - 0.125) < 0.06 for a, b in zip(times, times[1:], strict=False))
 
@@ -69,7 +70,7 @@ def test_start_status_watch_stop_runs(tmp_path: Path) -> None:
         run = load_run(runs[0]["run_dir"])
         assert run.meta["outcome"] == "stopped" and run.meta["ended"]
         assert run.meta["config"]["sha256"] and run.meta["controller"]["name"] == "pid"
-        assert run["current_A"][-1] == 0.0 and len(run) > 8
+        assert run["current_cmd_A"][-1] == 0.0 and len(run) > 8
         assert run.metrics is not None and run.metrics["ticks"] == len(run)
         assert d.cli("stop").returncode != 0  # nothing to stop any more
 
@@ -83,7 +84,7 @@ def test_sigterm_mid_run_exits_0_with_zero_current_and_complete_record(tmp_path:
         run_dir = next(d.runs.iterdir())
         run = load_run(run_dir)
         assert run.meta["outcome"] == "stopped" and run.truncated_rows == 0
-        assert run["current_A"][-1] == 0.0
+        assert run["current_cmd_A"][-1] == 0.0
         assert (run_dir / "metrics.json").exists()
         events = [e["event"] for e in d.log_events()]
         assert "shutdown_stop" in events and events[-1] == "exit"

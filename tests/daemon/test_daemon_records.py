@@ -68,7 +68,7 @@ def test_full_runs_filesystem_faults_the_run_and_the_daemon_keeps_answering(
         runs = d.request({"cmd": "runs"})["runs"]
         assert [(r["run_id"], r["outcome"]) for r in runs] == [(run_dir.name, "faulted")]
         data = load_run(run_dir)
-        assert len(data) >= 8 and data["current_A"][-1] != 0.0  # it was heating
+        assert len(data) >= 8 and data["current_cmd_A"][-1] != 0.0  # it was heating
         events = d.log_events()
         assert any(e["event"] == "fault" and e.get("code") == "record_io" for e in events)
         assert not any(e["event"] == "loop_crashed" for e in events)

@@ -142,7 +142,7 @@ def test_batch_sweeps_equal_the_scalar_calibration_cycles(tmp_path: Path) -> Non
                 worst[col] = max(worst.get(col, 0.0), err)
     # the closed-form thermal update against the scalar rig's step by step: rounding only
     assert worst["temperature_C"] <= 1e-9 and worst["deflection_actual_um"] <= 1e-9
-    assert worst["current_A"] <= 1e-10 and worst["controller_A"] <= 1e-10
+    assert worst["current_cmd_A"] <= 1e-10 and worst["controller_A"] <= 1e-10
     assert worst["resistance_ohm"] <= 1e-9 * 1e6  # relative 1e-9 on up to 1 Mohm
     assert worst["t_s"] == worst["reference"] == 0.0
 

@@ -24,7 +24,7 @@ SHORT_NOISY = {"duration_s": 40.0, "initial_s": 15.0, "noise_max_A": 0.01}
 FIELDS = {"reference": "reference", "deflection_self_um": "deflection_self_um",
           "deflection_actual_um": "deflection_actual_um", "temperature_C": "temperature_C",
           "resistance_ohm": "resistance_ohm", "controller_A": "controller_A",
-          "noise_A": "noise_A", "current_A": "current_A"}
+          "noise_A": "noise_A", "current_cmd_A": "current_cmd_A"}
 TOL_UM = 1e-9
 
 
@@ -80,7 +80,7 @@ def _check(experiment: str, controller: str, plants: list[PlantConfig], seeds: l
         for key in ("deflection_actual_um", "deflection_self_um", "reference"):
             got = res.samples[key][i, :n]
             assert np.max(np.abs(got - trace[key])) <= TOL_UM, (i, key)
-        for key in ("controller_A", "current_A", "noise_A"):
+        for key in ("controller_A", "current_cmd_A", "noise_A"):
             assert np.max(np.abs(res.samples[key][i, :n] - trace[key])) <= 1e-10, (i, key)
         assert np.max(np.abs(res.samples["temperature_C"][i, :n] - trace["temperature_C"])) \
             <= 1e-9
@@ -119,11 +119,11 @@ def test_a_fault_ends_only_its_point() -> None:
     p0 = LOADED.rig.plant
     points = prepare_batch(LOADED, "step", "pid", [p0, p0], overrides=tiny)
     points.start_C = [None, 95.0]
-    res = run_batch(LOADED.rig, points, keep=["current_A"])
+    res = run_batch(LOADED.rig, points, keep=["current_cmd_A"])
     assert res.outcome == ["completed", "faulted"]
     assert res.fault_code == [None, "over_temperature"] and res.fault_t_s[1] == 0.0
     assert list(res.ticks) == [32, 0]
-    assert np.all(np.isnan(res.samples["current_A"][1]))
+    assert np.all(np.isnan(res.samples["current_cmd_A"][1]))
     assert res.metrics[0]["rmse_um"] is not None and np.isnan(res.metrics[1]["rmse_um"])
 
 

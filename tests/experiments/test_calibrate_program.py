@@ -35,7 +35,7 @@ def _config(tmp: Path, limit_A: float | None = None) -> Path:
 def _record(t: np.ndarray, ref: np.ndarray, temp: np.ndarray, asked: np.ndarray,
             applied: np.ndarray) -> RunData:
     cols = {"t_s": t, "reference": ref, "temperature_C": temp, "controller_A": asked,
-            "current_A": applied}
+            "current_cmd_A": applied}
     return RunData(Path("/runs/x"), cols, {}, None, 0)
 
 

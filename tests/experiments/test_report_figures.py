@@ -32,7 +32,7 @@ def _run(path: Path, mode: str = "deflection", controller: str = "pid", noise: f
         rec.deflection_self_um = rec.deflection_actual_um + 0.1
         rec.noise_A = noise * rng.uniform(-1, 1) if t >= scored_from else 0.0
         rec.controller_A = -0.5
-        rec.current_A = rec.controller_A + rec.noise_A
+        rec.current_cmd_A = rec.controller_A + rec.noise_A
         w.record(rec)
     w.close()
     w.write_meta({"record_format": 2, "mode": mode, "units": column_units(mode),

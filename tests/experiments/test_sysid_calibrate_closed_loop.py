@@ -93,4 +93,4 @@ def test_each_controller_tracks_a_constant_reference_on_the_sim_rig(tmp_path: Pa
     tail = run["t_s"] >= run["t_s"][-1] - 20.0
     e_self = 35.0 - run["deflection_self_um"][tail]
     assert abs(e_self.mean()) < 1.0  # feedforward + law hold the operating point
-    assert np.all(np.abs(run["current_A"]) <= 1.2 + 1e-12)
+    assert np.all(np.abs(run["current_cmd_A"]) <= 1.2 + 1e-12)

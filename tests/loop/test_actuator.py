@@ -116,7 +116,7 @@ def test_a_read_back_one_tick_late_on_a_slew_limited_ramp_does_not_trip() -> Non
 
     _readback(h, one_late)
     _run(h, 40)  # -1 A at 2 A/s: 0.25 A a tick, the measurement one tick (0.25 A) behind
-    assert h.cycle.fault is None and h.records[-1]["current_A"] == -1.0
+    assert h.cycle.fault is None and h.records[-1]["current_cmd_A"] == -1.0
 
 
 def test_the_integrator_does_not_wind_up_while_the_current_does_not_follow() -> None:

@@ -66,7 +66,7 @@ def test_stop_ramps_to_zero_within_the_slew_limit() -> None:
     _at_tick(h, 400, "stop")
     h.runner.run(until=lambda c: c.state == IDLE and c.rec.k > 400, max_ticks=1000)
     assert h.outcomes[-1][0] == "stopped"
-    at_stop = [r["current_A"] for r in h.records if r["k"] >= 400]
+    at_stop = [r["current_cmd_A"] for r in h.records if r["k"] >= 400]
     assert at_stop[0] < -0.3
     steps = [abs(b - a) for a, b in zip(at_stop, at_stop[1:], strict=False)]
     assert max(steps) <= SafetyConfig().slew_limit_A_per_s * 0.125 + 1e-12
@@ -80,7 +80,7 @@ def test_abort_zeroes_the_current_at_once() -> None:
     _at_tick(h, 200, "abort")
     h.runner.run(until=lambda c: c.state == IDLE and c.rec.k > 200, max_ticks=400)
     assert h.outcomes[-1][0] == "aborted"
-    assert h.records[-1]["k"] == 200 and h.records[-1]["current_A"] < -0.3
+    assert h.records[-1]["k"] == 200 and h.records[-1]["current_cmd_A"] < -0.3
     assert h.driver.writes[201] == 0.0  # safe() at the start of tick 201, before anything else
     assert h.driver.inner.rig.thermal.current_A == 0.0
 
@@ -111,7 +111,7 @@ def test_every_fault_trips_to_zero_current_in_the_same_tick(injection: Injection
     assert h.cycle.fault is not None and h.cycle.fault.code == code
     assert h.outcomes[-1][0] == "faulted" and h.outcomes[-1][1].code == code
     trip = h.records[-1]
-    assert trip["flags"] & 4 and trip["current_A"] == 0.0
+    assert trip["flags"] & 4 and trip["current_cmd_A"] == 0.0
     # nothing but zero was written from the faulting tick on, and the source is at zero
     assert h.driver.writes[-1] == 0.0
     assert h.driver.inner.rig.thermal.current_A == 0.0
@@ -290,10 +290,10 @@ def test_record_io_error_trips_to_zero_current_in_the_same_tick(err: int) -> Non
     assert failed_at == [40]  # the refused row ended the run: no second attempt
     # the tick whose row was refused is the tick that zeroed the current
     assert h.cycle.rec.k == 40 and h.runner.ticks == 41
-    assert h.records[-1]["current_A"] != 0.0  # it was driving current before
+    assert h.records[-1]["current_cmd_A"] != 0.0  # it was driving current before
     assert h.driver.writes[-1] == 0.0
     assert h.driver.inner.rig.thermal.current_A == 0.0
-    assert h.cycle.rec.current_A == 0.0 and h.cycle.rec.flags & 4
+    assert h.cycle.rec.current_cmd_A == 0.0 and h.cycle.rec.flags & 4
     # the loop goes on (idle, interlocks live) instead of crashing
     h.runner.run(max_ticks=20)
     assert h.cycle.state == FAULTED and h.driver.writes[-1] == 0.0

@@ -31,18 +31,23 @@ def test_each_tick_publishes_a_new_frozen_snapshot_of_that_tick() -> None:
     snaps = [s for s, _ in seen]
     assert len({id(s) for s in snaps}) == len(snaps) == 15  # one new object per tick
     for snap, rec in seen:
-        assert (snap.k, snap.t_s, snap.current_A, snap.temperature_C) == (
-            rec["k"], rec["t_s"], rec["current_A"], rec["temperature_C"])
+        assert (snap.k, snap.t_s, snap.current_cmd_A, snap.current_meas_A,
+                snap.temperature_C) == (rec["k"], rec["t_s"], rec["current_cmd_A"],
+                                        rec["current_meas_A"], rec["temperature_C"])
         assert snap.state == rec["state"]
+    # the measured current is the one commanded the tick before (the sample precedes the
+    # write; the simulated source follows at once)
+    assert [s.current_meas_A for s in snaps[6:]] == [s.current_cmd_A for s in snaps[5:-1]]
+    assert min(s.current_cmd_A for s in snaps) < -0.05
     first, last = snaps[0], snaps[-1]
     assert first.run is None and first.progress is None
     assert last.state == RUNNING and last.run == "test" and 0 < last.progress < 1
     with pytest.raises(dataclasses.FrozenInstanceError):
         last.state = IDLE  # type: ignore[misc]
     # a later tick does not change what a reader already holds
-    held = (last.t_s, last.current_A)
+    held = (last.t_s, last.current_cmd_A)
     h.runner.run(max_ticks=3)
-    assert (last.t_s, last.current_A) == held
+    assert (last.t_s, last.current_cmd_A) == held
     assert pub.latest is not last and pub.latest.t_s > last.t_s
 
 

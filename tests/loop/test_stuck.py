@@ -103,7 +103,7 @@ def test_the_fault_injectors_stuck_link_trips_in_the_loop() -> None:
     assert "every raw channel" in h.cycle.fault.message
     # frozen from read 50 (it repeats read 49): stuck 5 s after read 49
     assert h.records[-1]["k"] == 49 + 40
-    assert h.records[-1]["current_A"] == 0.0 and h.driver.inner.rig.thermal.current_A == 0.0
+    assert h.records[-1]["current_cmd_A"] == 0.0 and h.driver.inner.rig.thermal.current_A == 0.0
 
 
 def test_a_frozen_film_adc_trips_once_the_loop_moves_the_current() -> None:
@@ -114,7 +114,7 @@ def test_a_frozen_film_adc_trips_once_the_loop_moves_the_current() -> None:
     h.runner.run(until=lambda c: c.state == FAULTED, max_ticks=2000)
     assert h.cycle.fault is not None and h.cycle.fault.code == sf.SENSOR_STUCK
     assert h.cycle.fault.message.startswith("film voltage stuck at")
-    assert h.records[-1]["current_A"] == 0.0 and h.driver.inner.rig.thermal.current_A == 0.0
+    assert h.records[-1]["current_cmd_A"] == 0.0 and h.driver.inner.rig.thermal.current_A == 0.0
     assert h.driver.writes[-1] == 0.0
 
 

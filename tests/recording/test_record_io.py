@@ -67,7 +67,7 @@ def test_disk_full_mid_run_faults_record_io_with_zero_current(disk: Disk) -> Non
         if rec.k == 200:
             disk.fill()
         if rec.flags & 4 or rec.k == 199:  # the tick that tripped, and the one before
-            seen.append((rec.k, prepared.writer.rows, rec.state, rec.current_A,
+            seen.append((rec.k, prepared.writer.rows, rec.state, rec.current_cmd_A,
                          _source_A(bench)))
 
     bench.cycle.listeners.append(listener)
@@ -212,7 +212,7 @@ def test_the_faulting_tick_is_the_last_row_of_the_record(tmp_path: Path,
     bench.runner.run(until=lambda c: c.state == FAULTED, max_ticks=2000)
     bench.close()  # joins the finaliser
     data = load_run(prepared.run_dir)
-    assert int(data["flags"][-1]) & 4 and data["current_A"][-1] == 0.0
+    assert int(data["flags"][-1]) & 4 and data["current_cmd_A"][-1] == 0.0
     assert data["t_s"][-1] == pytest.approx(20.0)
-    assert data["current_A"][-2] != 0.0
+    assert data["current_cmd_A"][-2] != 0.0
     assert json.loads((prepared.run_dir / "meta.json").read_text())["outcome"] == "faulted"

@@ -31,7 +31,7 @@ k = 0
 while True:
     rec.t_s = k * 0.125
     rec.reference = 30.0
-    rec.current_A = -0.5
+    rec.current_cmd_A = -0.5
     w.record(rec)
     k += 1
     if k % 50 == 0:
@@ -82,7 +82,7 @@ def test_corrupt_middle_row_is_a_clear_error(tmp_path: Path) -> None:
     lines = path.read_text().splitlines()
     lines[2] = "1,2"
     path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(ConfigError, match=r"samples.csv: line 3: expected 12 fields, got 2"):
+    with pytest.raises(ConfigError, match=r"samples.csv: line 3: expected 13 fields, got 2"):
         load_run(tmp_path / "r")
 
 

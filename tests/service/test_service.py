@@ -95,7 +95,7 @@ def _ensure_active(svc: Service) -> None:
 def _last_current(svc: Service, run_dir: str) -> float:
     lines = svc.sh(f"tail -n 1 {run_dir}/samples.csv").stdout.strip()
     head = svc.sh(f"head -n 1 {run_dir}/samples.csv").stdout.strip().split(",")
-    return float(lines.split(",")[head.index("current_A")])
+    return float(lines.split(",")[head.index("current_cmd_A")])
 
 
 def test_install_section_is_what_ran(service: Service) -> None:

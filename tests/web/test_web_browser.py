@@ -133,6 +133,17 @@ def test_start_and_stop_from_the_page_with_the_token(rig: tuple[Daemon, Web, Pat
     page.wait_for_function("window.vo2rig.charts.deflection.data[1].some(v => v === 10)",
                            timeout=10000)
     page.wait_for_timeout(8000)  # a few seconds of the run for the screenshot
+    # the current chart: commanded and measured (the simulated source's), the controller's
+    current = page.evaluate("window.vo2rig.charts.current.data")
+    assert len(current) == 5 and [sr["label"] for sr in page.evaluate(
+        "window.vo2rig.charts.current.series.map(s => ({label: s.label}))")][1:3] == [
+        "commanded", "measured"]
+    commanded, measured = current[1], current[2]
+    assert min(commanded) < -10.0  # mA: it heats
+    # each measured value the one commanded the tick before (the sample precedes the write)
+    follows = [m == pytest.approx(c, abs=1e-6)
+               for m, c in zip(measured[1:], commanded[:-1], strict=True)]
+    assert sum(follows) >= 0.9 * len(follows)
     # the chart's time axis is the run's (run_t_s), not the daemon's clock: a new run clears
     # the chart and starts it at 0
     x = page.evaluate("window.vo2rig.charts.deflection.data[0]")

@@ -8,9 +8,14 @@ operations: `Run.units` is the reference). `time_utc` is each sample's wall time
 format 2). The `flags`
 column stays as recorded; `Run.flags` decodes it into one boolean column per bit.
 
+The Peltier current is two columns: `current_cmd_A`, what the loop commanded, and
+`current_meas_A`, what the driver measured with the tick's sample (format 3; NaN from a
+driver that cannot measure it).
+
 Records written before format 2 stay readable: their `t_s` (the loop's clock, the machine's
 uptime in daemon runs) is shifted to start at 0 and `Run.shifted_s` says by how much; they
-have no wall time per sample.
+have no wall time per sample. Records before format 3 have their one current column,
+`current_A` (the command), as `current_cmd_A`, and `current_meas_A` all NaN.
 """
 
 from __future__ import annotations
@@ -29,7 +34,8 @@ if TYPE_CHECKING:
 _OLD_UNITS = {
     "t_s": "s", "deflection_self_um": "um", "deflection_actual_um": "um",
     "resistance_ohm": "ohm", "temperature_C": "C", "controller_A": "A", "noise_A": "A",
-    "current_A": "A", "lateness_ms": "ms", "flags": "", "wall_time_s": "s",
+    "current_A": "A", "current_cmd_A": "A", "current_meas_A": "A", "lateness_ms": "ms",
+    "flags": "", "wall_time_s": "s",
 }
 _OLD_FLAGS = {"1": "sensing_invalid", "2": "clamped", "4": "tripped", "8": "board_flag"}
 
@@ -149,6 +155,8 @@ def open_run(path: str | Path) -> Run:
         ref_unit = meta.get("reference_unit") or "um"
         units = {c: ref_unit if c == "reference" else _OLD_UNITS.get(c, "")
                  for c in raw.samples}
+    if "current_A" in units and "current_A" not in raw.samples:  # format < 3, read anew
+        units["current_cmd_A"] = units["current_meas_A"] = units.pop("current_A")
     flags = {int(k): str(v) for k, v in (meta.get("flags") or _OLD_FLAGS).items()}
     samples = dict(raw.samples)
     shifted = 0.0

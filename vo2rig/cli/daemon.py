@@ -122,7 +122,8 @@ def cmd_status(args: argparse.Namespace) -> int:
     print(f"last       t {last['t_s']:.2f} s  ref {_fmt(last['reference_um'], '.2f')} {unit}  "
           f"self {_fmt(last['deflection_self_um'], '.2f')} um  "
           f"psd {_fmt(last['deflection_actual_um'], '.2f')} um  "
-          f"T {_fmt(last['temperature_C'], '.2f')} C  I {last['current_A']:+.3f} A")
+          f"T {_fmt(last['temperature_C'], '.2f')} C  "
+          f"I {last['current_cmd_A']:+.3f} A (measured {_fmt(last['current_meas_A'], '+.3f')} A)")
     loop = s["loop"]
     print(f"loop       lateness p99 {loop['lateness_p99_ms']:.2f} ms, compute p99 "
           f"{loop['compute_p99_ms']:.3f} ms, {loop['overruns']} overruns")
@@ -188,7 +189,7 @@ def cmd_runs(args: argparse.Namespace) -> int:
 def watch_header(unit: str | None) -> str:
     """The column header of `watch`: the reference's unit is the running experiment's."""
     ref = f"ref_{unit or 'um'}"
-    return f"     t_s {ref:>8s}  self_um   psd_um      T_C        I_A  state"
+    return (f"     t_s {ref:>8s}  self_um   psd_um      T_C    I_cmd_A   I_meas_A  state")
 
 
 class _RunBar:
@@ -259,7 +260,8 @@ def cmd_watch(args: argparse.Namespace) -> int:
                          f"{_fmt(s['deflection_self_um'], '8.2f')} "
                          f"{_fmt(s['deflection_actual_um'], '8.2f')} "
                          f"{_fmt(s['temperature_C'], '8.2f')} "
-                         f"{s['current_A']:+10.4f}  {s['state']}")
+                         f"{s['current_cmd_A']:+10.4f} {_fmt(s['current_meas_A'], '+10.4f'):>10}  "
+                         f"{s['state']}")
             runbar.update(s["t_s"])
     except KeyboardInterrupt:
         pass

@@ -5,7 +5,8 @@ Reply:    {"ok": true, ...result}\\n   or   {"ok": false, "error": {"code": C, "
 
 Commands and their arguments:
     status                       -> state, experiment, controller, run_dir, elapsed_s,
-                                    progress, last {...}, loop {...}, fault
+                                    progress, last {..., current_cmd_A, current_meas_A},
+                                    loop {...}, fault
     start   experiment: str, controller: str | null, set: {key: value} | null, seed: int | null
     stop | abort | reset         -> state
     runs    limit: int 1-RUNS_PAGE_MAX | null (RUNS_PAGE_DEFAULT), offset: int >= 0 | null
@@ -13,10 +14,14 @@ Commands and their arguments:
                                     offset, next_offset (null on the last page)
     subscribe                    -> {"ok": true, "subscribed": true}, then one line per tick:
                                     {"t_s", "reference", "deflection_self_um",
-                                     "deflection_actual_um", "temperature_C", "current_A",
+                                     "deflection_actual_um", "temperature_C",
+                                     "current_cmd_A", "current_meas_A", "current_A",
                                      "state", "controller_A", "resistance_ohm", "mode"}
                                     until the client disconnects (mode: the running
-                                    program's, deflection | temperature | current, or null)
+                                    program's, deflection | temperature | current, or null;
+                                    current_cmd_A commanded, current_meas_A measured, null
+                                    when the driver cannot; current_A = current_cmd_A, kept
+                                    for clients written before the two)
 
 Every bound is checked on the raw bytes BEFORE the JSON parser sees them, so no
 request can make the parser recurse, build a huge integer or run long: a line

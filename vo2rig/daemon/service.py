@@ -204,7 +204,9 @@ class Daemon:
             "run_t_s": round(rec.t_s - run.t_start_s, 3) if run is not None else None,
             "deflection_self_um": _num(rec.deflection_self_um),
             "deflection_actual_um": _num(rec.deflection_actual_um),
-            "temperature_C": _num(rec.temperature_C), "current_A": rec.current_A,
+            "temperature_C": _num(rec.temperature_C), "current_cmd_A": rec.current_cmd_A,
+            "current_meas_A": _num(rec.current_meas_A),
+            "current_A": rec.current_cmd_A,  # current_cmd_A, as clients before 3 read it
             "state": rec.state, "controller_A": _num(rec.controller_A),
             "resistance_ohm": _num(rec.resistance_ohm),
             "mode": run.program.mode if run is not None else None,
@@ -290,7 +292,9 @@ class Daemon:
                 "deflection_self_um": _num(snap.deflection_self_um),
                 "deflection_actual_um": _num(snap.deflection_actual_um),
                 "temperature_C": _num(snap.temperature_C),
-                "resistance_ohm": _num(snap.resistance_ohm), "current_A": snap.current_A,
+                "resistance_ohm": _num(snap.resistance_ohm),
+                "current_cmd_A": snap.current_cmd_A, "current_meas_A": _num(snap.current_meas_A),
+                "current_A": snap.current_cmd_A,  # current_cmd_A, as older clients read it
             },
             "loop": {"lateness_p99_ms": stats["lateness_p99_ms"],
                      "compute_p99_ms": stats["compute_p99_ms"],

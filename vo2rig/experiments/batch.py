@@ -73,7 +73,7 @@ from vo2rig.sensing.models import PolynomialEvaluator, PreisachEvaluator
 CHECKS = (sf.SENSOR_NAN, sf.OVER_TEMPERATURE, sf.UNDER_TEMPERATURE, sf.FILM_OPEN, sf.FILM_SHORT,
           sf.PSD_SATURATED, sf.DEFLECTION_RANGE, sf.SENSOR_STUCK, sf.SENSING)
 KEEPABLE = ("reference", "deflection_self_um", "deflection_actual_um", "resistance_ohm",
-            "temperature_C", "controller_A", "noise_A", "current_A")
+            "temperature_C", "controller_A", "noise_A", "current_cmd_A")
 
 
 @dataclass
@@ -814,7 +814,7 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
             value = {"reference": r, "deflection_self_um": y_self,
                      "deflection_actual_um": actual, "resistance_ohm": resistance,
                      "temperature_C": temperature, "controller_A": command,
-                     "noise_A": noise, "current_A": u}[name]
+                     "noise_A": noise, "current_cmd_A": u}[name]
             samples[name][:, k] = np.where(active, value, np.nan)
     scores = metrics.result()
     for i, m in enumerate(scores):  # as the scalar run's metrics.json has them

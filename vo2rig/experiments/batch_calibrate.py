@@ -58,7 +58,7 @@ CONTROLLER = "temperature-pid"
 # the columns the calibration reads (check_program, _recording), with the CSV's formats
 _FORMATS = dict(zip(COLUMNS, _ROW.strip().split(","), strict=True))
 KEPT = ("t_s", "reference", "deflection_actual_um", "resistance_ohm", "temperature_C",
-        "controller_A", "current_A")
+        "controller_A", "current_cmd_A")
 
 
 class _BatchTemperature:
@@ -193,7 +193,7 @@ class BatchSweepBench:
             keep["resistance_ohm"][:, k] = resistance
             keep["temperature_C"][:, k] = temperature
             keep["controller_A"][:, k] = command
-            keep["current_A"][:, k] = u
+            keep["current_cmd_A"][:, k] = u
         self.t0 = t0 + rows * period
         keep["t_s"] = np.broadcast_to(np.asarray(t_run), (self.n, rows))
         keep["reference"] = ref

@@ -81,7 +81,7 @@ def _longest(mask: np.ndarray, t: np.ndarray) -> float:
 def check_program(data: RunData) -> ProgramCheck:
     """The calibration's temperature program against what the recording shows."""
     t, ref, temp = data["t_s"], data["reference"], data["temperature_C"]
-    asked, applied = data["controller_A"], data["current_A"]
+    asked, applied = data["controller_A"], data["current_cmd_A"]
     run = data.path.name
     if len(t) < 2:
         raise CalibrationError(f"{data.path}: the recording has {len(t)} samples")

@@ -118,7 +118,7 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
             err_lo, err_hi = min(err_lo, float(err[finite].min())), max(err_hi,
                                                                        float(err[finite].max()))
         if noise or not mixed:  # with noise runs given, their input is the one shown
-            ax["input"].plot(t, run["current_A"] * 1e3, lw=0.8, color=style["color"],
+            ax["input"].plot(t, run["current_cmd_A"] * 1e3, lw=0.8, color=style["color"],
                              label=f"{label}: applied" + (" (with noise)" if noise else ""))
         if noise:
             ax["input"].plot(t, run["controller_A"] * 1e3, lw=0.8, ls="--", color="k",

@@ -105,7 +105,7 @@ class _Reader:
         into.film_V.append(s.film_V)
         into.psd_V.append(s.psd_V)
         into.rtd_ohm.append(s.rtd_ohm)
-        into.current_A.append(s.current_A)
+        into.current_A.append(s.current_meas_A)
         into.resistance_ohm.append(r)
         into.deflection_um.append(psd_deflection(self.ch.psd, s.psd_V))
         into.temperature_C.append(t)

@@ -115,7 +115,7 @@ class TickRecord:
     """Everything one tick saw and did; one object reused every tick."""
 
     __slots__ = ("k", "t_s", "reference", "deflection_self_um", "deflection_actual_um",
-                 "resistance_ohm", "temperature_C", "controller_A", "noise_A", "current_A",
+                 "resistance_ohm", "temperature_C", "controller_A", "noise_A", "current_cmd_A",
                  "current_meas_A", "lateness_s", "compute_s", "io_s", "flags", "state")
 
     def __init__(self) -> None:
@@ -123,7 +123,8 @@ class TickRecord:
         self.t_s = self.reference = 0.0
         self.deflection_self_um = self.deflection_actual_um = 0.0
         self.resistance_ohm = self.temperature_C = 0.0
-        self.controller_A = self.noise_A = self.current_A = 0.0
+        # the law's output, the disturbance added, and the current commanded (both, limited)
+        self.controller_A = self.noise_A = self.current_cmd_A = 0.0
         # the current the driver measured with this tick's sample (the previous command's
         # response; NaN from a driver that cannot measure it)
         self.current_meas_A = 0.0
@@ -358,7 +359,7 @@ class ControlCycle:
     def _tripped(self, rec: TickRecord, fault: Fault, started: float) -> TickRecord:
         rec.flags |= FLAG_TRIPPED
         # the faulting tick's row, as the run's record gets it
-        rec.controller_A = rec.noise_A = rec.current_A = 0.0
+        rec.controller_A = rec.noise_A = rec.current_cmd_A = 0.0
         rec.state = FAULTED
         rec.compute_s = time.perf_counter() - started
         self.trip(fault, rec)
@@ -367,12 +368,12 @@ class ControlCycle:
     def _record_failed(self, rec: TickRecord, exc: OSError) -> None:
         self.trip(Fault(sf.RECORD_IO, f"run record not written: {exc}"))
         rec.flags |= FLAG_TRIPPED
-        rec.controller_A = rec.noise_A = rec.current_A = 0.0
+        rec.controller_A = rec.noise_A = rec.current_cmd_A = 0.0
         rec.state = self.state
 
     def _finish(self, rec: TickRecord, command: float, noise: float, applied: float,
                 started: float, record: bool = True) -> TickRecord:
-        rec.controller_A, rec.noise_A, rec.current_A = command, noise, applied
+        rec.controller_A, rec.noise_A, rec.current_cmd_A = command, noise, applied
         rec.state = self.state
         rec.compute_s = time.perf_counter() - started
         run = self.run

@@ -37,7 +37,8 @@ class LoopStatus:
     deflection_actual_um: float = float("nan")
     temperature_C: float = float("nan")
     resistance_ohm: float = float("nan")
-    current_A: float = 0.0
+    current_cmd_A: float = 0.0  # commanded on the tick
+    current_meas_A: float = float("nan")  # measured with the tick's sample (nan: not measured)
     run: str | None = None  # the run's name while one is running or stopping
     elapsed_s: float | None = None
     progress: float | None = None  # elapsed / the program's duration, at most 1
@@ -74,9 +75,9 @@ class StatusPublisher:
             progress = min(1.0, elapsed / duration)
         self.latest = LoopStatus(
             rec.k, rec.t_s, cycle.state, rec.reference, rec.deflection_self_um,
-            rec.deflection_actual_um, rec.temperature_C, rec.resistance_ohm, rec.current_A,
-            name, elapsed, progress, cycle.fault, cycle.limiter.clamps, self._health_ok,
-            self._counters, duration)
+            rec.deflection_actual_um, rec.temperature_C, rec.resistance_ohm, rec.current_cmd_A,
+            rec.current_meas_A, name, elapsed, progress, cycle.fault, cycle.limiter.clamps,
+            self._health_ok, self._counters, duration)
 
     def _poll(self, health: Health) -> None:
         self._health_ok = health.ok

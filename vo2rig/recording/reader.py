@@ -1,4 +1,7 @@
-"""Reading a run record back: samples as numpy arrays plus the metadata."""
+"""Reading a run record back: samples as numpy arrays plus the metadata.
+
+Records before format 3 have one current column, `current_A`, the current commanded: it is
+read as `current_cmd_A`, beside a `current_meas_A` of NaN (those records measured none)."""
 
 from __future__ import annotations
 
@@ -37,6 +40,18 @@ def _read_json(path: Path) -> dict[str, Any] | None:
         raise ConfigError(str(path), "", f"unreadable run metadata: {exc}") from None
 
 
+def _current_columns(samples: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """An old record's `current_A` as `current_cmd_A`, and `current_meas_A` NaN, in its place."""
+    out: dict[str, np.ndarray] = {}
+    for name, column in samples.items():
+        if name == "current_A":
+            out["current_cmd_A"] = column
+            out["current_meas_A"] = np.full(len(column), np.nan)
+        else:
+            out[name] = column
+    return out
+
+
 def load_run(run_dir: str | Path) -> RunData:
     """Load a run directory; a truncated last line (a crash mid-write) is dropped."""
     run_dir = Path(run_dir)
@@ -59,6 +74,8 @@ def load_run(run_dir: str | Path) -> RunData:
                           f"expected {len(header)} fields, got {len(rows[bad[0]])}")
     table = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
     samples = {name: table[:, i] for i, name in enumerate(header)}
+    if "current_A" in samples and "current_cmd_A" not in samples:  # record format 1 or 2
+        samples = _current_columns(samples)
     return RunData(
         path=run_dir,
         samples=samples,

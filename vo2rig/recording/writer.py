@@ -42,19 +42,23 @@ from typing import Any
 
 # The record format's version (meta.json `record_format`; CHANGELOG.md). 2: `t_s` starts at 0
 # at the run's start, the `wall_time_s` column, `units`, `flags` and `t0_unix_s` in meta.json.
-RECORD_FORMAT = 2
+# 3: `current_A` is `current_cmd_A` (the current commanded), beside it `current_meas_A` (the
+# current the driver measured with the tick's sample; nan from a driver that cannot).
+RECORD_FORMAT = 3
 COLUMNS = (
     "t_s", "reference", "deflection_self_um", "deflection_actual_um", "resistance_ohm",
-    "temperature_C", "controller_A", "noise_A", "current_A", "lateness_ms", "flags",
-    "wall_time_s",
+    "temperature_C", "controller_A", "noise_A", "current_cmd_A", "current_meas_A",
+    "lateness_ms", "flags", "wall_time_s",
 )
 # The reference's unit depends on the experiment's mode (um, C or A): see `column_units`.
-_ROW = "{:.4f},{:.6g},{:.4f},{:.4f},{:.6g},{:.4f},{:.6f},{:.6f},{:.6f},{:.3f},{:d},{:.3f}\n"
+_ROW = ("{:.4f},{:.6g},{:.4f},{:.4f},{:.6g},{:.4f},{:.6f},{:.6f},{:.6f},{:.6f},{:.3f},{:d},"
+        "{:.3f}\n")
 REFERENCE_UNITS = {"deflection": "um", "temperature": "C", "current": "A"}
 _UNITS = {
     "t_s": "s", "deflection_self_um": "um", "deflection_actual_um": "um",
     "resistance_ohm": "ohm", "temperature_C": "C", "controller_A": "A", "noise_A": "A",
-    "current_A": "A", "lateness_ms": "ms", "flags": "", "wall_time_s": "s",
+    "current_cmd_A": "A", "current_meas_A": "A", "lateness_ms": "ms", "flags": "",
+    "wall_time_s": "s",
 }
 # The bits of the `flags` column (the cycle's FLAG_* constants, vo2rig/loop/cycle.py).
 FLAG_BITS = {
@@ -240,7 +244,8 @@ class RunWriter:
             self._write(_ROW.format(
                 rec.t_s - self.origin_s, rec.reference, rec.deflection_self_um,
                 rec.deflection_actual_um, rec.resistance_ohm, rec.temperature_C,
-                rec.controller_A, rec.noise_A, rec.current_A, rec.lateness_s * 1e3, rec.flags, now,
+                rec.controller_A, rec.noise_A, rec.current_cmd_A, rec.current_meas_A,
+                rec.lateness_s * 1e3, rec.flags, now,
             ).encode())
         except OSError:
             self.closed = True

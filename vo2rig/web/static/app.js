@@ -12,8 +12,9 @@ const hms = (s) => {
 
 // ---- live buffers ---------------------------------------------------------------------------
 // one column per plotted quantity; the reference goes to the chart of its mode's unit
-const COLS = ["t", "ref_um", "self_um", "psd_um", "ctrl_mA", "cur_mA", "ref_mA", "temp_C",
-              "ref_C", "res_ohm"];
+const COLS = ["t", "ref_um", "self_um", "psd_um", "ctrl_mA", "cmd_mA", "meas_mA", "ref_mA",
+              "temp_C", "ref_C", "res_ohm"];
+const mA = (x) => (x === null || x === undefined) ? null : x * 1e3;
 const buf = Object.fromEntries(COLS.map((c) => [c, []]));
 const state = { ticks: 0, last: null, t0: 0, mode: null, keep_s: 600, follow: true, dirty: false,
                 status: null, canAct: false, experiments: [] };
@@ -30,7 +31,9 @@ function push(tick) {
     self_um: tick.deflection_self_um, psd_um: tick.deflection_actual_um,
     ctrl_mA: tick.controller_A === null || tick.controller_A === undefined ? null
       : tick.controller_A * 1e3,
-    cur_mA: tick.current_A === null ? null : tick.current_A * 1e3,
+    // commanded and measured (null: the driver cannot measure it); current_A: an older daemon
+    cmd_mA: mA(tick.current_cmd_A === undefined ? tick.current_A : tick.current_cmd_A),
+    meas_mA: mA(tick.current_meas_A),
     ref_mA: mode === "current" && ref !== null ? ref * 1e3 : null,
     temp_C: tick.temperature_C,
     ref_C: mode === "temperature" ? ref : null,
@@ -82,7 +85,8 @@ function buildCharts() {
   charts.deflection = makeChart($("chart-deflection"), "Deflection", "µm",
     [["reference (µm)", "#222", [6, 4]], ["self-sensed", "#d62728"], ["PSD", "#1f77b4"]]);
   charts.current = makeChart($("chart-current"), "Peltier current", "mA",
-    [["applied", "#2ca02c"], ["controller", "#9467bd", [3, 3]], ["reference (mA)", "#222", [6, 4]]]);
+    [["commanded", "#2ca02c"], ["measured", "#17becf", [2, 2]], ["controller", "#9467bd", [3, 3]],
+     ["reference (mA)", "#222", [6, 4]]]);
   charts.temperature = makeChart($("chart-temperature"), "Temperature", "°C",
     [["RTD", "#ff7f0e"], ["reference (°C)", "#222", [6, 4]]]);
   charts.resistance = makeChart($("chart-resistance"), "Film resistance", "Ω",
@@ -94,7 +98,7 @@ function redraw() {
     state.dirty = false;
     const data = {
       deflection: [buf.t, buf.ref_um, buf.self_um, buf.psd_um],
-      current: [buf.t, buf.cur_mA, buf.ctrl_mA, buf.ref_mA],
+      current: [buf.t, buf.cmd_mA, buf.meas_mA, buf.ctrl_mA, buf.ref_mA],
       temperature: [buf.t, buf.temp_C, buf.ref_C],
       resistance: [buf.t, buf.res_ohm],
     };
