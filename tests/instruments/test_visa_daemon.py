@@ -89,3 +89,39 @@ def test_killing_the_emulator_mid_run_faults_the_daemon_within_a_second(tmp_path
     assert "driver read failed" in status["fault"]["message"] or \
         "driver write failed" in status["fault"]["message"]
     assert status["last"]["current_A"] == 0.0
+
+
+def test_abort_then_start_over_visa_drives_current_the_emulator_measures(tmp_path: Path) -> None:
+    """The issue's reproduction: start, abort, start again; the second run's current flows
+    (the emulator's source drives it, output on) and the daemon shows it measured."""
+    cfg = visa_config(tmp_path, free_ports())
+
+    def source(emu_status: dict) -> dict:
+        return emu_status["instruments"]["current_source"]
+
+    def heating(emu: object, d: object) -> tuple[dict, dict]:
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            status = d.status()  # type: ignore[attr-defined]
+            last = emu.statuses[-1] if emu.statuses else None  # type: ignore[attr-defined]
+            if (last and source(last)["driven_A"] < -0.05
+                    and (status["last"]["current_meas_A"] or 0.0) < -0.05):
+                return last, status
+            time.sleep(0.1)
+        raise AssertionError(f"no current flows: {emu.statuses[-1:]}, {d.status()}")  # type: ignore[attr-defined]
+
+    with emulator_process(cfg) as emu, running_daemon(tmp_path, cfg) as d:
+        assert d.cli("start", "step", "--controller", "pid", *SETS).returncode == 0
+        d.wait_state("running", timeout=10)
+        heating(emu, d)
+        assert d.cli("abort").returncode == 0
+        time.sleep(0.5)
+        off = source(emu.statuses[-1])
+        assert not off["output"] and off["driven_A"] == 0.0
+        start = d.cli("start", "step", "--controller", "pid", *SETS)
+        assert start.returncode == 0, start.stderr
+        emu_status, status = heating(emu, d)
+        assert source(emu_status)["output"] and status["fault"] is None
+        assert status["last"]["current_meas_A"] == pytest.approx(
+            status["last"]["current_cmd_A"], abs=0.3)  # one tick apart, slew-limited
+        d.cli("abort")
