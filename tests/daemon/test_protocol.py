@@ -49,9 +49,16 @@ def test_bounds_before_parsing() -> None:
         protocol.parse_request(deep_ok)
     except protocol.ProtocolError as exc:
         assert exc.code == "bad_request"  # parsed (unknown argument), not refused for depth
-    seed = protocol.parse_request(b'{"cmd":"start","experiment":"step","seed":' + b"9" * 18
-                                  + b"}")
-    assert seed["seed"] == int("9" * 18)
+    seed = protocol.parse_request(b'{"cmd":"start","experiment":"step","seed":4294967295}')
+    assert seed["seed"] == 2**32 - 1  # the largest seed anywhere (SEED_MAX)
+    for too_big in (2**32, 2**40, int("9" * 18)):
+        try:
+            protocol.parse_request(b'{"cmd":"start","experiment":"step","seed":%d}' % too_big)
+        except protocol.ProtocolError as exc:
+            assert exc.code == "bad_request"
+            assert "seed must be between 0 and 4294967295" in exc.message
+        else:
+            raise AssertionError(too_big)
 
 
 def test_duplicate_keys_at_any_depth_are_bad_requests() -> None:

@@ -146,6 +146,46 @@ def test_consecutive_overruns_trip_the_scheduler_fault() -> None:
     assert h.cycle.fault.code == sf.SCHEDULER
     assert h.runner.scheduler.stats.overruns >= 3
     assert h.driver.inner.rig.thermal.current_A == 0.0
+    # the record says why it stopped driving: a row for the tripping tick, at zero current
+    trip, before = h.records[-1], h.records[-2]
+    assert trip["flags"] == 4 and trip["current_cmd_A"] == trip["controller_A"] == 0.0
+    assert trip["state"] == FAULTED and trip["k"] == before["k"]  # the same tick, after its row
+    assert before["current_cmd_A"] != 0.0 and not before["flags"] & 4
+    assert h.outcomes[-1][1].code == sf.SCHEDULER
+
+
+def test_the_tripped_flag_marks_the_tick_that_tripped_not_the_latched_ones() -> None:
+    # over temperature for good: every later tick fails the check again, latched
+    h = harness([Injection("hot", at_read=30, reads=10**6,
+                           value=rtd_resistance(RIG.channels.rtd, 95.0))])
+    rows: list[tuple[int, int, str]] = []
+    h.cycle.listeners.append(lambda rec: rows.append((rec.k, rec.flags, rec.state)))
+    h.start()
+    h.runner.run(max_ticks=40)
+    assert h.cycle.state == FAULTED and h.cycle.fault.code == sf.OVER_TEMPERATURE
+    assert [k for k, flags, _ in rows if flags & 4] == [30]
+    assert all(state == FAULTED for k, _, state in rows if k >= 30)
+
+
+def test_a_failed_write_records_the_ticks_io_time_with_its_row() -> None:
+    h = harness()
+    recorded: list[float] = []
+    slow = 0.02
+    real_write = h.driver.write
+
+    def write(current_A: float) -> None:
+        if h.cycle.rec.k == 10:
+            time.sleep(slow)
+            raise DriverError("port gone")
+        real_write(current_A)
+
+    h.driver.write = write  # type: ignore[method-assign]
+    run = ActiveRun(program=ConstantProgram(duration_s=60.0), law=TestPI(),
+                    record=lambda rec: recorded.append(rec.io_s), name="test")
+    h.cycle.submit(Request("start", run))
+    h.runner.run(until=lambda c: c.state == FAULTED, max_ticks=20)
+    assert h.cycle.fault.code == sf.DRIVER and h.cycle.rec.k == 10
+    assert recorded[-1] >= slow and recorded[-1] == h.cycle.rec.io_s  # the row's and returned
 
 
 def test_single_overrun_skips_whole_periods_without_faulting() -> None:

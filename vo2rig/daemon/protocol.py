@@ -42,6 +42,8 @@ import re
 from itertools import accumulate
 from typing import Any
 
+from vo2rig.config.schema import SEED_MAX
+
 MAX_REQUEST_BYTES = 4 * 1024  # a start with a dozen overrides is under 1 KiB
 MAX_DEPTH = 16  # nesting of objects and arrays, the request object itself counts 1
 MAX_NUMBER_CHARS = 64  # a float's repr is at most 24; a seed at most 20 digits
@@ -62,7 +64,7 @@ REQUIRED = {"start": ("experiment",)}
 RANGES: dict[tuple[str, str], tuple[int, int]] = {
     ("runs", "limit"): (1, RUNS_PAGE_MAX),
     ("runs", "offset"): (0, 10**9),
-    ("start", "seed"): (0, 2**63 - 1),
+    ("start", "seed"): (0, SEED_MAX),  # the seeds' range everywhere (vo2rig.config.schema)
 }
 
 # The depth and number bounds are counted on the raw bytes, strings included (one C-speed

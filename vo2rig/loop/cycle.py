@@ -11,7 +11,10 @@ transitions are data (`TRANSITIONS`, `REQUESTS` below):
     any --fault--> faulted (zero current at once, latched) --reset--> idle    "faulted"
 
 A tick whose row the run record refuses (disk full, I/O error) trips the
-`record_io` fault in that tick, like a measured fault.
+`record_io` fault in that tick, like a measured fault. A fault found after the
+tick's row was written (the scheduler's overrun fault) adds a row for the same
+tick: zero current, FLAG_TRIPPED (`trip_after_tick`). FLAG_TRIPPED marks the
+tick that tripped, not the ticks of a latched fault after it.
 
 Requests from other threads (`submit`) are queued and applied at the start of
 the next tick, so the loop never shares mutable state under a lock.
@@ -348,16 +351,30 @@ class ControlCycle:
         try:
             self.driver.write(applied)
         except DriverError as exc:
+            rec.io_s += time.perf_counter() - write_started  # before the row is recorded
             return self._tripped(rec, Fault(sf.DRIVER, f"driver write failed: {exc}"), started)
-        finally:
-            rec.io_s += time.perf_counter() - write_started
+        rec.io_s += time.perf_counter() - write_started
         self._finish(rec, command, noise, applied, started)
         if self.state == STOPPING and applied == 0.0:
             self._end("stopped", None)  # after recording: the run's last row is the zero
         return rec
 
+    def trip_after_tick(self, fault: Fault) -> None:
+        """A fault found after tick's row was written (the scheduler's overrun): the safe
+        state, and the run's record gets a row for the same tick saying so (zero current,
+        FLAG_TRIPPED), so a record never ends on a driving row without its reason."""
+        if self.state == FAULTED:
+            self.trip(fault)
+            return
+        rec = self.rec
+        rec.flags = FLAG_TRIPPED
+        rec.controller_A = rec.noise_A = rec.current_cmd_A = 0.0
+        rec.state = FAULTED
+        self.trip(fault, rec)
+
     def _tripped(self, rec: TickRecord, fault: Fault, started: float) -> TickRecord:
-        rec.flags |= FLAG_TRIPPED
+        if self.state != FAULTED:  # this tick trips; a latched fault's ticks do not
+            rec.flags |= FLAG_TRIPPED
         # the faulting tick's row, as the run's record gets it
         rec.controller_A = rec.noise_A = rec.current_cmd_A = 0.0
         rec.state = FAULTED

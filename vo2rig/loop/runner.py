@@ -56,7 +56,7 @@ class LoopRunner:
                 if skipped:
                     self._warn_overrun(k, skipped)
                     if sched.overrun_fault:
-                        cycle.trip(Fault(sf.SCHEDULER, (
+                        cycle.trip_after_tick(Fault(sf.SCHEDULER, (
                             f"{sched.consecutive_overruns} consecutive ticks overran the "
                             f"{sched.period_s * 1e3:.0f} ms period")))
                 if deadline >= next_stats:
