@@ -78,11 +78,15 @@ class _NoEstimator:
         return float("nan")
 
 
-def run_plan(driver: Driver, plan: Plan, channels: ChannelsConfig | None = None
-             ) -> tuple[list[tuple[int, str, float, float]], list[tuple[int, Request]],
-                        set[int], ControlCycle]:
+Ticks = list[tuple[int, str, float, float]]  # (k, state, commanded A, measured A)
+
+
+def run_plan(driver: Driver, plan: Plan, channels: ChannelsConfig | None = None,
+             at_tick: dict[int, Callable[[], object]] | None = None
+             ) -> tuple[Ticks, list[tuple[int, Request]], set[int], ControlCycle]:
     """Run `plan` on an opened `driver`; the ticks (k, state, commanded, measured), the
-    requests with the tick they were submitted after, and the ticks a drill fault followed."""
+    requests with the tick they were submitted after, and the ticks a drill fault followed.
+    `at_tick` runs more after the ticks it names (a fault of the rig, say)."""
     clock = VirtualClock()
     cfg = SafetyConfig(stuck_s=3600.0)  # a fake's constant samples are not a frozen ADC here
     cycle = ControlCycle(driver, channels or ChannelsConfig(), _NoEstimator(),
@@ -93,13 +97,16 @@ def run_plan(driver: Driver, plan: Plan, channels: ChannelsConfig | None = None
     for action, ticks, level in plan:
         at[k] = (action, level)
         k += ticks
-    total = k + 2
-    ticks: list[tuple[int, str, float, float]] = []
+    total = max(k, *(at_tick or {0: None})) + 2
+    ticks: Ticks = []
     requests: list[tuple[int, Request]] = []
     faulted_after: set[int] = set()
 
     def after_tick(rec: Any) -> None:
         ticks.append((rec.k, rec.state, rec.current_cmd_A, rec.current_meas_A))
+        extra = (at_tick or {}).get(rec.k)
+        if extra is not None:
+            extra()
         step = at.pop(rec.k, None)
         if step is None:
             return

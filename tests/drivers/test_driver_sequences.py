@@ -82,3 +82,32 @@ def test_serial_against_the_emulated_board_keeps_the_current_in_force(
               plan, tol_A=1e-3, channels=RIG.channels)
 
     prop()
+
+
+@pytest.mark.hil
+@pytest.mark.parametrize(("command", "reason"), [
+    ("output-off", "no current: "),  # the board cannot say why: its monitor reads 0
+    ("peltier-open", "no current: "),
+    ("compliance 0.1", "wrong range: measured -0.100 A for a command of -0.200 A"),
+])
+def test_the_emulated_boards_circuit_faults_trip_actuator_mismatch(
+        board: PtyEmulator, command: str, reason: str) -> None:
+    from vo2rig.loop import safety as sf
+    from vo2rig.loop.cycle import FAULTED
+
+    from _driver_sequences import run_plan
+
+    driver = SerialDriver(options=SerialDriverConfig(port=str(board.link), reply_timeout_s=0.04),
+                          channels=RIG.channels, clock=WallClock())
+    driver.open()
+    try:
+        # drive -0.2 A, the fault (an emulator command) after tick 6, 0.5 s on: the trip
+        ticks, _, _, cycle = run_plan(driver, [("start", 16, -0.2), ("stop", 1, 0.0)],
+                                      RIG.channels, at_tick={6: lambda: board.command(command)})
+    finally:
+        driver.close()
+        board.command("circuit-ok")
+    fault = cycle.fault
+    assert fault is not None and fault.code == sf.ACTUATOR_MISMATCH, (fault, ticks)
+    assert fault.message.startswith(reason), fault.message
+    assert cycle.state == FAULTED and ticks[-1][2] == 0.0

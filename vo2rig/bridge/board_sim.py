@@ -304,19 +304,19 @@ class BoardSim(PtyEmulator):
         if not self.io.active:
             return
         try:
-            self.inner.write(self.current_A)
+            self.circuit.write(self.current_A)
         except DriverError:
             self.io.inner_errors += 1
-            self.inner.safe()
+            self.circuit.safe()
 
     def _zero_plant(self) -> None:
         self.drive = False
         if self.io.active:
-            self.inner.safe()
+            self.circuit.safe()
 
     def _send_analog(self) -> None:
         try:
-            s = self.inner.read()
+            s = self.circuit.read()
         except DriverError:
             self.io.inner_errors += 1  # a dead front end reads at the rails
             self._to_harness({"analog": {"film_V": 99.0, "rtd_ohm": 1e6, "psd_V": 99.0,

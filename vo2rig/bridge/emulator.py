@@ -32,6 +32,8 @@ from typing import TextIO
 from vo2rig.bridge import channels as ch
 from vo2rig.bridge.core import ST_ARMED, BoardCore, Codes, Identity
 from vo2rig.drivers.base import Driver, DriverError
+from vo2rig.drivers.config import FaultKind
+from vo2rig.drivers.faults import FaultInjectingDriver
 from vo2rig.emulation import CommandChannel
 
 EMULATOR_IDENTITY = Identity(firmware="1.1.0", board="vo2rig-emu", uid=0x00000000000000E1)
@@ -49,6 +51,11 @@ unmute            answer again
 reset             power-cycle the board: unconfigured, current zero
 unplug [S]        the port disappears for S seconds (default 1); the board resets, as a
                   USB-powered board does
+output-off        the output stage drives nothing (a blown fuse, its enable lost): the
+                  current monitor reads 0 while the DAC is commanded
+peltier-open      the Peltier or its leads open: no current flows
+compliance A      at most A flows (the circuit's resistance too high for the stage's supply)
+circuit-ok        the Peltier circuit whole again
 detach [S]        the port disappears for S seconds (default 1); the board runs on, as one
                   powered on its own behind a USB-serial adapter does
 status            print a status line now
@@ -145,8 +152,11 @@ class PtyEmulator:
         scan_reuse_s: float = SCAN_PERIOD_S,
     ) -> None:
         self.inner = inner
+        # the Peltier circuit between the board's output stage and the physics: its faults
+        # (output-off, peltier-open, compliance) act here, outside the board
+        self.circuit = FaultInjectingDriver(inner, (), record_writes=False)
         self.link = Path(link)
-        self.io = DriverBoardIO(inner, scan_reuse_s)
+        self.io = DriverBoardIO(self.circuit, scan_reuse_s)
         self.core = BoardCore(self.io, identity)
         self.status_interval_s = status_interval_s
         self.status_out = status_out
@@ -314,6 +324,13 @@ class PtyEmulator:
                 if cmd == "unplug":
                     self._reset()
             self.unplugged_until = now + (nums[0] if nums else 1.0)
+        elif cmd in ("output-off", "peltier-open", "compliance"):
+            if cmd == "compliance" and not nums:
+                return "error: compliance A (the most current that flows)"
+            self.circuit.clear()
+            self.circuit.inject(FaultKind(cmd), value=nums[0] if nums else 0.0)
+        elif cmd == "circuit-ok":
+            self.circuit.clear()
         elif cmd == "status":
             self._print_status()
         elif cmd == "help":

@@ -35,7 +35,7 @@ _ACTUATOR = (FaultKind.OUTPUT_OFF, FaultKind.PELTIER_OPEN, FaultKind.COMPLIANCE)
 class FaultInjectingDriver:
     def __init__(self, inner: Driver, injections: Sequence[Injection],
                  sleep: Callable[[float], None] | None = None,
-                 excitation_V: float = 2.5) -> None:
+                 excitation_V: float = 2.5, record_writes: bool = True) -> None:
         self.inner = inner
         self.injections = tuple(injections)
         self.sleep = sleep or (lambda s: None)
@@ -45,7 +45,9 @@ class FaultInjectingDriver:
         self.disconnected = False
         self._out = RawSample()
         self._last_good = RawSample()
-        self.writes: list[float] = []  # every current written, for assertions
+        # every current written, for assertions (off in a long-running emulator)
+        self.writes: list[float] = []
+        self._record_writes = record_writes
         self.commanded_A = 0.0  # the last current written (what the loop asked for)
         self._actuator: Injection | None = None  # the actuator fault of the last read
 
@@ -129,12 +131,14 @@ class FaultInjectingDriver:
     def write(self, current_A: float) -> None:
         if self.disconnected:
             raise DriverError("injected disconnect: port gone")
-        self.writes.append(current_A)
+        if self._record_writes:
+            self.writes.append(current_A)
         self.inner.write(self._driven(current_A))
         self.commanded_A = current_A
 
     def safe(self) -> None:
-        self.writes.append(0.0)
+        if self._record_writes:
+            self.writes.append(0.0)
         self.commanded_A = 0.0
         self.inner.safe()
 

@@ -282,8 +282,8 @@ class ActuatorCheck(Check):
             return (f"wrong range: {what}, 1e{round(decades):+d} of it: the source's range or "
                     "the read-back's scale is off by that factor")
         if abs(m) < abs(cmd):
-            return (f"wrong range: {what}: the source delivers less without reporting "
-                    "compliance (its range or limit below the command)")
+            return (f"wrong range: {what}: the source delivers less and does not say why (its "
+                    "range or limit below the command, or a compliance it does not report)")
         return f"mismatch: {what}"
 
 
