@@ -126,7 +126,8 @@ class TickRecord:
         self.t_s = self.reference = 0.0
         self.deflection_self_um = self.deflection_actual_um = 0.0
         self.resistance_ohm = self.temperature_C = 0.0
-        # the law's output, the disturbance added, and the current commanded (both, limited)
+        # the law's output, the disturbance added to it, and the current commanded (their
+        # sum after the output limiter)
         self.controller_A = self.noise_A = self.current_cmd_A = 0.0
         # the current the driver measured with this tick's sample (the previous command's
         # response; NaN from a driver that cannot measure it)
@@ -271,6 +272,7 @@ class ControlCycle:
             raw = self.driver.read()
         except DriverError as exc:
             rec.io_s = time.perf_counter() - started
+            rec.current_meas_A = math.nan  # no sample, no measurement
             return self._tripped(rec, Fault(sf.DRIVER, f"driver read failed: {exc}"), started)
         rec.io_s = time.perf_counter() - started
 
@@ -360,7 +362,7 @@ class ControlCycle:
         return rec
 
     def trip_after_tick(self, fault: Fault) -> None:
-        """A fault found after tick's row was written (the scheduler's overrun): the safe
+        """A fault found after the tick's row was written (the scheduler's overrun): the safe
         state, and the run's record gets a row for the same tick saying so (zero current,
         FLAG_TRIPPED), so a record never ends on a driving row without its reason."""
         if self.state == FAULTED:
