@@ -172,7 +172,7 @@ def _driving(drv: SerialDriver, board: Emulator, current_A: float, timeout_s: fl
 # the flashed firmware: its DAC drives the plant, its current monitor (ADS1115) reads it back.
 LIFECYCLE = (conformance.open_leaves_zero_current, conformance.read_returns_finite_samples,
              conformance.write_is_reported_and_safe_zeroes_it,
-             conformance.write_after_safe_drives_again)
+             conformance.write_after_safe_drives_again, conformance.measured_current_is_measured)
 
 
 @pytest.mark.parametrize("check", LIFECYCLE, ids=conformance.check_id)
@@ -180,7 +180,11 @@ def test_the_firmware_conforms_in_its_lifecycle_and_measured_current(
         board: Emulator, check: Callable[[conformance.Harness], None]) -> None:
     check(conformance.Harness(
         make=lambda: _driver(board, open_=False), wait=lambda s: time.sleep(0.05),
-        output_A=lambda d: _status(board, 0.12)["current_A"], settle_reads=10))
+        output_A=lambda d: _status(board, 0.12)["current_A"], settle_reads=10,
+        # the output stage off behind the driver (board-sim's circuit fault): the DAC still
+        # commanded, the current monitor must read none
+        stop_output=lambda d: board.command("output-off"),
+        restore_output=lambda d: board.command("circuit-ok")))
 
 
 @pytest.mark.parametrize("fault, flag, words", [
