@@ -66,7 +66,7 @@ def test_stop_ramps_to_zero_within_the_slew_limit() -> None:
     _at_tick(h, 400, "stop")
     h.runner.run(until=lambda c: c.state == IDLE and c.rec.k > 400, max_ticks=1000)
     assert h.outcomes[-1][0] == "stopped"
-    at_stop = [r["current_A"] for r in h.records if r["k"] >= 400]
+    at_stop = [r["current_cmd_A"] for r in h.records if r["k"] >= 400]
     assert at_stop[0] < -0.3
     steps = [abs(b - a) for a, b in zip(at_stop, at_stop[1:], strict=False)]
     assert max(steps) <= SafetyConfig().slew_limit_A_per_s * 0.125 + 1e-12
@@ -80,7 +80,7 @@ def test_abort_zeroes_the_current_at_once() -> None:
     _at_tick(h, 200, "abort")
     h.runner.run(until=lambda c: c.state == IDLE and c.rec.k > 200, max_ticks=400)
     assert h.outcomes[-1][0] == "aborted"
-    assert h.records[-1]["k"] == 200 and h.records[-1]["current_A"] < -0.3
+    assert h.records[-1]["k"] == 200 and h.records[-1]["current_cmd_A"] < -0.3
     assert h.driver.writes[201] == 0.0  # safe() at the start of tick 201, before anything else
     assert h.driver.inner.rig.thermal.current_A == 0.0
 
@@ -111,7 +111,7 @@ def test_every_fault_trips_to_zero_current_in_the_same_tick(injection: Injection
     assert h.cycle.fault is not None and h.cycle.fault.code == code
     assert h.outcomes[-1][0] == "faulted" and h.outcomes[-1][1].code == code
     trip = h.records[-1]
-    assert trip["flags"] & 4 and trip["current_A"] == 0.0
+    assert trip["flags"] & 4 and trip["current_cmd_A"] == 0.0
     # nothing but zero was written from the faulting tick on, and the source is at zero
     assert h.driver.writes[-1] == 0.0
     assert h.driver.inner.rig.thermal.current_A == 0.0
@@ -146,6 +146,46 @@ def test_consecutive_overruns_trip_the_scheduler_fault() -> None:
     assert h.cycle.fault.code == sf.SCHEDULER
     assert h.runner.scheduler.stats.overruns >= 3
     assert h.driver.inner.rig.thermal.current_A == 0.0
+    # the record says why it stopped driving: a row for the tripping tick, at zero current
+    trip, before = h.records[-1], h.records[-2]
+    assert trip["flags"] == 4 and trip["current_cmd_A"] == trip["controller_A"] == 0.0
+    assert trip["state"] == FAULTED and trip["k"] == before["k"]  # the same tick, after its row
+    assert before["current_cmd_A"] != 0.0 and not before["flags"] & 4
+    assert h.outcomes[-1][1].code == sf.SCHEDULER
+
+
+def test_the_tripped_flag_marks_the_tick_that_tripped_not_the_latched_ones() -> None:
+    # over temperature for good: every later tick fails the check again, latched
+    h = harness([Injection("hot", at_read=30, reads=10**6,
+                           value=rtd_resistance(RIG.channels.rtd, 95.0))])
+    rows: list[tuple[int, int, str]] = []
+    h.cycle.listeners.append(lambda rec: rows.append((rec.k, rec.flags, rec.state)))
+    h.start()
+    h.runner.run(max_ticks=40)
+    assert h.cycle.state == FAULTED and h.cycle.fault.code == sf.OVER_TEMPERATURE
+    assert [k for k, flags, _ in rows if flags & 4] == [30]
+    assert all(state == FAULTED for k, _, state in rows if k >= 30)
+
+
+def test_a_failed_write_records_the_ticks_io_time_with_its_row() -> None:
+    h = harness()
+    recorded: list[float] = []
+    slow = 0.02
+    real_write = h.driver.write
+
+    def write(current_A: float) -> None:
+        if h.cycle.rec.k == 10:
+            time.sleep(slow)
+            raise DriverError("port gone")
+        real_write(current_A)
+
+    h.driver.write = write  # type: ignore[method-assign]
+    run = ActiveRun(program=ConstantProgram(duration_s=60.0), law=TestPI(),
+                    record=lambda rec: recorded.append(rec.io_s), name="test")
+    h.cycle.submit(Request("start", run))
+    h.runner.run(until=lambda c: c.state == FAULTED, max_ticks=20)
+    assert h.cycle.fault.code == sf.DRIVER and h.cycle.rec.k == 10
+    assert recorded[-1] >= slow and recorded[-1] == h.cycle.rec.io_s  # the row's and returned
 
 
 def test_single_overrun_skips_whole_periods_without_faulting() -> None:
@@ -290,10 +330,10 @@ def test_record_io_error_trips_to_zero_current_in_the_same_tick(err: int) -> Non
     assert failed_at == [40]  # the refused row ended the run: no second attempt
     # the tick whose row was refused is the tick that zeroed the current
     assert h.cycle.rec.k == 40 and h.runner.ticks == 41
-    assert h.records[-1]["current_A"] != 0.0  # it was driving current before
+    assert h.records[-1]["current_cmd_A"] != 0.0  # it was driving current before
     assert h.driver.writes[-1] == 0.0
     assert h.driver.inner.rig.thermal.current_A == 0.0
-    assert h.cycle.rec.current_A == 0.0 and h.cycle.rec.flags & 4
+    assert h.cycle.rec.current_cmd_A == 0.0 and h.cycle.rec.flags & 4
     # the loop goes on (idle, interlocks live) instead of crashing
     h.runner.run(max_ticks=20)
     assert h.cycle.state == FAULTED and h.driver.writes[-1] == 0.0

@@ -304,26 +304,26 @@ class BoardSim(PtyEmulator):
         if not self.io.active:
             return
         try:
-            self.inner.write(self.current_A)
+            self.circuit.write(self.current_A)
         except DriverError:
             self.io.inner_errors += 1
-            self.inner.safe()
+            self.circuit.safe()
 
     def _zero_plant(self) -> None:
         self.drive = False
         if self.io.active:
-            self.inner.safe()
+            self.circuit.safe()
 
     def _send_analog(self) -> None:
         try:
-            s = self.inner.read()
+            s = self.circuit.read()
         except DriverError:
             self.io.inner_errors += 1  # a dead front end reads at the rails
             self._to_harness({"analog": {"film_V": 99.0, "rtd_ohm": 1e6, "psd_V": 99.0,
                                          "current_A": 99.0}})
             return
         self._to_harness({"analog": {"film_V": s.film_V, "rtd_ohm": s.rtd_ohm,
-                                     "psd_V": s.psd_V, "current_A": s.current_A}})
+                                     "psd_V": s.psd_V, "current_A": s.current_meas_A}})
 
     # -- the link and commands -----------------------------------------------------
 

@@ -11,7 +11,10 @@ transitions are data (`TRANSITIONS`, `REQUESTS` below):
     any --fault--> faulted (zero current at once, latched) --reset--> idle    "faulted"
 
 A tick whose row the run record refuses (disk full, I/O error) trips the
-`record_io` fault in that tick, like a measured fault.
+`record_io` fault in that tick, like a measured fault. A fault found after the
+tick's row was written (the scheduler's overrun fault) adds a row for the same
+tick: zero current, FLAG_TRIPPED (`trip_after_tick`). FLAG_TRIPPED marks the
+tick that tripped, not the ticks of a latched fault after it.
 
 Requests from other threads (`submit`) are queued and applied at the start of
 the next tick, so the loop never shares mutable state under a lock.
@@ -115,15 +118,20 @@ class TickRecord:
     """Everything one tick saw and did; one object reused every tick."""
 
     __slots__ = ("k", "t_s", "reference", "deflection_self_um", "deflection_actual_um",
-                 "resistance_ohm", "temperature_C", "controller_A", "noise_A", "current_A",
-                 "lateness_s", "compute_s", "io_s", "flags", "state")
+                 "resistance_ohm", "temperature_C", "controller_A", "noise_A", "current_cmd_A",
+                 "current_meas_A", "lateness_s", "compute_s", "io_s", "flags", "state")
 
     def __init__(self) -> None:
         self.k = 0
         self.t_s = self.reference = 0.0
         self.deflection_self_um = self.deflection_actual_um = 0.0
         self.resistance_ohm = self.temperature_C = 0.0
-        self.controller_A = self.noise_A = self.current_A = 0.0
+        # the law's output, the disturbance added to it, and the current commanded (their
+        # sum after the output limiter)
+        self.controller_A = self.noise_A = self.current_cmd_A = 0.0
+        # the current the driver measured with this tick's sample (the previous command's
+        # response; NaN from a driver that cannot measure it)
+        self.current_meas_A = 0.0
         self.lateness_s = self.compute_s = 0.0
         self.io_s = 0.0  # of compute_s, the time inside driver.read and driver.write
         self.flags = 0
@@ -264,12 +272,16 @@ class ControlCycle:
             raw = self.driver.read()
         except DriverError as exc:
             rec.io_s = time.perf_counter() - started
+            rec.current_meas_A = math.nan  # no sample, no measurement
             return self._tripped(rec, Fault(sf.DRIVER, f"driver read failed: {exc}"), started)
         rec.io_s = time.perf_counter() - started
 
         # 2. raw channels -> engineering units
         s.t_s = t_s
-        s.current_A = self.limiter.last  # being applied while this sample was taken
+        s.current_A = self.limiter.last  # commanded while this sample was taken
+        s.current_prev_A = self.limiter.before
+        s.current_meas_A = rec.current_meas_A = raw.current_meas_A
+        s.flags = raw.flags
         s.film_V, s.psd_V, s.rtd_ohm = raw.film_V, raw.psd_V, raw.rtd_ohm
         s.resistance_ohm = divider_resistance(self.ch.divider, raw.film_V)
         s.temperature_C = rtd_temperature(self.ch.rtd, raw.rtd_ohm)
@@ -326,25 +338,47 @@ class ControlCycle:
         if applied != command + noise:
             rec.flags |= FLAG_CLAMPED
         if run is not None and run.law is not None and self.state == RUNNING:
-            run.law.applied(applied - noise)  # what the law actually got, for anti-windup
+            # what the law actually got, for anti-windup: the measured current while it has
+            # not followed the command for more than a tick (the integrator must not wind up
+            # against a source that does not drive; one glitched reading changes nothing),
+            # else what the loop applies
+            actuator = self.safety.actuator
+            if actuator is not None and actuator.since_s < t_s:
+                run.law.applied(s.current_meas_A - noise)
+            else:
+                run.law.applied(applied - noise)
 
         # 8. write
         write_started = time.perf_counter()
         try:
             self.driver.write(applied)
         except DriverError as exc:
+            rec.io_s += time.perf_counter() - write_started  # before the row is recorded
             return self._tripped(rec, Fault(sf.DRIVER, f"driver write failed: {exc}"), started)
-        finally:
-            rec.io_s += time.perf_counter() - write_started
+        rec.io_s += time.perf_counter() - write_started
         self._finish(rec, command, noise, applied, started)
         if self.state == STOPPING and applied == 0.0:
             self._end("stopped", None)  # after recording: the run's last row is the zero
         return rec
 
+    def trip_after_tick(self, fault: Fault) -> None:
+        """A fault found after the tick's row was written (the scheduler's overrun): the safe
+        state, and the run's record gets a row for the same tick saying so (zero current,
+        FLAG_TRIPPED), so a record never ends on a driving row without its reason."""
+        if self.state == FAULTED:
+            self.trip(fault)
+            return
+        rec = self.rec
+        rec.flags = FLAG_TRIPPED
+        rec.controller_A = rec.noise_A = rec.current_cmd_A = 0.0
+        rec.state = FAULTED
+        self.trip(fault, rec)
+
     def _tripped(self, rec: TickRecord, fault: Fault, started: float) -> TickRecord:
-        rec.flags |= FLAG_TRIPPED
+        if self.state != FAULTED:  # this tick trips; a latched fault's ticks do not
+            rec.flags |= FLAG_TRIPPED
         # the faulting tick's row, as the run's record gets it
-        rec.controller_A = rec.noise_A = rec.current_A = 0.0
+        rec.controller_A = rec.noise_A = rec.current_cmd_A = 0.0
         rec.state = FAULTED
         rec.compute_s = time.perf_counter() - started
         self.trip(fault, rec)
@@ -353,12 +387,12 @@ class ControlCycle:
     def _record_failed(self, rec: TickRecord, exc: OSError) -> None:
         self.trip(Fault(sf.RECORD_IO, f"run record not written: {exc}"))
         rec.flags |= FLAG_TRIPPED
-        rec.controller_A = rec.noise_A = rec.current_A = 0.0
+        rec.controller_A = rec.noise_A = rec.current_cmd_A = 0.0
         rec.state = self.state
 
     def _finish(self, rec: TickRecord, command: float, noise: float, applied: float,
                 started: float, record: bool = True) -> TickRecord:
-        rec.controller_A, rec.noise_A, rec.current_A = command, noise, applied
+        rec.controller_A, rec.noise_A, rec.current_cmd_A = command, noise, applied
         rec.state = self.state
         rec.compute_s = time.perf_counter() - started
         run = self.run
