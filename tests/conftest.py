@@ -41,10 +41,24 @@ SLOW_FIXTURES = frozenset({
 })
 
 
+
+
+# Longest first (under pytest-xdist --dist loadgroup a group goes to one worker as a whole):
+# the two containers' groups are scheduled before everything else, so neither starts last.
+FIRST_GROUPS = ("fresh-machine", "service")
+
+
+@pytest.hookimpl(trylast=True)  # after the folders' conftests have marked their items
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+
+    def rank(item: pytest.Item) -> int:
+        mark = item.get_closest_marker("xdist_group")
+        group = mark.args[0] if mark and mark.args else None
+        return FIRST_GROUPS.index(group) if group in FIRST_GROUPS else len(FIRST_GROUPS)
+    items.sort(key=rank)
 
 
 # The closing table of the test run: each tier's tests, their summed time and the wall span from

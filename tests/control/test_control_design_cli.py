@@ -86,10 +86,15 @@ def test_controllers_go_next_to_the_config(capsys: pytest.CaptureFixture[str],
     _, out = _run(["design", "--controller", "hinf-integral", "--json", "--config", str(rig)],
                   capsys)
     assert Path(json.loads(out)["saved_to"]) == tmp_path / "etc" / "ctl" / "hinf-integral.yaml"
-    # with no config at all: ./config/controllers, the paper's setup
+    # with no config at all: the built-in rig (the paper's setup), whose own controller this
+    # design is: nothing is written, into the package or here
+    from vo2rig.config.builtin import defaults_dir
+
     _, out = _run(["design", "--controller", "hinf", "--json"], capsys)
-    assert Path(json.loads(out)["saved_to"]) == Path("config/controllers/hinf.yaml")
-    assert (tmp_path / "config" / "controllers" / "hinf.yaml").exists()
+    report = json.loads(out)
+    assert Path(report["saved_to"]) == defaults_dir() / "controllers" / "hinf.yaml"
+    assert report["file_written"] is False
+    assert not (tmp_path / "config").exists()
 
 
 @pytest.mark.slow

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -81,7 +82,19 @@ class Board:
 def checkout_files() -> list[str]:
     out = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO,
                          capture_output=True, check=True).stdout.decode()
-    return [f for f in out.split("\0") if f and (REPO / f).is_file()]
+    return [f for f in out.split("\0") if f and ((REPO / f).is_file() or (REPO / f).is_symlink())]
+
+
+def copy_checkout(dest: Path) -> None:
+    """The checkout's files into `dest` as a clone has them: modes kept, links as links
+    (`config` -> `vo2rig/defaults`)."""
+    for f in checkout_files():
+        src, to = REPO / f, dest / f
+        to.parent.mkdir(parents=True, exist_ok=True)
+        if src.is_symlink():
+            os.symlink(os.readlink(src), to)
+        else:
+            shutil.copy2(src, to)
 
 
 class Service:

@@ -27,7 +27,7 @@ from _service_fixture import (
     REPO,
     Board,
     Service,
-    checkout_files,
+    copy_checkout,
 )
 from _service_install import install_script
 from _service_root import CACHE, booted, ensure_root, missing_tools
@@ -54,13 +54,12 @@ class _Notes:
 _not_run, _ran = _Notes("not-run"), _Notes("ran")
 
 
-def pytest_sessionstart(session: pytest.Session) -> None:
-    if not hasattr(session.config, "workerinput"):  # the controller (or a run without xdist)
-        shutil.rmtree(NOTES, ignore_errors=True)
 HOST_CA = "/etc/ssl/certs/ca-certificates.crt"
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    if not hasattr(config, "workerinput"):  # the controller (or a run without xdist)
+        shutil.rmtree(NOTES, ignore_errors=True)
     config.addinivalue_line("markers", "service: boots systemd in a container (root, "
                             "debootstrap, systemd-nspawn); part of `make test`")
 
@@ -140,10 +139,7 @@ def service(service_available: None) -> Iterator[Service]:
                   check=True)
             # the checkout, as the lab engineer has it: in their home directory
             dest = c.root / "home" / LAB_USER / "vo2rig"
-            for f in checkout_files():
-                (dest / f).parent.mkdir(parents=True, exist_ok=True)
-                (dest / f).write_bytes((REPO / f).read_bytes())
-                (dest / f).chmod((REPO / f).stat().st_mode & 0o777)
+            copy_checkout(dest)
             # `make dist` as the lab engineer runs it: the wheel of the commit under test,
             # which the README's install section installs (built here, with the lock's tools)
             subprocess.run([sys.executable, "-m", "build", "--no-isolation", "--wheel",

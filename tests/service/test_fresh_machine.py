@@ -24,7 +24,7 @@ from typing import Any
 import pytest
 
 from _lockfile import LOCK, differences, pins
-from _service_fixture import ARTIFACTS, REPO, checkout_files
+from _service_fixture import ARTIFACTS, REPO, copy_checkout
 from _service_root import CACHE, Container, booted, ensure_root
 
 HOST_CA = "/etc/ssl/certs/ca-certificates.crt"
@@ -52,10 +52,7 @@ def fresh(service_available: None) -> Iterator[Container]:
             if Path(HOST_CA).is_file():  # the network's certificate authorities, as the host
                 c.write(HOST_CA, Path(HOST_CA).read_text())
                 c.write("/etc/pip.conf", f"[global]\ncert = {HOST_CA}\n")
-            dest = c.root / HOME.lstrip("/")
-            for f in checkout_files():
-                (dest / f).parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(REPO / f, dest / f)
+            copy_checkout(c.root / HOME.lstrip("/"))
             yield c
     finally:
         shutil.rmtree(work, ignore_errors=True)
