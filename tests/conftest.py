@@ -86,3 +86,32 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
         if tier in spans:
             a, b, total, n = spans[tier]
             terminalreporter.write_line(f"{tier:12s} {n:5.0f} {total:10.1f} {b - a:13.1f}")
+
+
+# The package's built-in rig directory is what the wheel ships: no test may change it (a test
+# that designs or calibrates on the built-in rig would). Checked over the whole run.
+DEFAULTS = REPO / "vo2rig" / "defaults"
+_defaults_before: dict[str, bytes] = {}
+
+
+def _defaults_files() -> dict[str, bytes]:
+    return {str(p.relative_to(DEFAULTS)): p.read_bytes() for p in sorted(DEFAULTS.rglob("*"))
+            if p.is_file() and "__pycache__" not in p.parts}
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    if not hasattr(session.config, "workerinput"):
+        _defaults_before.update(_defaults_files())
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    if hasattr(session.config, "workerinput") or not _defaults_before:
+        return
+    after = _defaults_files()
+    changed = sorted(k for k in {*after, *_defaults_before}
+                     if after.get(k) != _defaults_before.get(k))
+    if changed:
+        session.config.get_terminal_writer().line(
+            f"the tests changed the package's defaults (vo2rig/defaults): {', '.join(changed)}",
+            red=True, bold=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -86,15 +86,18 @@ def test_controllers_go_next_to_the_config(capsys: pytest.CaptureFixture[str],
     _, out = _run(["design", "--controller", "hinf-integral", "--json", "--config", str(rig)],
                   capsys)
     assert Path(json.loads(out)["saved_to"]) == tmp_path / "etc" / "ctl" / "hinf-integral.yaml"
-    # with no config at all: the built-in rig (the paper's setup), whose own controller this
-    # design is: nothing is written, into the package or here
+    # with no config at all: the built-in rig (the paper's setup); a design that saves is
+    # refused (the package's files are not a rig's), one that does not save runs
     from vo2rig.config.builtin import defaults_dir
+    from vo2rig.config.schema import ConfigError
 
-    _, out = _run(["design", "--controller", "hinf", "--json"], capsys)
-    report = json.loads(out)
-    assert Path(report["saved_to"]) == defaults_dir() / "controllers" / "hinf.yaml"
-    assert report["file_written"] is False
-    assert not (tmp_path / "config").exists()
+    before = (defaults_dir() / "controllers" / "hinf.yaml").read_bytes()
+    with pytest.raises(ConfigError, match="vo2rig init DIR"):
+        _run(["design", "--controller", "hinf", "--json"], capsys)
+    assert (defaults_dir() / "controllers" / "hinf.yaml").read_bytes() == before
+    _, out = _run(["design", "--controller", "pid", "--json"], capsys)
+    assert json.loads(out)["controller"] == "pid"
+    assert list(tmp_path.iterdir()) == [tmp_path / "etc"]
 
 
 @pytest.mark.slow

@@ -180,7 +180,7 @@ def test_batch_sweeps_equal_the_scalar_calibration_cycles(batch: _Batch,
     # asking for more (the limiter's clamp), and the batch stops its plant after that cycle
     # as `calibrate` stops (the other plants' cycles go on)
     major = batch.cycles["sweep"].samples
-    assert np.max(np.abs(major["current_A"][1])) == limit < np.max(
+    assert np.max(np.abs(major["current_cmd_A"][1])) == limit < np.max(
         np.abs(major["controller_A"][1]))
     assert not batch.cycles["sweep-forc"].completed[1]
     worst: dict[str, float] = {}

@@ -146,16 +146,22 @@ def test_update_keeps_no_memory(models: SensingModels, model: str) -> None:
         est.update(r)
     est.reset()
     many = rs * 4
-    tracemalloc.start()
-    try:
-        base, _ = tracemalloc.get_traced_memory()
-        for r in many:
-            est.update(r)
-        current, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert current - base < 512  # nothing kept: no history, no growing state
-    assert peak - base < 2048  # only transient floats (and the one fault message)
+    # the least of three passes: another thread of the process (pytest-xdist's I/O) may
+    # allocate while one is traced, never less
+    grown, peaked = [], []
+    for _ in range(3):
+        tracemalloc.start()
+        try:
+            base, _ = tracemalloc.get_traced_memory()
+            for r in many:
+                est.update(r)
+            current, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        grown.append(current - base)
+        peaked.append(peak - base)
+    assert min(grown) < 512  # nothing kept: no history, no growing state
+    assert min(peaked) < 2048  # only transient floats (and the one fault message)
 
 
 @settings(max_examples=examples(300), deadline=None)

@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_UNKNOWN, CliError
-from vo2rig.control.config import CONTROLLER_NAMES, ControlConfig
+from vo2rig.config.schema import ConfigError
+from vo2rig.control.config import CONTROLLER_NAMES, SYNTHESISED, ControlConfig
 
 
 def register(subparsers: Any) -> None:
@@ -52,7 +53,13 @@ def run(args: argparse.Namespace) -> int:
             f"unknown controller {name!r} (expected one of: {', '.join(CONTROLLER_NAMES)})",
             EXIT_UNKNOWN,
         )
-    cfg, base = _control_config(args.config)
+    cfg, base, builtin = _control_config(args.config)
+    if builtin and args.controllers_dir is None and name in (*SYNTHESISED, "cascade"):
+        # a design is saved: never into the installed package's own controllers
+        raise ConfigError("", "", f"design --controller {name} saves the controller, and the "
+                          f"built-in simulated rig belongs to the installed package: make a "
+                          f"rig directory with `vo2rig init DIR` and run this there, or pass "
+                          f"--controllers-dir DIR")
     controllers_dir = args.controllers_dir
     if controllers_dir is None:
         p = Path(cfg.controllers_dir)
@@ -109,15 +116,14 @@ def _design_cascade(args: argparse.Namespace, cfg: ControlConfig, controllers_di
     return 0
 
 
-def _control_config(explicit: str | None) -> tuple[ControlConfig, Path]:
-    """(control section of the whole, validated rig config; directory paths are relative to).
-
-    With no config anywhere this is the built-in simulated rig (the paper's setup), whose
-    controllers are the package's own: a design that matches one writes nothing."""
+def _control_config(explicit: str | None) -> tuple[ControlConfig, Path, bool]:
+    """(control section of the whole, validated rig config; the directory paths are relative
+    to; whether it is the built-in simulated rig, the paper's setup, found when there is no
+    config anywhere)."""
     from vo2rig.config.rig import load_config
 
     loaded = load_config(explicit)
-    return loaded.rig.control, loaded.path.parent
+    return loaded.rig.control, loaded.path.parent, loaded.builtin
 
 
 def _f(v: Any, fmt: str = ".4g", unit: str = "") -> str:
