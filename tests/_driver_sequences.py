@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 from vo2rig.clock import VirtualClock
 from vo2rig.drivers.base import Driver
+from vo2rig.experiments.bench import NoEstimator
 from vo2rig.loop import safety as sf
 from vo2rig.loop.config import SafetyConfig, SchedulerConfig
 from vo2rig.loop.cycle import FAULTED, ActiveRun, ControlCycle, Request
@@ -67,17 +68,6 @@ class Hold:
         return 0.0
 
 
-class _NoEstimator:
-    valid = True
-    fault: str | None = None
-
-    def reset(self) -> None:
-        pass
-
-    def update(self, resistance_ohm: float) -> float:
-        return float("nan")
-
-
 Ticks = list[tuple[int, str, float, float]]  # (k, state, commanded A, measured A)
 
 
@@ -89,7 +79,7 @@ def run_plan(driver: Driver, plan: Plan, channels: ChannelsConfig | None = None,
     `at_tick` runs more after the ticks it names (a fault of the rig, say)."""
     clock = VirtualClock()
     cfg = SafetyConfig(stuck_s=3600.0)  # a fake's constant samples are not a frozen ADC here
-    cycle = ControlCycle(driver, channels or ChannelsConfig(), _NoEstimator(),
+    cycle = ControlCycle(driver, channels or ChannelsConfig(), NoEstimator(),
                          Safety(cfg, self_sensing=False), OutputLimiter(cfg, PERIOD))
     runner = LoopRunner(cycle, Scheduler(clock, PERIOD, SchedulerConfig(freeze_gc=False)))
     at: dict[int, tuple[str, float]] = {}

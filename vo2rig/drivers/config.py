@@ -16,10 +16,12 @@ import dataclasses
 import enum
 import functools
 import importlib
-import importlib.metadata
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:
+    import importlib.metadata
 
 from vo2rig.config.schema import SEED_MAX, STAGE_MAX_C, STAGE_MIN_C, num
 
@@ -107,6 +109,10 @@ DRIVER_METHODS = ("open", "read", "write", "safe", "close", "health")
 @functools.cache
 def _scan_entry_points() -> tuple[importlib.metadata.EntryPoint, ...]:
     # one scan of the installed distributions per process (tens of ms each)
+    # imported here: scanning the installed distributions is only for the commands that open
+    # or list a driver, not for every start-up (`--help`, `status`)
+    import importlib.metadata
+
     return tuple(importlib.metadata.entry_points(group=DRIVER_GROUP))
 
 
