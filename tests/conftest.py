@@ -48,17 +48,25 @@ SLOW_FIXTURES = frozenset({
 FIRST_GROUPS = ("fresh-machine", "service")
 
 
-@pytest.hookimpl(trylast=True)  # after the folders' conftests have marked their items
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by the marks
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
 
-    def rank(item: pytest.Item) -> int:
-        mark = item.get_closest_marker("xdist_group")
-        group = mark.args[0] if mark and mark.args else None
-        return FIRST_GROUPS.index(group) if group in FIRST_GROUPS else len(FIRST_GROUPS)
-    items.sort(key=rank)
+
+class _LongestFirst:
+    @pytest.hookimpl(trylast=True)  # after the folders' conftests have put their groups
+    def pytest_collection_modifyitems(self, items: list[pytest.Item]) -> None:
+        def rank(item: pytest.Item) -> int:
+            mark = item.get_closest_marker("xdist_group")
+            group = mark.args[0] if mark and mark.args else None
+            return FIRST_GROUPS.index(group) if group in FIRST_GROUPS else len(FIRST_GROUPS)
+        items.sort(key=rank)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.pluginmanager.register(_LongestFirst(), "vo2rig-longest-first")
 
 
 # The closing table of the test run: each tier's tests, their summed time and the wall span from

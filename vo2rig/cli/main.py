@@ -19,8 +19,11 @@ from vo2rig.daemon.client import ClientError
 from vo2rig.drivers.base import DriverError
 from vo2rig.recording.writer import RecordError
 
-# Each module defines `register(subparsers)`, which adds its sub-commands and
-# sets `func(args) -> int` on them.
+# Each module defines `register(subparsers)`, which adds its sub-commands and sets
+# `func(args) -> int` on them. COMMANDS names the module of every sub-command, so a command
+# line that starts with one imports that module alone (start-up: the others import their
+# domains, from YAML to the emulators); `--help`, a bare `vo2rig` or a mistyped command build
+# the whole parser. tests/packaging/test_cli_table.py holds the table to what the modules add.
 COMMAND_MODULES = (
     "vo2rig.cli.init",
     "vo2rig.cli.listing",
@@ -40,21 +43,37 @@ COMMAND_MODULES = (
     "vo2rig.cli.instrument_emulator",
     "vo2rig.cli.web",
 )
+_CLI = "vo2rig.cli."
+COMMANDS = {
+    "init": _CLI + "init", "experiments": _CLI + "listing", "controllers": _CLI + "listing",
+    "check-config": _CLI + "check_config", "drivers": _CLI + "drivers", "plant": _CLI + "plant",
+    "calibrate": _CLI + "calibrate", "rig-check": _CLI + "rig_check",
+    "calibrate-psd": _CLI + "calibrate_psd", "design": _CLI + "design",
+    "simulate": _CLI + "simulate", "reproduce": _CLI + "reproduce", "report": _CLI + "reproduce",
+    "campaign": _CLI + "campaign", "family": _CLI + "campaign",
+    **{c: _CLI + "daemon" for c in ("daemon", "start", "stop", "abort", "reset", "status",
+                                    "runs", "watch")},
+    "bridge-emulator": _CLI + "bridge_emulator", "board-sim": _CLI + "board_sim",
+    "instrument-emulator": _CLI + "instrument_emulator", "web": _CLI + "web",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser: every sub-command, or only those of `command`'s module."""
     parser = argparse.ArgumentParser(
         prog="vo2rig", description="Self-sensing deflection control of a VO2 microbender."
     )
     parser.add_argument("--version", action=VersionAction)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
+    modules = (COMMANDS[command],) if command in COMMANDS else COMMAND_MODULES
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
