@@ -133,6 +133,27 @@ def test_a_bad_directory_is_one_error_of_the_api(tmp_path: Path) -> None:
         vo2rig.open_run(d)
 
 
+@pytest.mark.parametrize(("name", "content", "reason"), [
+    ("samples.csv", bytes(range(128, 256)) + bytes(range(72)), "not UTF-8 text"),
+    ("samples.csv", None, "a symlink"),
+    ("meta.json", None, "a symlink"),
+    ("meta.json", b"[1, 2]", "not a JSON object"),
+])
+def test_a_corrupt_or_linked_record_is_a_record_error(tmp_path: Path, name: str,
+                                                      content: bytes | None,
+                                                      reason: str) -> None:
+    d = _record(tmp_path / "r")
+    (d / name).unlink()
+    if content is None:  # a symlink to a file outside the record: never followed
+        (tmp_path / "secret").write_text('{"outcome": "SECRETMETA"}')
+        (d / name).symlink_to(tmp_path / "secret")
+    else:
+        (d / name).write_bytes(content)
+    with pytest.raises(vo2rig.RecordError, match=reason) as e:
+        vo2rig.open_run(d)
+    assert str(e.value).startswith(str(d / name)) and "SECRETMETA" not in str(e.value)
+
+
 def test_public_names_are_stable() -> None:
     assert {"connect", "simulate", "open_run", "Run", "RigClient", "RigError",
             "DaemonNotRunning", "Busy", "Faulted", "NotRunning", "UnknownName",

@@ -255,6 +255,35 @@ def test_a_torn_record_is_a_json_error(client: TestClient, tmp_path: Path) -> No
     error_of(client.get(f"/api/runs/{d.name}/samples", headers=AUTH), 422, "bad_record")
 
 
+SECRET = b'{"outcome": "SECRETMETA", "rms_error_um": 666}'
+
+
+@pytest.mark.parametrize("name", ["step.png", "meta.json", "metrics.json", "samples.csv"])
+def test_a_symlinked_file_of_a_record_is_never_served(client: TestClient, tmp_path: Path,
+                                                      name: str) -> None:
+    d = _record(tmp_path / "runs", "20260106T000000-step-hinf", 10)
+    (tmp_path / "secret").write_bytes(SECRET)
+    (d / name).unlink()
+    (d / name).symlink_to(tmp_path / "secret")
+    (d / "leak.png").symlink_to(tmp_path / "secret")
+    base = f"/api/runs/{d.name}"
+    for path in (f"{base}/files/leak.png", f"{base}/files/step.png"):
+        r = client.get(path, headers=AUTH)
+        if name == "step.png" or path.endswith("leak.png"):
+            assert "a symlink" in error_of(r, 404, "not_found") and b"SECRET" not in r.content
+    detail = client.get(base, headers=AUTH)
+    assert detail.status_code == 200 and b"SECRET" not in detail.content
+    assert "leak.png" not in detail.json()["figures"]
+    samples = client.get(f"{base}/samples", headers=AUTH)
+    assert b"SECRET" not in samples.content
+    if name in ("meta.json", "metrics.json"):
+        assert "a symlink" in detail.json()[name.split(".")[0]]["unreadable"]
+    if name == "meta.json":
+        assert detail.json()["summary"]["outcome"] == "unreadable"
+    if name != "step.png":
+        assert "a symlink" in error_of(samples, 422, "bad_record")
+
+
 def test_experiment_list_has_parameters(client: TestClient) -> None:
     body = client.get("/api/experiments", headers=AUTH).json()
     step = next(e for e in body["experiments"] if e["name"] == "step")

@@ -18,16 +18,18 @@ import contextlib
 import datetime as dt
 import errno
 import fcntl
-import json
 import os
 import shutil
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from vo2rig.config.schema import ConfigError
+from vo2rig.recording.files import open_record_file, read_record_json
 from vo2rig.recording.writer import LOCK_NAME, RESERVE_NAME, TMP_PREFIX, atomic_write_json
 
 INTERRUPTED = "interrupted"
+UNREADABLE = "unreadable"  # the outcome listed for a record whose meta.json cannot be read
 _TAIL_BYTES = 4096  # enough for the last rows of samples.csv
 
 Log = Callable[..., None]
@@ -57,7 +59,7 @@ def owner() -> dict[str, Any]:
 def is_live(run_dir: Path) -> bool:
     """True while a process holds the record's writer lock."""
     try:
-        fd = os.open(run_dir / LOCK_NAME, os.O_RDONLY | os.O_CLOEXEC)
+        fd = os.open(run_dir / LOCK_NAME, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
     except OSError:
         return False  # no lock file: no writer ever held one (or it is gone)
     try:
@@ -70,14 +72,16 @@ def is_live(run_dir: Path) -> bool:
 
 
 def _read_meta(run_dir: Path) -> dict[str, Any] | None:
+    """meta.json; None when there is none; {UNREADABLE: reason} when it cannot be read
+    (a symlink, which is never followed, or not a JSON object)."""
     try:
-        with open(run_dir / "meta.json", "rb") as f:
-            meta = json.load(f)
-    except FileNotFoundError:
+        meta = read_record_json(run_dir / "meta.json")
+    except ConfigError as exc:
+        return {UNREADABLE: str(exc)}
+    if meta is None:
         return None
-    except (OSError, ValueError):
-        return {}
-    return meta if isinstance(meta, dict) else {}
+    return meta if isinstance(meta, dict) else {
+        UNREADABLE: f"{run_dir / 'meta.json'}: corrupt: not a JSON object"}
 
 
 def _record_names(runs_dir: Path) -> list[str]:
@@ -93,7 +97,10 @@ def _record_names(runs_dir: Path) -> list[str]:
 
 
 def outcome_of(run_dir: Path, meta: Mapping[str, Any]) -> str | None:
-    """The recorded outcome; None while the run is live; `interrupted` when it died."""
+    """The recorded outcome; None while the run is live; `interrupted` when it died;
+    `unreadable` when its meta.json cannot be read."""
+    if UNREADABLE in meta:
+        return UNREADABLE
     outcome = meta.get("outcome")
     if outcome is not None:
         return str(outcome)
@@ -105,6 +112,12 @@ def outcome_of(run_dir: Path, meta: Mapping[str, Any]) -> str | None:
 
 
 def summary(run_dir: Path, meta: Mapping[str, Any]) -> dict[str, Any]:
+    """One line of the catalogue; a record whose meta.json cannot be read has the outcome
+    `unreadable` and the reason under `unreadable` (none of its metadata is shown)."""
+    if UNREADABLE in meta:
+        return {"run_dir": str(run_dir), "run_id": run_dir.name, "experiment": None,
+                "controller": None, "started": None, "ended": None, "outcome": UNREADABLE,
+                "fault": None, UNREADABLE: str(meta[UNREADABLE])}
     return {
         "run_dir": str(run_dir), "run_id": run_dir.name,
         "experiment": (meta.get("experiment") or {}).get("name"),
@@ -132,7 +145,7 @@ def list_runs(runs_dir: Path, limit: int | None = None, offset: int = 0,
         if skip or meta is None:
             # a record has meta.json or samples.csv (an empty name reservation, a stray
             # directory has neither); records skipped by the offset are only checked so
-            if not ((d / "meta.json").exists() or (d / "samples.csv").exists()):
+            if not any(os.path.lexists(d / n) for n in ("meta.json", "samples.csv")):
                 continue
             if skip:
                 skip -= 1
@@ -146,12 +159,15 @@ def list_runs(runs_dir: Path, limit: int | None = None, offset: int = 0,
 def last_sample_t_s(run_dir: Path) -> float | None:
     """t_s of the last complete row of samples.csv (reads only the file's tail)."""
     try:
-        with open(run_dir / "samples.csv", "rb") as f:
+        f = open_record_file(run_dir / "samples.csv")
+        if f is None:
+            return None
+        with f:
             f.seek(0, os.SEEK_END)
             size = f.tell()
             f.seek(max(0, size - _TAIL_BYTES))
             tail = f.read()
-    except OSError:
+    except (OSError, ConfigError):
         return None
     lines = tail.split(b"\n")
     complete = lines[:-1]  # the text after the last newline is a torn row
@@ -188,10 +204,10 @@ def mark_interrupted(runs_dir: Path, log: Log | None = None) -> list[str]:
         if e.name.startswith(".") or not e.is_dir(follow_symlinks=False):
             continue
         meta = _read_meta(d)
-        if meta is None or meta.get("outcome") is not None or is_live(d):
-            continue
+        if meta is None or UNREADABLE in meta or meta.get("outcome") is not None or is_live(d):
+            continue  # an unreadable meta.json is left as it is, for people to look at
         meta = _read_meta(d)  # read after the lock was free: final if the writer finished
-        if meta is None or meta.get("outcome") is not None:
+        if meta is None or UNREADABLE in meta or meta.get("outcome") is not None:
             continue
         last_write = None
         with contextlib.suppress(OSError):

@@ -5,7 +5,6 @@ read as `current_cmd_A`, beside a `current_meas_A` of NaN (those records measure
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from vo2rig.config.schema import ConfigError
+from vo2rig.recording.files import read_record_json, read_record_text
 
 
 @dataclass(frozen=True)
@@ -32,12 +32,13 @@ class RunData:
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
-    if not path.exists():
-        return None
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(str(path), "", f"unreadable run metadata: {exc}") from None
+        doc = read_record_json(path)
+    except ConfigError as exc:
+        raise ConfigError(exc.source, "", f"unreadable run metadata: {exc.detail}") from None
+    if doc is not None and not isinstance(doc, dict):
+        raise ConfigError(str(path), "", "unreadable run metadata: not a JSON object")
+    return doc
 
 
 def _current_columns(samples: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -53,13 +54,16 @@ def _current_columns(samples: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def load_run(run_dir: str | Path) -> RunData:
-    """Load a run directory; a truncated last line (a crash mid-write) is dropped."""
+    """Load a run directory; a truncated last line (a crash mid-write) is dropped.
+
+    Raises one ConfigError naming the file when there is no samples.csv or a file of the
+    record is a symlink (never followed)."""
     run_dir = Path(run_dir)
     samples_path = run_dir / "samples.csv"
-    try:
-        text = samples_path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(str(samples_path), "", "no samples.csv: not a run directory") from None
+    source = str(samples_path)
+    text = read_record_text(samples_path)
+    if text is None:
+        raise ConfigError(source, "", "no samples.csv: not a run directory")
     lines = text.split("\n")
     header = lines[0].split(",")
     body = [ln for ln in lines[1:] if ln]
@@ -70,7 +74,7 @@ def load_run(run_dir: str | Path) -> RunData:
     rows = [ln.split(",") for ln in body]
     bad = [i for i, r in enumerate(rows) if len(r) != len(header)]
     if bad:
-        raise ConfigError(str(samples_path), f"line {bad[0] + 2}",
+        raise ConfigError(source, f"line {bad[0] + 2}",
                           f"expected {len(header)} fields, got {len(rows[bad[0]])}")
     table = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
     samples = {name: table[:, i] for i, name in enumerate(header)}

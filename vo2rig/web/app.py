@@ -238,7 +238,7 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
                           "(at most 200), as the run list gives it")
         base = runs_dir()
         d = base / run_id
-        if not d.is_dir() or d.resolve().parent != base.resolve():
+        if d.is_symlink() or not d.is_dir() or d.resolve().parent != base.resolve():
             raise Refused(404, "unknown_run", f"no run {run_id!r} in {base}")
         return d
 
@@ -321,22 +321,25 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
                              "next_offset": offset + limit if len(page_) > limit else None})
 
     def _read_json(path: Path) -> Any:
+        from vo2rig.config.schema import ConfigError
+        from vo2rig.recording.files import read_record_json
+
         try:
-            return json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            return None
-        except (OSError, ValueError) as exc:
-            return {"unreadable": f"{path.name}: {exc}"}
+            return read_record_json(path)
+        except ConfigError as exc:  # a symlink (never followed), not JSON
+            return {"unreadable": f"{path.name}: {exc.detail}"}
 
     def _run_detail(d: Path) -> dict[str, Any]:
-        from vo2rig.recording.catalog import summary
+        from vo2rig.recording.catalog import UNREADABLE, summary
+        from vo2rig.recording.files import is_record_file
 
         meta = _read_json(d / "meta.json")
-        meta = meta if isinstance(meta, dict) else {}
-        figures = sorted(p.name for p in d.iterdir() if FILE_NAME.fullmatch(p.name))
+        meta = meta if isinstance(meta, dict) else {UNREADABLE: "meta.json: not a JSON object"}
+        figures = sorted(p.name for p in d.iterdir()
+                         if FILE_NAME.fullmatch(p.name) and is_record_file(p))
         return {"summary": summary(d, meta), "meta": meta,
                 "metrics": _read_json(d / "metrics.json"), "figures": figures,
-                "has_samples": (d / "samples.csv").is_file(),
+                "has_samples": is_record_file(d / "samples.csv"),
                 "report": importlib.util.find_spec("matplotlib") is not None}
 
     async def run_detail(request: Request) -> Response:
@@ -377,7 +380,7 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
         from vo2rig.experiments.report import report_figure
 
         try:
-            key = (d.name, (d / "samples.csv").stat().st_mtime)
+            key = (d.name, (d / "samples.csv").lstat().st_mtime)
         except OSError:
             raise Refused(404, "bad_record", f"run {d.name} has no samples.csv") from None
         with report_lock:
@@ -401,13 +404,27 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
         png = await run_in_threadpool(_report, d)
         return Response(png, media_type="image/png", headers={"Cache-Control": "no-cache"})
 
+    def _figure(d: Path, name: str) -> bytes:
+        from vo2rig.config.schema import ConfigError
+        from vo2rig.recording.files import read_record_bytes
+
+        try:
+            data = read_record_bytes(d / name)  # a symlink is refused, never followed
+        except ConfigError as exc:
+            raise Refused(404, "not_found", f"figure {name} in run {d.name}: "
+                          f"{exc.detail}") from None
+        if data is None:
+            raise Refused(404, "not_found", f"no figure {name!r} in run {d.name}")
+        return data
+
     async def run_file(request: Request) -> Response:
         d = record_dir(request.path_params["run_id"])
         name = request.path_params["name"]
         m = FILE_NAME.fullmatch(name)
-        if not m or not (d / name).is_file():
+        if not m:
             raise Refused(404, "not_found", f"no figure {name[:80]!r} in run {d.name}")
-        return FileResponse(d / name, media_type=_MEDIA[m.group(1)])
+        data = await run_in_threadpool(_figure, d, name)
+        return Response(data, media_type=_MEDIA[m.group(1)])
 
     async def _body(request: Request) -> dict[str, Any]:
         size = request.headers.get("content-length")
