@@ -135,6 +135,8 @@ def test_a_bad_directory_is_one_error_of_the_api(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("name", "content", "reason"), [
     ("samples.csv", bytes(range(128, 256)) + bytes(range(72)), "not UTF-8 text"),
+    ("samples.csv", b"", "empty, no header line"),
+    ("samples.csv", b"t_s,reference\n0,oops\n1,2\n", "line 2: corrupt: a field is not a"),
     ("samples.csv", None, "a symlink"),
     ("meta.json", None, "a symlink"),
     ("meta.json", b"[1, 2]", "not a JSON object"),
@@ -152,6 +154,14 @@ def test_a_corrupt_or_linked_record_is_a_record_error(tmp_path: Path, name: str,
     with pytest.raises(vo2rig.RecordError, match=reason) as e:
         vo2rig.open_run(d)
     assert str(e.value).startswith(str(d / name)) and "SECRETMETA" not in str(e.value)
+
+
+def test_a_header_only_record_has_an_empty_frame(tmp_path: Path) -> None:
+    d = _record(tmp_path / "r")
+    header = (d / "samples.csv").read_text().split("\n")[0]
+    (d / "samples.csv").write_text(header + "\n")
+    run = vo2rig.open_run(d)
+    assert len(run.data) == 0 and "t_s" in run.data.columns
 
 
 def test_public_names_are_stable() -> None:

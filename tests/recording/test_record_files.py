@@ -1,5 +1,5 @@
 """A run record's files are read only as regular files in the run directory: a symlink is
-refused (never followed) with one ConfigError naming it."""
+refused (never followed), a corrupt or empty samples.csv is one ConfigError naming it."""
 
 from __future__ import annotations
 
@@ -58,6 +58,30 @@ def test_load_run_refuses_a_symlinked_file_naming_it(tmp_path: Path, name: str) 
         load_run(d)
     assert e.value.source == str(d / name)
     assert "SECRETMETA" not in str(e.value) and "666" not in str(e.value)
+
+
+@pytest.mark.parametrize(("content", "reason"), [
+    (bytes(range(128, 256)) + bytes(range(72)), "corrupt: not UTF-8 text (byte 0)"),
+    (b"", "corrupt: empty, no header line"),
+    (b"\n\n", "corrupt: empty, no header line"),
+    (b"hello,world\n1,2\n", "line 1: corrupt: not a samples header (no t_s column)"),
+    (b"t_s,reference\n0.0,x\n0.1,2\n", "line 2: corrupt: a field is not a number"),
+    (b"t_s,reference\n0.0,1\n0.1\n0.2,2\n", "line 3: expected 2 fields, got 1"),
+])
+def test_a_corrupt_or_empty_samples_csv_is_one_error(tmp_path: Path, content: bytes,
+                                                      reason: str) -> None:
+    d = _record(tmp_path / "runs")
+    (d / "samples.csv").write_bytes(content)
+    with pytest.raises(ConfigError) as e:
+        load_run(d)
+    assert str(e.value).startswith(f"{d / 'samples.csv'}: {reason}")
+
+
+def test_a_header_only_record_is_read_with_no_rows(tmp_path: Path) -> None:
+    d = _record(tmp_path / "runs")
+    (d / "samples.csv").write_text("t_s,reference\n")
+    run = load_run(d)
+    assert len(run) == 0 and list(run.samples) == ["t_s", "reference"]
 
 
 def test_the_catalogue_lists_a_symlinked_meta_json_as_unreadable(tmp_path: Path) -> None:

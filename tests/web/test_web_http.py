@@ -284,6 +284,19 @@ def test_a_symlinked_file_of_a_record_is_never_served(client: TestClient, tmp_pa
         assert "a symlink" in error_of(samples, 422, "bad_record")
 
 
+@pytest.mark.parametrize(("content", "reason"), [
+    (bytes(range(128, 256)) + bytes(range(72)), "not UTF-8 text"),
+    (b"", "empty, no header line"),
+    (b"\x00garbage", "no t_s column"),
+])
+def test_a_corrupt_samples_csv_is_a_422_with_the_reason(client: TestClient, tmp_path: Path,
+                                                        content: bytes, reason: str) -> None:
+    d = _record(tmp_path / "runs", "20260107T000000-step-hinf", 10)
+    (d / "samples.csv").write_bytes(content)
+    assert reason in error_of(client.get(f"/api/runs/{d.name}/samples", headers=AUTH), 422,
+                              "bad_record")
+
+
 def test_experiment_list_has_parameters(client: TestClient) -> None:
     body = client.get("/api/experiments", headers=AUTH).json()
     step = next(e for e in body["experiments"] if e["name"] == "step")

@@ -171,7 +171,14 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
 def report_figure(run_dirs: Sequence[Path], out: Path, title: str = "") -> Path:
     import matplotlib.pyplot as plt
 
-    fig = build_report_figure([load_run(d) for d in run_dirs], title)
+    runs = [load_run(d) for d in run_dirs]
+    try:
+        fig = build_report_figure(runs, title)
+    except KeyError as exc:  # a record of another version, or a stray samples.csv
+        column = exc.args[0] if exc.args else ""
+        run = next((r for r in runs if column not in r.samples), runs[0] if runs else None)
+        where = str(run.path / "samples.csv") if run is not None else "report"
+        raise ConfigError(where, "", f"no column {column!r}, which the report draws") from None
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
     plt.close(fig)

@@ -53,11 +53,20 @@ def _current_columns(samples: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
+def _numbers(row: list[str]) -> bool:
+    try:
+        [float(x) for x in row]
+    except ValueError:
+        return False
+    return True
+
+
 def load_run(run_dir: str | Path) -> RunData:
     """Load a run directory; a truncated last line (a crash mid-write) is dropped.
 
-    Raises one ConfigError naming the file when there is no samples.csv or a file of the
-    record is a symlink (never followed)."""
+    Raises one ConfigError naming the file for anything that is not a readable record: no
+    samples.csv, a symlinked file (never followed), bytes that are not UTF-8 text, an empty
+    file or a header without `t_s`, a row of the wrong width or with a non-number."""
     run_dir = Path(run_dir)
     samples_path = run_dir / "samples.csv"
     source = str(samples_path)
@@ -65,7 +74,12 @@ def load_run(run_dir: str | Path) -> RunData:
     if text is None:
         raise ConfigError(source, "", "no samples.csv: not a run directory")
     lines = text.split("\n")
+    if not lines[0].strip():
+        raise ConfigError(source, "", "corrupt: empty, no header line")
     header = lines[0].split(",")
+    if "t_s" not in header:
+        raise ConfigError(source, "line 1", f"corrupt: not a samples header (no t_s column): "
+                          f"{lines[0][:60]!r}")
     body = [ln for ln in lines[1:] if ln]
     truncated = 0
     if body and (not text.endswith("\n") or len(body[-1].split(",")) != len(header)):
@@ -76,7 +90,11 @@ def load_run(run_dir: str | Path) -> RunData:
     if bad:
         raise ConfigError(source, f"line {bad[0] + 2}",
                           f"expected {len(header)} fields, got {len(rows[bad[0]])}")
-    table = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    try:
+        table = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    except ValueError:
+        line = next(i for i, r in enumerate(rows) if not _numbers(r))
+        raise ConfigError(source, f"line {line + 2}", "corrupt: a field is not a number") from None
     samples = {name: table[:, i] for i, name in enumerate(header)}
     if "current_A" in samples and "current_cmd_A" not in samples:  # record format 1 or 2
         samples = _current_columns(samples)
