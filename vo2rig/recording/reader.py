@@ -5,7 +5,6 @@ read as `current_cmd_A`, beside a `current_meas_A` of NaN (those records measure
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from vo2rig.config.schema import ConfigError
+from vo2rig.recording.files import read_record_json, read_record_text
 
 
 @dataclass(frozen=True)
@@ -32,12 +32,13 @@ class RunData:
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
-    if not path.exists():
-        return None
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(str(path), "", f"unreadable run metadata: {exc}") from None
+        doc = read_record_json(path)
+    except ConfigError as exc:
+        raise ConfigError(exc.source, "", f"unreadable run metadata: {exc.detail}") from None
+    if doc is not None and not isinstance(doc, dict):
+        raise ConfigError(str(path), "", "unreadable run metadata: not a JSON object")
+    return doc
 
 
 def _current_columns(samples: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -52,16 +53,33 @@ def _current_columns(samples: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
+def _numbers(row: list[str]) -> bool:
+    try:
+        [float(x) for x in row]
+    except ValueError:
+        return False
+    return True
+
+
 def load_run(run_dir: str | Path) -> RunData:
-    """Load a run directory; a truncated last line (a crash mid-write) is dropped."""
+    """Load a run directory; a truncated last line (a crash mid-write) is dropped.
+
+    Raises one ConfigError naming the file for anything that is not a readable record: no
+    samples.csv, a symlinked file (never followed), bytes that are not UTF-8 text, an empty
+    file or a header without `t_s`, a row of the wrong width or with a non-number."""
     run_dir = Path(run_dir)
     samples_path = run_dir / "samples.csv"
-    try:
-        text = samples_path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(str(samples_path), "", "no samples.csv: not a run directory") from None
+    source = str(samples_path)
+    text = read_record_text(samples_path)
+    if text is None:
+        raise ConfigError(source, "", "no samples.csv: not a run directory")
     lines = text.split("\n")
+    if not lines[0].strip():
+        raise ConfigError(source, "", "corrupt: empty, no header line")
     header = lines[0].split(",")
+    if "t_s" not in header:
+        raise ConfigError(source, "line 1", f"corrupt: not a samples header (no t_s column): "
+                          f"{lines[0][:60]!r}")
     body = [ln for ln in lines[1:] if ln]
     truncated = 0
     if body and (not text.endswith("\n") or len(body[-1].split(",")) != len(header)):
@@ -70,9 +88,13 @@ def load_run(run_dir: str | Path) -> RunData:
     rows = [ln.split(",") for ln in body]
     bad = [i for i, r in enumerate(rows) if len(r) != len(header)]
     if bad:
-        raise ConfigError(str(samples_path), f"line {bad[0] + 2}",
+        raise ConfigError(source, f"line {bad[0] + 2}",
                           f"expected {len(header)} fields, got {len(rows[bad[0]])}")
-    table = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    try:
+        table = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
+    except ValueError:
+        line = next(i for i, r in enumerate(rows) if not _numbers(r))
+        raise ConfigError(source, f"line {line + 2}", "corrupt: a field is not a number") from None
     samples = {name: table[:, i] for i, name in enumerate(header)}
     if "current_A" in samples and "current_cmd_A" not in samples:  # record format 1 or 2
         samples = _current_columns(samples)
