@@ -8,12 +8,15 @@ STAMP := $(VENV)/.installed
 	board firmware-report web-deps web-report
 
 # The venv holds exactly the lock's versions (requirements/test.txt, hashes checked), then
-# vo2rig itself, editable, without dependencies of its own choosing. `make lock` refreshes the
+# vo2rig itself, editable, without dependencies of its own choosing. --no-compile: a module is
+# compiled when first imported (and cached, see PYTEST below), not every file of every package
+# at install (half of the install's time, most of it for modules no command imports). `make lock` refreshes the
 # lock from pyproject's ranges; `make test-latest` tries the newest versions those ranges allow.
 LOCK := requirements/test.txt
 $(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile \
+	    --require-hashes -r $(LOCK)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
 	    --no-build-isolation -e .
 	touch $(STAMP)
