@@ -163,7 +163,8 @@ class RigClient:
 def connect(socket: str | Path | None = None, config: str | Path | None = None,
             timeout_s: float = 10.0) -> RigClient:
     """A client of the daemon on `socket` (else the one `config` names, else the daemon's own
-    lookup: $VO2RIG_CONFIG, ./config/rig.yaml, $RUNTIME_DIRECTORY, ./run/control.sock).
+    lookup: the config by `vo2rig.config.rig`'s order, its socket, else $RUNTIME_DIRECTORY,
+    else ./run/control.sock).
 
     Connects at once, so a missing daemon raises DaemonNotRunning here."""
     client = RigClient(_resolve(socket, config), timeout_s)

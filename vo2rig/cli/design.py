@@ -2,13 +2,15 @@
 
 Builds one controller (`hinf`/`hinf-integral`: synthesises it and saves it
 under `control.controllers_dir`, relative to the config file's directory) and
-reports its robustness figures, its difference equations at the loop period
-and the sampled closed loop. The config is found as for every command
-(`--config`, `$VO2RIG_CONFIG`, `./config/rig.yaml`, `/etc/vo2rig/rig.yaml`)
-and checked whole, like `check-config` does (a controller is designed for a
-rig: its sample time is the loop's period, its limits within the safety
-limits); its `control:` section is the design's. With no config anywhere, the
-paper's defaults are used (and controllers go to `config/controllers/`).
+reports its robustness figures, its difference equations at the loop period and
+the sampled closed loop. The config is found as for every command (`--config`,
+`$VO2RIG_CONFIG`, `./rig.yaml`, `./config/rig.yaml`, `/etc/vo2rig/rig.yaml`,
+else the built-in simulated rig) and checked whole, like `check-config` does (a
+controller is designed for a rig: its sample time is the loop's period, its
+limits within the safety limits); its `control:` section is the design's. With
+no config anywhere the built-in rig (the paper's setup) is analysed, and a
+design that would save a controller is refused: it saves into a rig directory
+(`vo2rig init`).
 """
 
 from __future__ import annotations
