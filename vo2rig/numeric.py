@@ -10,6 +10,7 @@ operator: its Everett table, its interpolation and its memory rule are here too.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from typing import Any, TypeAlias, TypeVar
@@ -134,6 +135,56 @@ def count(cond: Any) -> int:
     return int(np.count_nonzero(cond))
 
 
+def not_(cond: Any) -> Any:
+    """The negation of cond (`not cond` on Python bools, `~cond` on boolean arrays)."""
+    if cond is True:
+        return False
+    if cond is False:
+        return True
+    return ~cond
+
+
+def isfinite(v: Any) -> Any:
+    """Whether v is finite (`math.isfinite` on floats, elementwise on arrays)."""
+    if isinstance(v, np.ndarray):
+        return np.isfinite(v)
+    return math.isfinite(v)
+
+
+def as_num(v: Any) -> Any:
+    """v as a Python float (one rig), or a float array (N rigs)."""
+    if isinstance(v, np.ndarray):
+        return v.astype(float)
+    return float(v)
+
+
+def table_at(table: Any, rows: Any, f: Any, last: Any) -> Any:
+    """A uniform table's linear interpolation at the fractional node index f: the first
+    node for f <= 0, the last for f >= last (`rows`: as `take`; `last` per rig for N)."""
+    if not isinstance(f, np.ndarray):  # one rig: a sequence, Python numbers
+        if f <= 0.0:
+            return table[0]
+        i = int(f)
+        if i >= last:
+            return table[last]
+        return table[i] + (f - i) * (table[i + 1] - table[i])
+    ii = np.where(f > 0.0, f, 0.0).astype(np.int64)
+    above = ii >= last
+    j = np.minimum(ii, last - 1)
+    t0 = take(table, rows, j)
+    inside = t0 + (f - j) * (take(table, rows, j + 1) - t0)
+    return np.where(f <= 0.0, take(table, rows, 0), np.where(above, take(table, rows, last),
+                                                              inside))
+
+
+def bisect_right(table: Any, x: Any) -> Any:
+    """The insertion point of x right of equal entries in the sorted table (a list for one
+    rig, an array for N)."""
+    if isinstance(x, np.ndarray):
+        return np.searchsorted(table, x, side="right")
+    return bisect.bisect_right(table, x)
+
+
 def divide(a: Any, b: Any) -> Any:
     """a / b with IEEE results for a zero divisor (inf, -inf or NaN), on floats as on arrays."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
@@ -196,6 +247,33 @@ def everett_interpolator(table: np.ndarray, lo: float, step: float
             (1.0 - wb) * r1[j] + wb * r1[j + 1])
 
     return everett
+
+
+def everett_rows(tables: np.ndarray, rows: np.ndarray | None, lo: Any, step: Any,
+                 last: Any, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """`everett_interpolator`'s E(a, b) over arrays, the same operations per element.
+
+    One table (`rows` None: `tables` is (n + 1) x (n + 1), `lo`, `step`, `last` = n numbers),
+    or one per rig (`tables` N x M x M, padded; `rows` = arange(N); `lo`, `step`, `last` per
+    rig), with a and b one entry per rig (or any shape, for one table)."""
+    fa = (a - lo) / step
+    fb = (b - lo) / step
+    fa = np.where(fa < 0.0, 0.0, np.where(fa > last, last * 1.0, fa))
+    fb = np.where(fb < 0.0, 0.0, np.where(fb > last, last * 1.0, fb))
+    i = np.minimum(fa.astype(np.int64), last - 1)
+    j = np.minimum(fb.astype(np.int64), last - 1)
+    wa = fa - i
+    wb = fb - j
+    if rows is None:
+        e00, e01, e10, e11 = tables[i, j], tables[i, j + 1], tables[i + 1, j], tables[i + 1, j + 1]
+        ed = tables[i + 1, i]
+    else:
+        e00, e01 = tables[rows, i, j], tables[rows, i, j + 1]
+        e10, e11 = tables[rows, i + 1, j], tables[rows, i + 1, j + 1]
+        ed = tables[rows, i + 1, i]
+    inside = (1.0 - wa) * ((1.0 - wb) * e00 + wb * e01) + wa * ((1.0 - wb) * e10 + wb * e11)
+    diagonal = np.where((j == i) & (wa > wb), (wa - wb) * ed, 0.0)
+    return np.where(j >= i, diagonal, inside)
 
 
 def preisach_update(stack: list[float], u: float) -> None:

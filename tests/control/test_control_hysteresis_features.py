@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from vo2rig.control.hysteresis import HysteresisModel, HysteresisParams, _features, run_model
 
-from _control_reference import features
+from _control_reference import PlainModel, features
 from _control_reference import run_model as reference_run_model
 from _hypothesis_budget import examples
 
@@ -69,16 +69,18 @@ def test_run_model_equals_updating_sample_by_sample(seed: int, path: list[float]
     assert np.array_equal(got, want)
 
 
+OPS = st.lists(st.tuples(st.sampled_from(["update", "trial", "reset", "inverse"]), TEMPS),
+                min_size=1, max_size=60)
+
+
 @settings(max_examples=examples(60), deadline=None)
-@given(st.integers(0, 10_000),
-       st.lists(st.tuples(st.sampled_from(["update", "trial", "reset", "inverse"]), TEMPS),
-                min_size=1, max_size=60))
+@given(st.integers(0, 10_000), OPS)
 def test_kept_partial_sums_give_the_whole_sum(seed: int,
                                               ops: list[tuple[str, float]]) -> None:
-    """output, trial and inverse (which trials) with the kept prefix sums: the whole sum."""
+    """output, trial and inverse (which trials) with the kept running sums and the masked
+    search: the numbers of the list memory summed whole and the plain search loop."""
     params = _params(seed)
-    m, plain = HysteresisModel(params), HysteresisModel(params)
-    plain._preisach = plain._sum  # type: ignore[method-assign]  # no kept sums
+    m, plain = HysteresisModel(params), PlainModel(params)
     for op, u in ops:
         if op == "reset":
             m.reset(u)
@@ -90,5 +92,48 @@ def test_kept_partial_sums_give_the_whole_sum(seed: int,
         else:
             target = m.output() + (u - 50.0) / 10.0
             assert m.inverse(target) == plain.inverse(target)
-        assert m.stack == plain.stack
+        assert m.stack_entries == plain.stack
         assert m.output() == plain.output()
+        assert m.input_C == plain.input_C
+
+
+@settings(max_examples=examples(25), deadline=None)
+@given(st.lists(st.integers(0, 10_000), min_size=1, max_size=6), st.data())
+def test_n_models_at_once_give_each_model_s_numbers(seeds: list[int],
+                                                    data: st.DataObject) -> None:
+    """`HysteresisModel.stack` of models with their own parameters, driven with an input
+    per model (NaN among the updates: that model holds), gives per model what it gives alone, to
+    the last bit: the padded memories (deep ones too: past the first depth of 16), the
+    running sums, the per-model Everett tables and the masked inverse search."""
+    models = [HysteresisModel(_params(s)) for s in seeds]
+    many = HysteresisModel.stack([HysteresisModel(_params(s)) for s in seeds])
+    n = len(seeds)
+    # zig-zags that narrow build deep memories; the rest is drawn
+    deep = [45.0 + (-1.0) ** k * (6.0 - 0.1 * k) for k in range(60)]
+    steps = data.draw(st.lists(st.tuples(st.sampled_from(["update", "trial", "reset",
+                                                          "inverse"]),
+                                         st.lists(st.one_of(TEMPS, st.just(math.nan)),
+                                                  min_size=n, max_size=n)),
+                               min_size=1, max_size=40))
+    steps = [("update", [t] * n) for t in deep] + steps
+    for op, us in steps:
+        u = np.array(us)
+        if op == "reset":
+            many.reset(u)
+            for model, v in zip(models, us, strict=True):
+                model.reset(v)
+            continue
+        if op == "update":
+            got = many.update(u)
+            want = [model.update(v) for model, v in zip(models, us, strict=True)]
+        elif op == "trial":  # (a trial is of a number)
+            u = np.nan_to_num(u, nan=50.0)
+            got = many.trial(u)
+            want = [model.trial(float(v)) for model, v in zip(models, u, strict=True)]
+        else:
+            target = many.output() + (np.nan_to_num(u, nan=50.0) - 50.0) / 10.0
+            got = many.inverse(target)
+            want = [model.inverse(float(t)) for model, t in zip(models, target, strict=True)]
+        assert got.tolist() == want, op
+        assert many.output().tolist() == [model.output() for model in models]
+        assert many.input_C.tolist() == [model.input_C for model in models]

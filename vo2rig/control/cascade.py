@@ -56,14 +56,17 @@ prediction from the measured temperature with u0 held (bumpless: the first outpu
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from vo2rig.control.base import NO_LIMITS, LawOutput, Limits
+import numpy as np
+
+from vo2rig.control.base import NO_LIMITS, LawOutput, Limits, uniform
 from vo2rig.control.config import PeltierMapConfig
 from vo2rig.control.feedforward import PeltierMap
 from vo2rig.control.hysteresis import HysteresisModel, HysteresisParams
+from vo2rig.numeric import all_, any_, as_num, bisect_right, clip, isfinite, not_, table_at, where
 
 # the previewed reference moving by more than this in a tick sets the branch (a program's
 # own rounding and a hold's noise-free constant do not)
@@ -106,7 +109,11 @@ class CascadeGains:
 
 
 class CascadeLaw:
-    """The law of the module doc; `set_program` and `set_temperature` feed it the extras."""
+    """The law of the module doc; `set_program` and `set_temperature` feed it the extras.
+
+    One rig (Python floats) or, from `stack(laws)`, N rigs with their own designs (gains,
+    hysteresis models, limits; one structure: dead time, preview, static map): the same
+    `step` and `applied`, over arrays with one entry per rig."""
 
     needs_temperature = True
 
@@ -121,83 +128,121 @@ class CascadeLaw:
         self.peltier_cfg = peltier
         self._map = PeltierMap(peltier)
         # the static map and its inverse as dense tables (Python floats, one interpolation)
-        import numpy as np
-
         i = np.linspace(-peltier.max_current_A, peltier.max_current_A, 4801)
         t = self._map.temperature(i)
         order = np.argsort(t)
-        self._ti = [float(v) for v in t[order]]
-        self._ii = [float(v) for v in i[order]]
+        self._ti: Any = [float(v) for v in t[order]]
+        self._ii: Any = [float(v) for v in i[order]]
         self._i0 = float(i[0])
         self._ih = float(i[1] - i[0])
-        self._tt = [float(v) for v in t]
-        self._a = math.exp(-gains.sample_time_s / gains.tau_s)
-        self._lam = gains.lam
-        self._kb = gains.bias_gain
+        self._tt: Any = [float(v) for v in t]
+        # (floats for one law; arrays, one entry per rig, for the stacked law)
+        self._a: Any = math.exp(-gains.sample_time_s / gains.tau_s)
+        self._lam: Any = gains.lam
+        self._kb: Any = gains.bias_gain
+        self._ki: Any = gains.outer_ki
+        self._cmax: Any = gains.correction_max_um
+        self._tol: Any = gains.inverse_tolerance_um
+        self._band: Any = gains.hold_band_um
+        self._tmin: Any = gains.temperature_min_C
+        self._tmax: Any = gains.temperature_max_C
+        self._ambient: Any = peltier.ambient_C
         self._d = gains.dead_ticks
+        self._m = gains.preview_extra
         self._n = gains.preview_ticks
+        self._dt = gains.sample_time_s
+        self._rigs: int | None = None  # one rig; for N, their number
         self._out = LawOutput(limits, gains.sample_time_s)
-        self._program: Callable[[float], float] | None = None
-        self._temperature = math.nan
+        self._program: Callable[[float], Any] | None = None
+        self._temperature: Any = math.nan
         self._k = 0
-        self._c = 0.0
-        self._b = 0.0
-        self._pred: list[float] = []  # P(k) .. P(k + d + 1): index j is time k + j
-        self._tref: list[float] = []  # T_ref(k) .. T_ref(k + N)
-        self._jumps: list[bool] = []  # per T_ref entry: the program jumped into it
-        self._limited = 0.0  # +1: the last command was held back from heating, -1: cooling
-        self._t_limited = 0.0  # +1: the temperature reference is at its top, -1: its bottom
-        self._branch = 0.0  # +1 heating, -1 cooling, 0 not known yet (program ahead)
-        self._r_lead = math.nan  # the previewed reference of the last lead
-        self._jumped = False  # the last lead's reference jumped
+        self._c: Any = 0.0
+        self._b: Any = 0.0
+        self._pred: list[Any] = []  # P(k) .. P(k + d + 1): index j is time k + j
+        self._tref: list[Any] = []  # T_ref(k) .. T_ref(k + N)
+        self._jumps: list[Any] = []  # per T_ref entry: the program jumped into it
+        self._limited: Any = 0.0  # +1: the last command was held back from heating, -1: cooling
+        self._t_limited: Any = 0.0  # +1: the temperature reference is at its top, -1: its bottom
+        self._branch: Any = 0.0  # +1 heating, -1 cooling, 0 not known yet (program ahead)
+        self._r_lead: Any = math.nan  # the previewed reference of the last lead
+        self._jumped: Any = False  # the last lead's reference jumped
+
+    @classmethod
+    def stack(cls, laws: Sequence[CascadeLaw]) -> CascadeLaw:
+        """N cascade laws of one structure (dead time, preview, loop period, static map) as
+        one over arrays: each rig its own gains, hysteresis model and limits. The program
+        (`set_program`) then gives the previewed reference of every rig at once (an array)."""
+        for attr in ("_d", "_m", "_dt", "peltier_cfg"):
+            uniform(laws, attr)
+        first = laws[0]
+        new = object.__new__(cls)
+        new.__dict__.update(first.__dict__)
+        n = len(laws)
+        new._rigs = n
+        for attr in ("_a", "_lam", "_kb", "_ki", "_cmax", "_tol", "_band", "_tmin", "_tmax"):
+            setattr(new, attr, np.array([getattr(law, attr) for law in laws], dtype=float))
+        new._ambient = np.full(n, first._ambient)
+        new._ti = np.array(first._ti)
+        new._ii = np.array(first._ii)
+        new._tt = np.array(first._tt)
+        new.model = HysteresisModel.stack([law.model for law in laws])
+        new._film = HysteresisModel.stack([law._film for law in laws])
+        new._out = LawOutput.stack([law._out for law in laws])
+        new._program = None
+        new._temperature = np.full(n, math.nan)
+        new._c, new._b = np.zeros(n), np.zeros(n)
+        new._limited, new._t_limited, new._branch = np.zeros(n), np.zeros(n), np.zeros(n)
+        new._r_lead = np.full(n, math.nan)
+        new._jumped = np.zeros(n, dtype=bool)
+        new._pred, new._tref, new._jumps = [], [], []
+        return new
+
+    def _zero(self) -> Any:
+        return 0.0 if self._rigs is None else np.zeros(self._rigs)
 
     # -- extras the loop feeds -------------------------------------------------------------
-    def set_program(self, reference: Callable[[float], float] | None) -> None:
+    def set_program(self, reference: Callable[[float], Any] | None) -> None:
         """The run's reference as a function of time since the start (preview)."""
         self._program = reference
 
-    def set_temperature(self, temperature_C: float) -> None:
+    def set_temperature(self, temperature_C: Any) -> None:
         """The RTD temperature of this tick (called before `step`)."""
-        self._temperature = float(temperature_C)
+        self._temperature = as_num(temperature_C)
 
     # -- static map --------------------------------------------------------------------------
-    def stage_temperature(self, current_A: float) -> float:
-        f = (current_A - self._i0) / self._ih
-        last = len(self._tt) - 1
-        if f <= 0.0:
-            return self._tt[0]
-        i = int(f)
-        if i >= last:
-            return self._tt[last]
-        return self._tt[i] + (f - i) * (self._tt[i + 1] - self._tt[i])
+    def stage_temperature(self, current_A: Any) -> Any:
+        return table_at(self._tt, None, (current_A - self._i0) / self._ih, len(self._tt) - 1)
 
-    def stage_current(self, temperature_C: float) -> float:
+    def stage_current(self, temperature_C: Any) -> Any:
         """S^-1: the steady current for a stage temperature (the map's range clamps)."""
-        import bisect
-
-        ts = self._ti
-        if temperature_C <= ts[0]:
-            return self._ii[0]
-        if temperature_C >= ts[-1]:
-            return self._ii[-1]
-        j = bisect.bisect_right(ts, temperature_C)
-        w = (temperature_C - ts[j - 1]) / (ts[j] - ts[j - 1])
-        return self._ii[j - 1] + w * (self._ii[j] - self._ii[j - 1])
+        ts, cs = self._ti, self._ii
+        t = temperature_C
+        low = t <= ts[0]
+        if low is True:
+            return cs[0]
+        high = t >= ts[-1]
+        if high is True:
+            return cs[-1]
+        j = bisect_right(ts, t)
+        if low is not False:  # N rigs: the ends are taken below
+            j = np.clip(j, 1, len(ts) - 1)
+        w = (t - ts[j - 1]) / (ts[j] - ts[j - 1])
+        u = cs[j - 1] + w * (cs[j] - cs[j - 1])
+        return where(low, cs[0], where(high, cs[-1], u))
 
     # -- lifecycle ---------------------------------------------------------------------------
-    def reset(self, u0_A: float = 0.0) -> None:
+    def reset(self, u0_A: Any = 0.0) -> None:
         self._out.reset(u0_A)
 
-    def _start(self, reference: float, u0: float) -> None:
+    def _start(self, reference: Any, u0: Any) -> None:
         t = self._temperature
-        if not math.isfinite(t):
-            t = self.peltier_cfg.ambient_C
+        t = where(isfinite(t), t, self._ambient)
         self._k = 0
-        self._c = 0.0
-        self._b = 0.0
-        self._limited = 0.0
-        self._t_limited = 0.0
-        self._branch = 0.0
+        self._c = self._zero()
+        self._b = self._zero()
+        self._limited = self._zero()
+        self._t_limited = self._zero()
+        self._branch = self._zero()
         self._r_lead = reference
         # in flight: u0 held for the last d ticks
         s0 = self.stage_temperature(u0)
@@ -208,7 +253,7 @@ class CascadeLaw:
         self.model.reset(t)
         self._film.reset(t)
         # the temperature reference so far: the present one, then the previewed
-        t_now = self._clamp_t(self.model.inverse(reference))
+        t_now = clip(self.model.inverse(reference), self._tmin, self._tmax)
         self.model.update(t_now)
         self._tref = [t_now]
         self._jumps = [False]
@@ -216,55 +261,41 @@ class CascadeLaw:
             self._tref.append(self._lead(reference, self._k + j))
             self._jumps.append(self._jumped)
 
-    def _clamp_t(self, t: float) -> float:
-        g = self.gains
-        return g.temperature_min_C if t < g.temperature_min_C else (
-            g.temperature_max_C if t > g.temperature_max_C else t)
-
-    def _lead(self, present: float, tick: int) -> float:
+    def _lead(self, present: Any, tick: int) -> Any:
         prog = self._program
-        r = prog(tick * self.gains.sample_time_s) if prog is not None else present
-        if not math.isfinite(r):
-            r = present
-        g = self.gains
+        r = prog(tick * self._dt) if prog is not None else present
+        r = where(isfinite(r), r, present)
         # the branch: the direction the previewed reference last moved in
         move = r - self._r_lead
         self._jumped = abs(move) > JUMP_UM
-        if move > BRANCH_MOVE_UM:
-            self._branch = 1.0
-        elif move < -BRANCH_MOVE_UM:
-            self._branch = -1.0
+        self._branch = where(move > BRANCH_MOVE_UM, 1.0,
+                             where(move < -BRANCH_MOVE_UM, -1.0, self._branch))
         self._r_lead = r
         m = self.model
         want = r + self._c
         gap = want - m.output()
-        if abs(gap) <= g.inverse_tolerance_um:
-            t = m.input_C  # close enough: no reversal for what is within the tolerance
-        elif gap * self._branch < 0.0 and abs(gap) <= g.hold_band_um:
-            t = m.input_C  # against the branch, within the hold band: keep the branch
-        else:
-            t = m.inverse(want)
-        if t >= g.temperature_max_C or (t >= m.t_max and gap > 0.0):
-            self._t_limited = 1.0
-        elif t <= g.temperature_min_C or (t <= m.t_min and gap < 0.0):
-            self._t_limited = -1.0
-        else:
-            self._t_limited = 0.0
-        t = self._clamp_t(t)
+        # close enough: no reversal for what is within the tolerance; against the branch,
+        # within the hold band: keep the branch
+        keep = (abs(gap) <= self._tol) | ((gap * self._branch < 0.0) & (abs(gap) <= self._band))
+        t = m.input_C if all_(keep) else where(keep, m.input_C,
+                                                 m.inverse(want, search=not_(keep)))
+        t_hi, t_lo = self._tmax, self._tmin
+        self._t_limited = where((t >= t_hi) | ((t >= m.t_max) & (gap > 0.0)), 1.0,
+                                where((t <= t_lo) | ((t <= m.t_min) & (gap < 0.0)), -1.0, 0.0))
+        t = clip(t, t_lo, t_hi)
         m.update(t)
         return t
 
     # -- tick --------------------------------------------------------------------------------
-    def step(self, error_um: float, measurement_um: float) -> float:
-        e = float(error_um)
-        r = e + float(measurement_um)
+    def step(self, error_um: Any, measurement_um: Any) -> Any:
+        e = as_num(error_um)
+        r = e + as_num(measurement_um)
         out = self._out
         if out.pending is not None:
             u0 = out.start()
             self._start(r, u0)
             return out.limit(u0)
         self._k += 1
-        g = self.gains
         # outer: integral action on the deflection error, up to the actuator's limits. The
         # temperature lag (the stage not yet at T_ref(k): the current limit, its slew, the
         # inner loop's approach) is taken out through the model driven by the measured
@@ -273,20 +304,22 @@ class CascadeLaw:
         # current, the temperature reference's range), nor against the branch within the
         # hold band
         t_meas = self._temperature
-        if math.isfinite(t_meas):
+        measured = isfinite(t_meas)
+        if any_(measured):
             fm = self._film
             fm.update(t_meas)
             lag = fm.trial(self._tref[1]) - fm.output()  # T_ref(k), asked N ticks ago
             # the share of the error the lag explains (never more than the error itself:
             # a lag larger than the error says the film is ahead of the model, which the
             # hold will show once the stage has arrived)
-            ei = (e - lag if 0.0 < lag < e or e < lag < 0.0 else
-                  (0.0 if (lag >= e > 0.0 or lag <= e < 0.0) else e))
-            if not (self._limited * ei > 0.0 or self._t_limited * ei > 0.0
-                    or (e * self._branch < 0.0 and -g.hold_band_um <= e <= g.hold_band_um)):
-                c = self._c + g.outer_ki * ei
-                lim = g.correction_max_um
-                self._c = -lim if c < -lim else (lim if c > lim else c)
+            ei = where(((lag > 0.0) & (lag < e)) | ((e < lag) & (lag < 0.0)), e - lag,
+                       where(((lag >= e) & (e > 0.0)) | ((lag <= e) & (e < 0.0)), 0.0, e))
+            band = self._band
+            held = ((self._limited * ei > 0.0) | (self._t_limited * ei > 0.0)
+                    | ((e * self._branch < 0.0) & (-band <= e) & (e <= band)))
+            lim = self._cmax
+            self._c = where(measured & not_(held), clip(self._c + self._ki * ei, -lim, lim),
+                            self._c)
         self._tref.pop(0)
         self._tref.append(self._lead(r, self._k + self._n))
         self._jumps.pop(0)
@@ -296,31 +329,36 @@ class CascadeLaw:
         if len(pred) == self._d + 1:  # `applied` was not called: the command went out
             self.applied(out.commanded)
         pred.pop(0)  # now pred[j] is P(k + j), j = 0 .. d
-        if math.isfinite(t_meas):
-            self._b += self._kb * (t_meas - pred[0] - self._b)
+        if any_(measured):
+            self._b = where(measured, self._b + self._kb * (t_meas - pred[0] - self._b),
+                            self._b)
         p_d = pred[self._d]
         # the approach's preview makes up its lag on ramps; across a jump of the program (a
         # step) it reaches half as far (m // 2 ticks): a film held on its branch would
         # otherwise leave its hold a whole m ticks before the step
-        j = self._d + 1 + g.preview_extra
-        for i in range(self._d + 2 + g.preview_extra // 2, j + 1):
-            if self._jumps[i]:
-                j = i - 1
-                break
-        target = self._tref[j]
+        last = self._d + 1 + self._m
+        target = self._tref[last]
+        found: Any = False
+        for i in range(self._d + 2 + self._m // 2, last + 1):
+            jump = self._jumps[i] & not_(found)
+            if any_(jump):
+                target = where(jump, self._tref[i - 1], target)
+                found = found | jump
+                if all_(found):
+                    break
         t_d = p_d + self._b  # the stage's temperature d ticks ahead, as predicted
         z = t_d + self._lam * (target - t_d)
         a = self._a
         u = self.stage_current((z - self._b - a * p_d) / (1.0 - a))
         ul = out.limit(u)
-        self._limited = 0.0 if ul == u else (1.0 if ul > u else -1.0)
+        self._limited = where(ul == u, 0.0, where(ul > u, 1.0, -1.0))
         return ul
 
-    def applied(self, current_A: float) -> None:
-        ua = float(current_A)
+    def applied(self, current_A: Any) -> None:
+        ua = as_num(current_A)
         corr = self._out.applied(ua)
-        if corr != 0.0:  # the loop limited it further (slew, safety)
-            self._limited = 1.0 if corr > 0 else -1.0
+        # the loop limited it further (slew, safety)
+        self._limited = where(corr != 0.0, where(corr > 0, 1.0, -1.0), self._limited)
         if self._pred and len(self._pred) == self._d + 1:
             s = self.stage_temperature(ua)
             p_d = self._pred[-1]

@@ -27,16 +27,26 @@ a short list.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from vo2rig.numeric import (
+    all_,
+    any_,
+    as_num,
+    clip,
     everett_interpolator,
+    everett_rows,
     everett_table,
     hat_weights,
+    isfinite,
+    not_,
     preisach_update,
+    table_at,
+    where,
 )
 
 
@@ -69,8 +79,125 @@ class HysteresisParams:
         return m
 
 
+class _Memory:
+    """One model's memory: its alternating extrema [M1, m1, M2, ...] (`entries`, from
+    negative saturation at `lo`) and the running sums of the Preisach operator's terms in
+    order (`sums[k]`: the terms of the entries before k; `sums[len(entries)]` the whole).
+
+    Entry k's term is +E(M_k, m_{k-1}) for a maximum, -E(M_{k-1}, m_k) for a minimum: it
+    depends on entries k - 1 and k alone, so a move of the input that keeps the first k
+    entries (the wiping-out rule keeps a prefix, then sets one entry) keeps sums[:k + 1],
+    and the output is that sum plus one term: the same additions in the same order as
+    summing the whole memory term by term."""
+
+    __slots__ = ("entries", "sums", "lo")
+
+    def __init__(self, lo: float) -> None:
+        self.lo = lo
+        self.entries: list[float] = [lo]
+        self.sums: list[float] = [0.0, 0.0]
+
+    def probe(self, u: float) -> tuple[int, float, float, float, float]:
+        """Where u goes (the wiping-out rule, `numeric.preisach_update`): the entry k it
+        sets (the ones before stay), the sum of their terms, and its term as sign E(a, b)."""
+        st = self.entries
+        n = len(st)
+        if (u >= st[-1]) if n % 2 else (u > st[-1]):  # a maximum: wipes those below it
+            k = n - 1 if n % 2 else n
+            while k >= 2 and u >= st[k - 2]:
+                k -= 2
+            return k, self.sums[k], u, (st[k - 1] if k else self.lo), 1.0
+        k = n if n % 2 else n - 1  # a minimum: wipes those above it
+        while k >= 3 and u <= st[k - 2]:
+            k -= 2
+        return k, self.sums[k], st[k - 1], u, -1.0
+
+    def commit(self, k: Any, u: float, total: float, mask: Any = None) -> None:
+        """Entry k set to u, the entries after it gone; `total` the sum up to its term."""
+        del self.entries[k:]
+        self.entries.append(u)
+        del self.sums[k + 1:]
+        self.sums.append(total)
+
+    def reset(self, u: Any) -> None:
+        self.entries = [u]
+        self.sums = [0.0, 0.0]
+
+    def whole(self) -> Any:
+        return self.sums[-1]
+
+
+class _Memories:
+    """`_Memory` for N models at once: the entries padded to a common depth (N x D, the
+    entries past each model's `n` unused), the running sums N x (D + 1). `probe` finds the
+    same entry per model as `_Memory.probe` (the maxima decrease and the minima increase
+    along a memory, so the first one from the front that u wipes is the last one the tail
+    scan reaches); the depth grows (doubling) when a memory needs it."""
+
+    def __init__(self, lo: np.ndarray, depth: int = 16) -> None:
+        n = len(lo)
+        self.lo = lo
+        self.rows = np.arange(n)
+        self.n = np.ones(n, dtype=np.int64)
+        self.entries = np.zeros((n, depth))
+        self.entries[:, 0] = lo
+        self.sums = np.zeros((n, depth + 1))
+        self._shape(depth)
+
+    def _shape(self, depth: int) -> None:
+        cols = np.arange(depth)
+        self._cols = cols[None, :]
+        self._even = (cols % 2 == 0)[None, :]
+
+    def _grow(self) -> None:
+        depth = 2 * self.entries.shape[1]
+        rows = len(self.rows)
+        entries = np.zeros((rows, depth))
+        entries[:, :self.entries.shape[1]] = self.entries
+        sums = np.zeros((rows, depth + 1))
+        sums[:, :self.sums.shape[1]] = self.sums
+        self.entries, self.sums = entries, sums
+        self._shape(depth)
+
+    def probe(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                            np.ndarray]:
+        st, n, rows = self.entries, self.n, self.rows
+        last = st[rows, n - 1]
+        up = np.where(n % 2 == 1, u >= last, u > last)
+        uc = u[:, None]
+        cand = (self._cols < n[:, None]) & np.where(up[:, None], self._even & (st <= uc),
+                                                     ~self._even & (st >= uc))
+        k = np.where(cand.any(axis=1), cand.argmax(axis=1), n)
+        before = np.where(k > 0, st[rows, k - 1], self.lo)
+        return (k, self.sums[rows, k], np.where(up, u, before), np.where(up, before, u),
+                np.where(up, 1.0, -1.0))
+
+    def commit(self, k: np.ndarray, u: np.ndarray, total: np.ndarray,
+               mask: np.ndarray | None = None) -> None:
+        if int(k.max()) + 1 >= self.entries.shape[1]:
+            self._grow()
+        rows = self.rows if mask is None else self.rows[mask]
+        if mask is not None:
+            k, u, total = k[mask], u[mask], total[mask]
+        self.entries[rows, k] = u
+        self.sums[rows, k + 1] = total
+        self.n[rows] = k + 1
+
+    def reset(self, u: np.ndarray) -> None:
+        self.n[:] = 1
+        self.entries[:, 0] = u
+        self.sums[:, :2] = 0.0
+
+    def whole(self) -> np.ndarray:
+        return self.sums[self.rows, self.n]
+
+
 class HysteresisModel:
-    """y = f(T) + P[T] with memory; `output`, `update`, `inverse` (module doc)."""
+    """y = f(T) + P[T] with memory; `output`, `update`, `trial`, `inverse` (module doc).
+
+    One model (Python floats: what the loop's tick touches allocates no arrays) or, from
+    `stack(models)`, N models of their own parameters at once (arrays with one entry per
+    model): the same methods, the same numbers per model."""
 
     def __init__(self, params: HysteresisParams) -> None:
         self.params = params
@@ -78,54 +205,85 @@ class HysteresisModel:
         table = everett_table(params.mass_matrix())
         self._table = table
         # E(a, b), an attribute (not a method): called many times per inverse
-        self.everett = everett_interpolator(table, params.grid_start_C, params.grid_step_C)
-        self._partials: dict[tuple[float, ...], float] = {}  # `_preisach`'s, per prefix
-        self.lo = params.grid_start_C
-        self.hi = params.grid_end_C
-        self._h = params.grid_step_C
-        self._n = n
-        self._f0 = params.table_start_C
-        self._fih = 1.0 / params.table_step_C
-        self._f = [float(v) for v in params.table_um]
-        self._flast = len(self._f) - 1
+        self.everett: Callable[[Any, Any], Any] = everett_interpolator(
+            table, params.grid_start_C, params.grid_step_C)
+        self.lo: Any = params.grid_start_C
+        self.hi: Any = params.grid_end_C
+        self._h: Any = params.grid_step_C
+        self._n: Any = n
+        self._f0: Any = params.table_start_C
+        self._fih: Any = 1.0 / params.table_step_C
+        self._f: Any = [float(v) for v in params.table_um]
+        self._flast: Any = len(self._f) - 1
+        self._rows: Any = None  # one model; for N, the row of each model's tables
         # the inverse searches the table's whole range; the Preisach part saturates outside
         # its threshold grid
-        self.t_min = min(self._f0, self.lo)
-        self.t_max = max(self._f0 + self._flast * params.table_step_C, self.hi)
-        self.stack: list[float] = [self.lo]
-        self.input_C = self.lo
+        self.t_min: Any = min(self._f0, self.lo)
+        self.t_max: Any = max(self._f0 + self._flast * params.table_step_C, self.hi)
+        self.memory: Any = _Memory(self.lo)
+        self.input_C: Any = self.lo
+        self.reset(self.lo)
+
+    @classmethod
+    def stack(cls, models: Sequence[HysteresisModel]) -> HysteresisModel:
+        """N models (each its own parameters) as one over arrays, each reset to its grid's
+        start: the tables padded to the largest (a model reads only its own part)."""
+        new = object.__new__(cls)
+        new.params = models[0].params
+        count = len(models)
+
+        def per(name: str, dtype: Any = float) -> np.ndarray:
+            return np.array([getattr(m, name) for m in models], dtype=dtype)
+
+        size = max(m._table.shape[0] for m in models)
+        tables = np.zeros((count, size, size))
+        for i, m in enumerate(models):
+            tables[i, :m._table.shape[0], :m._table.shape[1]] = m._table
+        new._table = tables
+        rows = np.arange(count)
+        new._rows = rows
+        new.lo, new.hi, new._h = per("lo"), per("hi"), per("_h")
+        new._n = per("_n", np.int64)
+        new._f0, new._fih = per("_f0"), per("_fih")
+        new._flast = per("_flast", np.int64)
+        width = max(len(m._f) for m in models)
+        f = np.zeros((count, width))
+        for i, m in enumerate(models):
+            f[i, :len(m._f)] = m._f
+        new._f = f
+        new.t_min, new.t_max = per("t_min"), per("t_max")
+        lo, h, last = new.lo, new._h, new._n
+
+        def everett(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            return everett_rows(tables, rows, lo, h, last, a, b)
+
+        new.everett = everett
+        new.memory = _Memories(new.lo.copy())
+        new.input_C = new.lo.copy()
+        new.reset(new.lo.copy())
+        return new
 
     # -- evaluation ------------------------------------------------------------------------
-    def single_valued(self, t: float) -> float:
+    def single_valued(self, t: Any) -> Any:
+        return table_at(self._f, self._rows, (t - self._f0) * self._fih, self._flast)
+
+    def everett_array(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """`everett` per element of a and b (the same operations, so the same numbers)."""
+        return everett_rows(self._table, None, self.lo, self._h, self._n, a, b)
+
+    def single_valued_array(self, t: np.ndarray) -> np.ndarray:
+        """`single_valued` per element of t (the same operations)."""
         f = (t - self._f0) * self._fih
-        if f <= 0.0:
-            return self._f[0]
-        i = int(f)
-        if i >= self._flast:
-            return self._f[self._flast]
-        return self._f[i] + (f - i) * (self._f[i + 1] - self._f[i])
-
-    def _preisach(self, stack: Sequence[float]) -> float:
-        """sum_k E(M_k, m_{k-1}) - E(M_k, m_k) over the memory, in order.
-
-        All terms but the last depend on the memory's entries but the last, which the
-        inverse's trials (and successive ticks) mostly share: their sum is kept per such
-        prefix, and the result is that sum plus (rising) or minus (falling) the last term,
-        the same additions in the same order."""
-        n = len(stack)
-        key = tuple(stack[:-1])
-        partial = self._partials.get(key)
-        if partial is None:
-            if len(self._partials) >= 256:
-                self._partials.clear()
-            partial = self._partials[key] = self._sum(stack, n - 1)
-        if n % 2:
-            return partial + self.everett(stack[n - 1], stack[n - 2] if n > 1 else self.lo)
-        return partial - self.everett(stack[n - 2], stack[n - 1])
+        i = np.clip(np.where(f > 0.0, f, 0.0).astype(np.int64), 0, self._flast - 1)
+        nodes = np.asarray(self._f)
+        inside = nodes[i] + (f - i) * (nodes[i + 1] - nodes[i])
+        whole = np.where(f > 0.0, f, 0.0).astype(np.int64)
+        return np.where(f <= 0.0, nodes[0], np.where(whole >= self._flast,
+                                                     nodes[self._flast], inside))
 
     def _sum(self, stack: Sequence[float], terms: int | None = None) -> float:
-        """The first `terms` terms (default all: one per memory entry) of `_preisach`'s sum,
-        in order."""
+        """The first `terms` terms (default all: one per memory entry) of the Preisach sum
+        over a memory `stack` (one model), in order."""
         total = 0.0
         prev_min = self.lo
         n = len(stack)
@@ -141,108 +299,111 @@ class HysteresisModel:
             todo -= 2
         return total
 
-    def everett_array(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """`everett` per element of a and b (the same operations, so the same numbers)."""
-        lo, h, last = self.lo, self._h, self._n
-        fa = (a - lo) / h
-        fb = (b - lo) / h
-        fa = np.where(fa < 0.0, 0.0, np.where(fa > last, float(last), fa))
-        fb = np.where(fb < 0.0, 0.0, np.where(fb > last, float(last), fb))
-        i = np.minimum(fa.astype(np.int64), last - 1)
-        j = np.minimum(fb.astype(np.int64), last - 1)
-        wa = fa - i
-        wb = fb - j
-        e = self._table
-        inside = (1.0 - wa) * ((1.0 - wb) * e[i, j] + wb * e[i, j + 1]) + wa * (
-            (1.0 - wb) * e[i + 1, j] + wb * e[i + 1, j + 1])
-        diagonal = np.where((j == i) & (wa > wb), (wa - wb) * e[i + 1, i], 0.0)
-        return np.where(j >= i, diagonal, inside)
+    def _clip(self, u: Any) -> Any:
+        return clip(u, self.lo, self.hi)
 
-    def single_valued_array(self, t: np.ndarray) -> np.ndarray:
-        """`single_valued` per element of t (the same operations)."""
-        f = (t - self._f0) * self._fih
-        i = np.clip(np.where(f > 0.0, f, 0.0).astype(np.int64), 0, self._flast - 1)
-        nodes = np.asarray(self._f)
-        inside = nodes[i] + (f - i) * (nodes[i + 1] - nodes[i])
-        whole = np.where(f > 0.0, f, 0.0).astype(np.int64)
-        return np.where(f <= 0.0, nodes[0], np.where(whole >= self._flast,
-                                                     nodes[self._flast], inside))
-
-    def _clip(self, u: float) -> float:
-        return self.lo if u < self.lo else (self.hi if u > self.hi else u)
-
-    def clip_input(self, u: float) -> float:
+    def clip_input(self, u: Any) -> Any:
         """u as the Preisach memory holds it (clipped to the threshold grid)."""
         return self._clip(u)
 
-    def output(self) -> float:
-        """The model's deflection for the present memory (um)."""
-        return self.single_valued(self.input_C) + self._preisach(self.stack)
+    @property
+    def stack_entries(self) -> list[float]:
+        """The memory's extrema (one model)."""
+        return list(self.memory.entries)
 
-    def trial(self, u: float) -> float:
+    def output(self) -> Any:
+        """The model's deflection for the present memory (um)."""
+        return self.single_valued(self.input_C) + self.memory.whole()
+
+    def _moved(self, u: Any) -> tuple[Any, Any, Any]:
+        """(entry, sum before it, sum with it) if the Preisach input moved to u."""
+        k, partial, a, b, sign = self.memory.probe(u)
+        return k, partial, partial + sign * self.everett(a, b)
+
+    def trial(self, u: Any) -> Any:
         """The output if the input moved to u now (the memory is left as it is)."""
-        u = self.t_min if u < self.t_min else (self.t_max if u > self.t_max else u)
-        st = list(self.stack)
-        preisach_update(st, self._clip(u))
-        return self.single_valued(u) + self._preisach(st)
+        u = clip(u, self.t_min, self.t_max)
+        k, partial, a, b, sign = self.memory.probe(clip(u, self.lo, self.hi))
+        return self.single_valued(u) + (partial + sign * self.everett(a, b))
 
     # -- state -----------------------------------------------------------------------------
-    def reset(self, temperature_C: float) -> None:
+    def reset(self, temperature_C: Any) -> None:
         """Forget the history: cold (negative saturation), then warmed to the temperature."""
-        t = float(temperature_C)
-        t = self.t_min if not t > self.t_min else (self.t_max if t > self.t_max else t)
-        self.stack = [self._clip(t)]
+        t = as_num(temperature_C)
+        t = where(t > self.t_min, clip(t, self.t_min, self.t_max), self.t_min)
+        u = self._clip(t)
+        self.memory.reset(u)
+        k, _, total = self._moved(u)
+        self.memory.commit(k, u, total)
         self.input_C = t
 
-    def update(self, temperature_C: float) -> float:
-        t = float(temperature_C)
-        if not math.isfinite(t):
+    def update(self, temperature_C: Any) -> Any:
+        """Move the input to the temperature (a non-finite one leaves the model as it is)."""
+        t = as_num(temperature_C)
+        ok = isfinite(t)
+        if ok is False:
             return self.output()
-        t = self.t_min if t < self.t_min else (self.t_max if t > self.t_max else t)
+        t = clip(where(ok, t, self.input_C), self.t_min, self.t_max)
         self.input_C = t
-        preisach_update(self.stack, self._clip(t))
+        u = self._clip(t)
+        k, _, total = self._moved(u)
+        self.memory.commit(k, u, total)
         return self.output()
 
     # -- inverse ---------------------------------------------------------------------------
-    def inverse(self, target_um: float, *, first_step_C: float = 0.05, max_step_C: float = 2.0,
-                bisections: int = 14) -> float:
+    def inverse(self, target_um: Any, *, first_step_C: float = 0.05, max_step_C: float = 2.0,
+                bisections: int = 14, search: Any = True) -> Any:
         """The temperature, from the present input, at which the output reaches target_um.
 
         The deflection rises with temperature overall, so the search heats for a larger
         target and cools for a smaller one: steps out with doubling steps (at most
         `max_step_C`, so a local dip is not jumped over) until the output passes the
         target (or the range ends: then the end), then bisects the last step. The memory
-        is not changed; call `update` with the temperature that is applied.
+        is not changed; call `update` with the temperature that is applied. For N models
+        each searches on its own (the ones found wait for the others, unchanged); where
+        `search` is false the present input is returned without a search.
         """
         u0 = self.input_C
         y0 = self.trial(u0)
-        if not math.isfinite(target_um) or target_um == y0:
+        go = search & isfinite(target_um) & (target_um != y0)
+        if not any_(go):
             return u0
-        direction = 1.0 if target_um > y0 else -1.0
+        direction = where(target_um > y0, 1.0, -1.0)
+        up = direction > 0.0
+        down = direction < 0.0
+        t_max, t_min = self.t_max, self.t_min
         lo_u, lo_y = u0, y0
+        u = u0
+        ended: Any = False
+        searching = go
         step = first_step_C
         while True:
-            u = lo_u + direction * step
-            if direction > 0 and u >= self.t_max:
-                u = self.t_max
-            if direction < 0 and u <= self.t_min:
-                u = self.t_min
+            un = lo_u + direction * step
+            un = where(up & (un >= t_max), t_max, un)
+            un = where(down & (un <= t_min), t_min, un)
+            u = where(searching, un, u)
             y = self.trial(u)
-            if (y - target_um) * (lo_y - target_um) <= 0.0:
+            passed = (y - target_um) * (lo_y - target_um) <= 0.0
+            at_end = not_(passed) & ((u == t_max) | (u == t_min))
+            ended = ended | (searching & at_end)
+            moving = searching & not_(passed) & not_(at_end)
+            if not any_(moving):
                 break
-            if u in (self.t_max, self.t_min):
-                return u
-            lo_u, lo_y = u, y
+            lo_u = where(moving, u, lo_u)
+            lo_y = where(moving, y, lo_y)
+            searching = moving
             step = min(2.0 * step, max_step_C)
+        if all_(ended | not_(go)):
+            return where(go, u, u0)
         a, ya, b = lo_u, lo_y, u
         for _ in range(bisections):
             m = 0.5 * (a + b)
             ym = self.trial(m)
-            if (ym - target_um) * (ya - target_um) <= 0.0:
-                b = m
-            else:
-                a, ya = m, ym
-        return 0.5 * (a + b)
+            keep = (ym - target_um) * (ya - target_um) <= 0.0
+            b = where(keep, m, b)
+            a = where(keep, a, m)
+            ya = where(keep, ya, ym)
+        return where(go, where(ended, u, 0.5 * (a + b)), u0)
 
 
 # -- identification -------------------------------------------------------------------------
@@ -466,7 +627,7 @@ def run_model(params: HysteresisParams, temperature_C: np.ndarray) -> np.ndarray
     if len(t) == 0:
         return np.zeros(0)
     model.reset(float(t[0]))
-    stack = model.stack
+    stack = [model._clip(model.input_C)]  # the model's memory, as `update` keeps it
     inputs = np.empty(len(t))
     partial = np.empty(len(t))
     a_in = np.empty(len(t))  # the last term's peak and valley per sample
