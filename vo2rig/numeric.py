@@ -256,23 +256,26 @@ def everett_rows(tables: np.ndarray, rows: np.ndarray | None, lo: Any, step: Any
     One table (`rows` None: `tables` is (n + 1) x (n + 1), `lo`, `step`, `last` = n numbers),
     or one per rig (`tables` N x M x M, padded; `rows` = arange(N); `lo`, `step`, `last` per
     rig), with a and b one entry per rig (or any shape, for one table)."""
-    fa = (a - lo) / step
-    fb = (b - lo) / step
-    fa = np.where(fa < 0.0, 0.0, np.where(fa > last, last * 1.0, fa))
-    fb = np.where(fb < 0.0, 0.0, np.where(fb > last, last * 1.0, fb))
-    i = np.minimum(fa.astype(np.int64), last - 1)
-    j = np.minimum(fb.astype(np.int64), last - 1)
+    fa = np.clip((a - lo) / step, 0.0, last)
+    fb = np.clip((b - lo) / step, 0.0, last)
+    below = last - 1
+    i = np.minimum(fa.astype(np.int64), below)
+    j = np.minimum(fb.astype(np.int64), below)
     wa = fa - i
     wb = fb - j
-    if rows is None:
-        e00, e01, e10, e11 = tables[i, j], tables[i, j + 1], tables[i + 1, j], tables[i + 1, j + 1]
-        ed = tables[i + 1, i]
-    else:
-        e00, e01 = tables[rows, i, j], tables[rows, i, j + 1]
-        e10, e11 = tables[rows, i + 1, j], tables[rows, i + 1, j + 1]
-        ed = tables[rows, i + 1, i]
-    inside = (1.0 - wa) * ((1.0 - wb) * e00 + wb * e01) + wa * ((1.0 - wb) * e10 + wb * e11)
-    diagonal = np.where((j == i) & (wa > wb), (wa - wb) * ed, 0.0)
+    side = tables.shape[-1]
+    flat = tables.ravel()
+    at = i * side + j
+    if rows is not None:
+        at += rows * (side * side)
+    e00, e01 = flat[at], flat[at + 1]
+    at += side
+    e10, e11 = flat[at], flat[at + 1]
+    ub = 1.0 - wb
+    inside = (1.0 - wa) * (ub * e00 + wb * e01) + wa * (ub * e10 + wb * e11)
+    # a diagonal cell (j == i): linear on its lower triangle, E[i + 1, i] at its corner
+    at += i - j
+    diagonal = np.where((j == i) & (wa > wb), (wa - wb) * flat[at], 0.0)
     return np.where(j >= i, diagonal, inside)
 
 

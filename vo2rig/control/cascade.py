@@ -197,6 +197,11 @@ class CascadeLaw:
         new._pred, new._tref, new._jumps = [], [], []
         return new
 
+    @property
+    def preview_ticks(self) -> int:
+        """How far ahead of the present tick the law reads the program."""
+        return self._n
+
     def _zero(self) -> Any:
         return 0.0 if self._rigs is None else np.zeros(self._rigs)
 

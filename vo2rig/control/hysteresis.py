@@ -141,6 +141,7 @@ class _Memories:
         self.n = np.ones(n, dtype=np.int64)
         self.entries = np.zeros((n, depth))
         self.entries[:, 0] = lo
+        self.last = lo.copy()  # entries[rows, n - 1]
         self.sums = np.zeros((n, depth + 1))
         self._shape(depth)
 
@@ -148,6 +149,18 @@ class _Memories:
         cols = np.arange(depth)
         self._cols = cols[None, :]
         self._even = (cols % 2 == 0)[None, :]
+        self._flat_rows = self.rows * depth
+        self._flat_sums = self.rows * (depth + 1)
+        self._masks()
+
+    def _masks(self) -> None:
+        """Per model, the entries a maximum (`_up`) or a minimum (`_down`) may wipe, and the
+        column past the last entry (`_end`: where a new entry goes)."""
+        n = self.n[:, None]
+        inside = self._cols < n
+        self._end = self._cols == n
+        self._up = inside & self._even
+        self._down = inside & ~self._even
 
     def _grow(self) -> None:
         depth = 2 * self.entries.shape[1]
@@ -161,16 +174,14 @@ class _Memories:
 
     def probe(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                             np.ndarray]:
-        st, n, rows = self.entries, self.n, self.rows
-        last = st[rows, n - 1]
-        up = np.where(n % 2 == 1, u >= last, u > last)
-        uc = u[:, None]
-        cand = (self._cols < n[:, None]) & np.where(up[:, None], self._even & (st <= uc),
-                                                     ~self._even & (st >= uc))
-        k = np.where(cand.any(axis=1), cand.argmax(axis=1), n)
-        before = np.where(k > 0, st[rows, k - 1], self.lo)
-        return (k, self.sums[rows, k], np.where(up, u, before), np.where(up, before, u),
-                np.where(up, 1.0, -1.0))
+        up = np.where(self.n % 2 == 1, u >= self.last, u > self.last)
+        sign = np.where(up, 1.0, -1.0)
+        # a maximum wipes the maxima at or below it, a minimum the minima at or above it
+        wiped = (u[:, None] - self.entries) * sign[:, None] >= 0.0
+        k = ((np.where(up[:, None], self._up, self._down) & wiped) | self._end).argmax(axis=1)
+        before = np.where(k > 0, self.entries.ravel()[self._flat_rows + k - 1], self.lo)
+        return (k, self.sums.ravel()[self._flat_sums + k], np.where(up, u, before),
+                np.where(up, before, u), sign)
 
     def commit(self, k: np.ndarray, u: np.ndarray, total: np.ndarray,
                mask: np.ndarray | None = None) -> None:
@@ -182,14 +193,18 @@ class _Memories:
         self.entries[rows, k] = u
         self.sums[rows, k + 1] = total
         self.n[rows] = k + 1
+        self.last[rows] = u
+        self._masks()
 
     def reset(self, u: np.ndarray) -> None:
         self.n[:] = 1
         self.entries[:, 0] = u
+        self.last[:] = u
         self.sums[:, :2] = 0.0
+        self._masks()
 
     def whole(self) -> np.ndarray:
-        return self.sums[self.rows, self.n]
+        return self.sums.ravel()[self._flat_sums + self.n]
 
 
 class HysteresisModel:

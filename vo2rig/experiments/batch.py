@@ -47,18 +47,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from vo2rig.config.rig import LoadedConfig, RigConfig
 from vo2rig.control.base import Law
+from vo2rig.control.cascade import CascadeLaw
 from vo2rig.control.feedforward import FeedforwardLaw
 from vo2rig.control.laws import PidLaw, StateSpaceLaw
 from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments import definitions as defs
 from vo2rig.experiments.bench import load_sensing_models
-from vo2rig.experiments.controllers import bind_controller
+from vo2rig.experiments.controllers import Extras, actuation_params, bind_controller
 from vo2rig.experiments.metrics import SaturationAccumulator
 from vo2rig.experiments.programs import MultisineProgram, StepProgram
 from vo2rig.experiments.reach import current_limits
@@ -114,12 +116,16 @@ def prepare_batch(loaded: LoadedConfig, experiment: str, controller: str,
                   plants: Sequence[PlantConfig], *, seeds: Sequence[int | None] | None = None,
                   models: Sequence[SensingModels] | None = None,
                   program_seeds: Sequence[int | None] | None = None,
-                  overrides: dict[str, Any] | None = None) -> BatchPoints:
+                  overrides: dict[str, Any] | None = None,
+                  controllers_dirs: Sequence[Path | None] | None = None) -> BatchPoints:
     """The points of `experiment` x `controller` on each plant, built as `simulate` builds them.
 
     `models`: each point's self-sensing calibration (default: the rig's model file for
-    all); the feedforward curve comes from it. `program_seeds`: the program seed per point
-    (as `simulate --seed`; the multisine noise). `seeds`: the simulated rig's noise seeds.
+    all); the feedforward curve and `cascade`'s hysteresis model come from it.
+    `program_seeds`: the program seed per point (as `simulate --seed`; the multisine noise).
+    `seeds`: the simulated rig's noise seeds. `controllers_dirs`: per point, the directory
+    of its saved controllers (a design of its own, e.g. `cascade` designed on its draw's
+    calibration; None: the rig's, as `simulate` looks them up).
     """
     rig = loaded.rig
     n = len(plants)
@@ -136,18 +142,24 @@ def prepare_batch(loaded: LoadedConfig, experiment: str, controller: str,
     kind = defs.KINDS[exp.kind]
     pseeds = [None] * n if program_seeds is None else list(program_seeds)
     programs = [kind.program(exp.params, rig.loop.period_s, s) for s in pseeds]
-    cdir = loaded.controller_dirs()
+    shared = loaded.controller_dirs()
+    dirs = [None] * n if controllers_dirs is None else list(controllers_dirs)
+    if len(dirs) != n:
+        raise ValueError(f"controllers_dirs: expected {n} entries, got {len(dirs)}")
     # The batch reads a law's coefficients only (it never steps the object), so points
-    # with the same calibration share one law.
-    by_model: dict[int, Law] = {}
+    # with the same calibration and controllers share one law.
+    by_model: dict[tuple[int, Path | None], Law] = {}
     laws: list[Law] = []
-    for prog, mod in zip(programs, models, strict=True):
-        if id(mod) not in by_model:
-            law = bind_controller(controller, prog.mode, rig, cdir, mod.feedforward_arrays()).law
+    for prog, mod, own in zip(programs, models, dirs, strict=True):
+        key = (id(mod), own)
+        if key not in by_model:
+            law = bind_controller(controller, prog.mode, rig, shared if own is None else own,
+                                  mod.feedforward_arrays(),
+                                  extras=Extras(actuation=actuation_params(mod))).law
             if law is None:
                 raise NotImplementedError(f"{controller}: open-loop points are not batched")
-            by_model[id(mod)] = law
-        laws.append(by_model[id(mod)])
+            by_model[key] = law
+        laws.append(by_model[key])
     step = None
     if exp.kind == "step":
         p = exp.params
@@ -172,9 +184,11 @@ def _batch_law(laws: Sequence[Law]) -> Any:
         return StateSpaceLaw.stack([law for law in laws if isinstance(law, StateSpaceLaw)])
     if kind is PidLaw:
         return PidLaw.stack([law for law in laws if isinstance(law, PidLaw)])
+    if kind is CascadeLaw:
+        return CascadeLaw.stack([law for law in laws if isinstance(law, CascadeLaw)])
     raise NotImplementedError(f"{kind.__name__} has no batch form: run these points through "
-                              "`simulate` (the batch path runs pid and the state-space laws, "
-                              "with or without feedforward)")
+                              "`simulate` (the batch path runs pid, the state-space laws, "
+                              "with or without feedforward, and cascade)")
 
 
 # -- programs --------------------------------------------------------------------------------
@@ -367,8 +381,14 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     scored_from = np.array([getattr(p, "scored_from_s", 0.0) for p in points.programs])
     # tick k runs the program at t_run = k * period while t_run < duration
     n_ticks = int(max(math.ceil(d / period) + 1 for d in durations))
-    t_run_all = np.arange(n_ticks) * period
+    # a law that previews the program (`cascade`) reads it up to its preview ahead
+    ahead = int(getattr(law, "preview_ticks", 0))
+    t_run_all = np.arange(n_ticks + ahead + 1) * period
     refs, rgroup, dists, dgroup = _program_arrays(points.programs, t_run_all)
+    set_program = getattr(law, "set_program", None)
+    if set_program is not None:
+        set_program(lambda t_s: refs[rgroup, int(round(t_s / period))])
+    temperature_input = getattr(law, "set_temperature", None)
     metrics = _Metrics(n, points.step)
     saturation = SaturationAccumulator(n, *current_limits(rig), rig.control.saturation.margin_A)
     samples = {k: np.full((n, n_ticks), np.nan) for k in keep}
@@ -404,6 +424,8 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
         # reference and law (every point steps; ended ones are masked out below)
         r = refs[rgroup, k]
         e = r - y_self
+        if temperature_input is not None:
+            temperature_input(temperature)
         command = law.step(e, y_self)
         noise = dists[dgroup, k]
         # the loop's output limiter: slew, then the current limit
