@@ -146,8 +146,14 @@ def test_a_changed_dependency_is_refused(reference, tmp_path: Path) -> None:  # 
         run_campaign(load_campaign(other), out, workers=1, figures=False)
 
 
-def test_batch_engine_runs_cascade_scalar(reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_batch_engine_runs_cascade_in_batches_with_each_draw_s_design(
+        reference, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """`engine: batch`, after the design task: the cascade point runs in the batch engine
+    (`run_batch_points`, with the draw's own controller file) and agrees with the scalar
+    engine's row; a directory whose cascade points ran scalar keeps them scalar."""
     import csv
+
+    from _campaign_helpers import InlinePool
 
     ref, spec, _ = reference
     batch = tmp_path / "b.yaml"
@@ -159,16 +165,42 @@ def test_batch_engine_runs_cascade_scalar(reference, tmp_path: Path) -> None:  #
         (out / sub).mkdir()
         for f in (ref / sub).iterdir():
             (out / sub / f.name).write_bytes(f.read_bytes())
-    run_campaign(load_campaign(batch), out, workers=2, figures=False)
+    pool = InlinePool(slots=1)
+    run_campaign(load_campaign(batch), out, pool=pool, figures=False)
+    tasks = [task for name, task, _ in pool.calls if name == "run_batch_points"]
+    cascade = [t for t in tasks if t.controller == "cascade"]
+    assert [name for name, _, _ in pool.calls if name == "run_point"] == []
+    assert len(cascade) == 1 and cascade[0].indices == (0,)
+    assert cascade[0].controller_texts == (
+        read_calibrations(ref / "designs")[0]["controller_text"],)
+    assert json.loads((out / "campaign.json").read_text())["depends"]["controllers"][
+        "cascade"]["engine"] == "batch"
     a = {r["point"]: r for r in csv.DictReader((ref / "results.csv").open())}
     b = {r["point"]: r for r in csv.DictReader((out / "results.csv").open())}
     assert a.keys() == b.keys()
     for pid in a:
-        assert a[pid]["outcome"] == b[pid]["outcome"]
-        if pid.endswith(":cascade"):  # the scalar engine: the very same row
-            assert a[pid] == b[pid]
-        elif a[pid]["rmse_um"]:
-            assert abs(float(a[pid]["rmse_um"]) - float(b[pid]["rmse_um"])) <= 1e-3
+        assert (a[pid]["outcome"], a[pid]["ticks"]) == (b[pid]["outcome"], b[pid]["ticks"])
+        for m in ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma"):
+            if a[pid][m]:  # the scalar metrics come from the record's CSV (4 decimals)
+                assert abs(float(a[pid][m]) - float(b[pid][m])) <= 1e-3, (pid, m)
+    # a directory of `engine: batch` whose cascade points ran scalar (before its batch
+    # form): they stay scalar (its depends keep the engine), the very same rows
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    meta = json.loads((again / "campaign.json").read_text())
+    meta["depends"]["controllers"]["cascade"]["engine"] = "scalar"
+    (again / "campaign.json").write_text(json.dumps(meta))
+    (again / "points.jsonl").write_text("".join(
+        line + "\n" for line in (out / "points.jsonl").read_text().splitlines()
+        if ":cascade" not in line))
+    pool = InlinePool(slots=1)
+    run_campaign(load_campaign(batch), again, pool=pool, figures=False)
+    assert [task.controller for name, task, _ in pool.calls if name == "run_point"] == [
+        "cascade"]
+    c = {r["point"]: r for r in csv.DictReader((again / "results.csv").open())}
+    assert c["0:1:step:cascade"] == a["0:1:step:cascade"]
+    assert json.loads((again / "campaign.json").read_text())["depends"]["controllers"][
+        "cascade"]["engine"] == "scalar"
 
 
 @pytest.mark.subprocess

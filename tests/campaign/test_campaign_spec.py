@@ -147,10 +147,17 @@ def test_depends_extend_keeps_and_change_refuses(make) -> None:  # type: ignore[
     ]:
         with pytest.raises(ConfigError, match=what):
             merge_depends(load_campaign(make(body)), old, "out")
-    # cascade has no batch form: switching the engine keeps its points
+    # cascade's points computed scalar (before its batch form, whatever the engine) stay
+    # scalar when the engine is switched: the directory keeps them, and their engine
     batch = load_campaign(make("controllers: [cascade]\nexperiments: [step]\nengine: batch\n"))
-    merge_depends(batch, {"depends": load_campaign(
+    assert batch.depends["controllers"]["cascade"]["engine"] == "batch"
+    kept = merge_depends(batch, {"depends": load_campaign(
         make("controllers: [cascade]\nexperiments: [step]\n")).depends}, "out")
+    assert kept["controllers"]["cascade"]["engine"] == "scalar"
+    # but a directory whose cascade points ran batch does not go scalar
+    with pytest.raises(ConfigError, match=r"controller cascade \(file, engine\)"):
+        merge_depends(load_campaign(make("controllers: [cascade]\nexperiments: [step]\n")),
+                      {"depends": batch.depends}, "out")
     # a directory of the former format (one fingerprint of the whole file) is taken over
     legacy = json.loads(json.dumps(to_plain(small.spec)))
     del legacy["baselines"]

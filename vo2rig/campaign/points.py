@@ -64,8 +64,8 @@ CALIBRATION_FIGURES = ("peak_C",  # the major loop's peak: 85 C, or lower on a w
                        "hysteresis_model_minor_loop_rms_error_um",
                        "hysteresis_model_minor_loop_max_error_um")
 
-# controllers designed per draw from its calibration (a design task before their points);
-# there is no batch form of them: with `engine: batch` their points run scalar
+# controllers designed per draw from its calibration (a design task before their points;
+# with `engine: batch` each batch point runs its own draw's design)
 PER_DRAW_DESIGN = ("cascade",)
 DESIGN_FIGURES = ("outer_ki", "robust_stability_bound", "closed_loop_max_pole_abs_worst")
 TMP_PREFIX = "vo2rig-"  # every task's temporary directory: OUT/tmp/vo2rig-<task>-*
@@ -387,6 +387,8 @@ class BatchTask:
     noise_seed: int
     overrides: tuple[tuple[str, Any], ...]
     model_texts: tuple[str, ...]
+    controller_texts: tuple[str, ...] | None = None  # per-draw designs (`cascade`), per point
+    work_dir: str | None = None
 
 
 @functools.lru_cache(maxsize=256)
@@ -407,10 +409,24 @@ def run_batch_points(task: BatchTask) -> dict[str, Any]:
     models = [_models(text, f"calibration of draw {i}")
               for i, text in zip(task.indices, task.model_texts, strict=True)]
     n = len(plants)
-    points = prepare_batch(fam.base, task.experiment, task.controller, plants,
-                           seeds=[task.noise_seed] * n, models=models,
-                           program_seeds=[task.noise_seed] * n, overrides=dict(task.overrides))
-    res = run_batch(fam.base.rig, points)
+    tmp = _task_dir(task.work_dir, "batch") if task.controller_texts is not None else None
+    try:
+        dirs: list[Path | None] | None = None
+        if tmp is not None and task.controller_texts is not None:
+            dirs = []
+            for i, text in zip(task.indices, task.controller_texts, strict=True):
+                d = tmp / str(i)
+                d.mkdir(exist_ok=True)
+                (d / f"{task.controller}.yaml").write_text(text)
+                dirs.append(d)
+        points = prepare_batch(fam.base, task.experiment, task.controller, plants,
+                               seeds=[task.noise_seed] * n, models=models,
+                               program_seeds=[task.noise_seed] * n,
+                               overrides=dict(task.overrides), controllers_dirs=dirs)
+        res = run_batch(fam.base.rig, points)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
     rows = []
     for k, pid in enumerate(task.point_ids):
         code, t = res.fault_code[k], res.fault_t_s[k]

@@ -246,8 +246,9 @@ class RunStats:
                                     if self.points_computed else None)}
 
 
-def _prepare_out(campaign: Campaign, out: Path) -> None:
-    """Create `out` or check that it holds this campaign (or an earlier, smaller one)."""
+def _prepare_out(campaign: Campaign, out: Path) -> dict[str, Any]:
+    """Create `out` or check that it holds this campaign (or an earlier, smaller one); the
+    directory's `depends` (what its points run with: each controller's engine)."""
     out.mkdir(parents=True, exist_ok=True)
     meta_path = out / "campaign.json"
     meta = {"campaign": str(campaign.path), "name": campaign.name,
@@ -267,6 +268,7 @@ def _prepare_out(campaign: Campaign, out: Path) -> None:
             atomic_write_json(meta_path, meta)
     else:
         atomic_write_json(meta_path, meta)
+    return meta["depends"]  # type: ignore[no-any-return]
 
 
 def _clean_tmp(work: Path) -> None:
@@ -300,15 +302,17 @@ def run_campaign(campaign: Campaign, out: Path, *, workers: int | None = None,
 
     out.mkdir(parents=True, exist_ok=True)
     with _locked(out):
-        _prepare_out(campaign, out)
+        depends = _prepare_out(campaign, out)
         started = time.monotonic()
         _clean_tmp(out / "tmp")
         cal_dir, design_dir = out / "calibrations", out / "designs"
         cal_dir.mkdir(exist_ok=True)
         points_path = out / "points.jsonl"
         done = read_points(points_path)
+        engines = {name: str(dep.get("engine", "scalar"))
+                   for name, dep in depends["controllers"].items()}
         state = _State(campaign, out, done, read_calibrations(cal_dir),
-                       read_calibrations(design_dir))
+                       read_calibrations(design_dir), engines)
         resumed = sum(1 for p in campaign.points() if p.id in done)
         if pool is None:
             pool = DaskPool(scheduler) if scheduler else LocalPool(workers or os.cpu_count() or 1)
@@ -366,6 +370,9 @@ class _State:
     done: dict[str, dict[str, Any]]
     cals: dict[int, dict[str, Any]]
     designs: dict[int, dict[str, Any]]
+    # per controller, the engine its points run on (`depends`: a directory keeps the one its
+    # points were computed with)
+    engines: dict[str, str] = field(default_factory=dict)
     n_points: int = 0
     n_cals: int = 0
     n_designs: int = 0
@@ -411,11 +418,14 @@ class _State:
     def batch_task(self, points: list[Point]) -> BatchTask:
         s, fam = self.campaign.spec, self.campaign.family
         p0 = points[0]
+        designs = (tuple(self.designs[p.index]["controller_text"] for p in points)
+                   if p0.controller in PER_DRAW_DESIGN else None)
         return BatchTask(str(fam.path), fam.sha256, self.campaign.seed,
                          tuple(p.index for p in points), tuple(p.id for p in points),
                          p0.experiment, p0.controller, p0.noise_seed,
                          tuple(sorted(dict(s.overrides.get(p0.experiment, {})).items())),
-                         tuple(self.cals[p.index]["model_text"] for p in points))
+                         tuple(self.cals[p.index]["model_text"] for p in points), designs,
+                         self.work_dir)
 
 
 def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
@@ -424,8 +434,8 @@ def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
     A draw's points wait for its calibration, its `cascade` points for its design too. With
     `engine: batch` the draws are calibrated in batches too (up to `batch_size` draws a
     task, `calibrate_draws`), and the batch points wait until every draw is calibrated (a
-    batch gathers many draws); points of controllers without a batch form (`cascade`) run
-    scalar.
+    batch gathers many draws); `cascade`'s wait for their draws' designs too, and each
+    batch point runs its own draw's design.
     """
     campaign = st.campaign
     batch = campaign.spec.engine == "batch"
@@ -440,9 +450,12 @@ def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
         bar.new += 1
 
     def batched(p: Point) -> bool:
-        # the batch engine runs what has a batch form: not `cascade`, not a film structure
-        # the batch rig does not model (vo2rig.plant.batch.batch_modelled)
-        return batch and p.controller not in PER_DRAW_DESIGN and st.batchable(p.index)
+        # the batch engine runs what has a batch form: not a film structure the batch rig
+        # does not model (vo2rig.plant.batch.batch_modelled), nor a controller this
+        # directory's points ran scalar (`cascade` under `engine: batch` before its batch
+        # form: `depends` keeps its engine)
+        return (batch and st.engines.get(p.controller, "batch") == "batch"
+                and st.batchable(p.index))
 
     scalar_queue: deque[Point] = deque()  # ready to run one at a time
     batch_queue: deque[Point] = deque()  # ready, for the batch engine

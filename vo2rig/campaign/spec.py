@@ -273,7 +273,7 @@ def depends_for(spec: dict[str, Any], family: Family, seed: int,
         per_draw = c in PER_DRAW_DESIGN
         controllers[c] = {
             "file": "designed per draw" if per_draw else _file_sha(files.controller(c)),
-            "engine": "scalar" if per_draw else spec.get("engine", "scalar")}
+            "engine": spec.get("engine", "scalar")}
     plain: dict[str, Any] = json.loads(json.dumps(
         {"format": 2, "common": common, "experiments": experiments,
          "controllers": controllers}))  # as campaign.json holds it
@@ -321,6 +321,12 @@ def merge_depends(campaign: Campaign, meta: dict[str, Any], where: str) -> dict[
                       ("sweep", "sweep.yaml"), ("sweep-forc", "sweep-forc.yaml")):
         if old["common"].get(key) != new["common"][key]:
             changed.append(name)
+    # `cascade` under `engine: batch` ran scalar before it had a batch form: a directory
+    # holding such points goes on with them scalar (one engine per controller in a table)
+    kept = {name: old["controllers"][name] for name, dep in new["controllers"].items()
+            if name in PER_DRAW_DESIGN
+            and old["controllers"].get(name) == {**dep, "engine": "scalar"}}
+    new = {**new, "controllers": {**new["controllers"], **kept}}
     for part in ("experiments", "controllers"):
         for name, dep in new[part].items():
             if name in old[part] and old[part][name] != dep:
