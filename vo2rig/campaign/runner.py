@@ -268,7 +268,7 @@ def _prepare_out(campaign: Campaign, out: Path) -> dict[str, Any]:
             atomic_write_json(meta_path, meta)
     else:
         atomic_write_json(meta_path, meta)
-    return meta["depends"]  # type: ignore[no-any-return]
+    return meta["depends"]
 
 
 def _clean_tmp(work: Path) -> None:
