@@ -39,6 +39,7 @@ def measure(repo: Path, experiment: str, seconds: float, sizes: list[int],
     """Runs in the child: the package found on sys.path is the one measured."""
     from vo2rig.clock import VirtualClock
     from vo2rig.config.rig import load_config
+    from vo2rig.config.schema import ConfigError
     from vo2rig.experiments.batch import prepare_batch, run_batch
     from vo2rig.experiments.bench import Bench
     from vo2rig.experiments.simulate import simulate
@@ -82,8 +83,8 @@ def measure(repo: Path, experiment: str, seconds: float, sizes: list[int],
                 points = prepare_batch(loaded, experiment, "cascade", [loaded.rig.plant] * n,
                                        seeds=seeds, program_seeds=seeds, overrides=overrides)
                 batch = run_batch(loaded.rig, points)
-            except NotImplementedError:
-                break  # a tree without cascade's batch form
+            except (NotImplementedError, ConfigError):
+                break  # a tree without cascade's batch form (it binds no hysteresis model)
             dt = time.process_time() - t0
             assert all(o == "completed" for o in batch.outcome), batch.fault_code
             out[f"batch_s_per_point[N={n}]"] = dt / n
