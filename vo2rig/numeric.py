@@ -58,6 +58,15 @@ def where(cond: Any, a: Any, b: Any) -> Any:
     return np.where(cond, a, b)
 
 
+def choose(cond: Any, a: tuple[Any, ...], b: tuple[Any, ...]) -> tuple[Any, ...]:
+    """`where` over tuples of numbers: a where cond holds, else b (one call, not one each)."""
+    if cond is True:
+        return a
+    if cond is False:
+        return b
+    return tuple(np.where(cond, x, y) for x, y in zip(a, b, strict=True))
+
+
 def clip(v: Any, lo: Any, hi: Any) -> Any:
     """v clamped to [lo, hi]; NaN stays NaN (`lo if v < lo else hi if v > hi else v`)."""
     below = v < lo

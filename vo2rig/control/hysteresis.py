@@ -37,6 +37,7 @@ from vo2rig.numeric import (
     all_,
     any_,
     as_num,
+    choose,
     clip,
     everett_interpolator,
     everett_rows,
@@ -384,8 +385,6 @@ class HysteresisModel:
         if not any_(go):
             return u0
         direction = where(target_um > y0, 1.0, -1.0)
-        up = direction > 0.0
-        down = direction < 0.0
         t_max, t_min = self.t_max, self.t_min
         lo_u, lo_y = u0, y0
         u = u0
@@ -393,10 +392,8 @@ class HysteresisModel:
         searching = go
         step = first_step_C
         while True:
-            un = lo_u + direction * step
-            un = where(up & (un >= t_max), t_max, un)
-            un = where(down & (un <= t_min), t_min, un)
-            u = where(searching, un, u)
+            # (from within the range a step meets only the end it goes towards)
+            u = where(searching, clip(lo_u + direction * step, t_min, t_max), u)
             y = self.trial(u)
             passed = (y - target_um) * (lo_y - target_um) <= 0.0
             at_end = not_(passed) & ((u == t_max) | (u == t_min))
@@ -404,8 +401,7 @@ class HysteresisModel:
             moving = searching & not_(passed) & not_(at_end)
             if not any_(moving):
                 break
-            lo_u = where(moving, u, lo_u)
-            lo_y = where(moving, y, lo_y)
+            lo_u, lo_y = choose(moving, (u, y), (lo_u, lo_y))
             searching = moving
             step = min(2.0 * step, max_step_C)
         if all_(ended | not_(go)):
@@ -415,9 +411,7 @@ class HysteresisModel:
             m = 0.5 * (a + b)
             ym = self.trial(m)
             keep = (ym - target_um) * (ya - target_um) <= 0.0
-            b = where(keep, m, b)
-            a = where(keep, a, m)
-            ya = where(keep, ya, ym)
+            a, ya, b = choose(keep, (a, ya, m), (m, ym, b))
         return where(go, where(ended, u, 0.5 * (a + b)), u0)
 
 
