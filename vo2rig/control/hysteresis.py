@@ -20,8 +20,13 @@ towards it, with growing steps, until the output passes it, then bisect. So a
 reversal of the wanted deflection moves the temperature across the hysteresis
 gap at once, instead of waiting for a feedback loop to wind through it.
 
-Everything a tick touches is Python floats and lists; a copy of the memory is
-a short list.
+The memory keeps the running sums of the Preisach operator's terms (`_Memory`), so
+a trial input costs one interpolation of E whatever the memory's depth, with the
+same additions in the same order as summing the whole memory. For one model
+everything a tick touches is Python floats and lists; `HysteresisModel.stack`
+makes N models of their own parameters one over arrays (the memories padded,
+`_Memories`; the inverse searched per model with masks), the same numbers per
+model.
 """
 
 from __future__ import annotations

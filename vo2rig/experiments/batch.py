@@ -7,7 +7,14 @@ control law with its feedforward, limits and anti-windup, the loop's output
 limiter, on the virtual clock from tick 0. Every element is the scalar
 pipeline's equations in the scalar pipeline's order, on arrays of points, so
 a point's trajectory equals `simulate`'s to rounding (the tests hold the
-deflections to 1e-9 um) and no tick runs Python per point.
+deflections to 1e-9 um) and no tick runs Python per point. The laws, the
+conversion, the checks and the limiter are the cycle's own functions over
+arrays: a point gives the same numbers to the last bit whether it runs alone
+(N = 1) or among 64. Only the simulated rigs differ from the scalar one (they
+sum in another order, 1e-13 apart); `cascade` takes discrete decisions on the
+measured temperature (the inverse's bracket, the branch, the hold band), so on
+a long noisy run one decision can fall the other way and its trajectory then
+differs from `simulate`'s by more than rounding (a few mA for a few ticks).
 
 What the batch path runs (anything else raises `NotImplementedError`; run
 those points through `simulate`):
@@ -17,6 +24,12 @@ those points through `simulate`):
   `hinf-paper`, `hinf`, `hinf-integral` (`StateSpaceLaw`), bare or wrapped in
   the operating-point feedforward (`FeedforwardLaw`); points may have their
   own coefficients (and their own feedforward curve) but one law structure;
+- `cascade` (`CascadeLaw.stack`): each point with its own design (its saved
+  controller file, `prepare_batch(controllers_dirs=...)`: outer gain, hold band,
+  limits) and its own calibration's hysteresis model (the Preisach memories as
+  padded arrays, the inverse searched per point with masks), one structure (dead
+  time, preview, loop period, static map). The law reads the RTD temperature and
+  the program's reference ahead (its preview) as in the cycle;
 - both self-sensing models (polynomial, Preisach relays), one calibration per point;
 - the simulated driver without injected faults (`driver.faults` empty).
 

@@ -25,4 +25,4 @@ noise_seeds: [1]
 # of the CPU but leaves the self-sensing weights assumed and cannot run cascade.
 # The points through the batch closed loops (numpy, 50 draws at once; checked against the
 # scalar engine on draws of this campaign: docs/results/benchmarks.md).
-engine: batch   # cascade has no batch form: its points run scalar
+engine: batch   # cascade too: each batch point with its own draw's design
