@@ -345,6 +345,8 @@ class CascadeLaw:
         target = self._tref[last]
         found: Any = False
         for i in range(self._d + 2 + self._m // 2, last + 1):
+            if self._jumps[i] is False:  # (one rig, no jump here)
+                continue
             jump = self._jumps[i] & not_(found)
             if any_(jump):
                 target = where(jump, self._tref[i - 1], target)

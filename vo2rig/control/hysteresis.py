@@ -345,7 +345,8 @@ class HysteresisModel:
         """The output if the input moved to u now (the memory is left as it is)."""
         u = clip(u, self.t_min, self.t_max)
         k, partial, a, b, sign = self.memory.probe(clip(u, self.lo, self.hi))
-        return self.single_valued(u) + (partial + sign * self.everett(a, b))
+        return table_at(self._f, self._rows, (u - self._f0) * self._fih, self._flast) + (
+            partial + sign * self.everett(a, b))  # single_valued(u) + the Preisach part
 
     # -- state -----------------------------------------------------------------------------
     def reset(self, temperature_C: Any) -> None:
