@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from vo2rig.experiments.metrics import run_metrics, spectrum, steady_state_error
+from vo2rig.experiments.metrics import (
+    run_metrics,
+    spectrum,
+    steady_state_error,
+    steady_state_unsaturated,
+)
 from vo2rig.experiments.programs import (
     MultisineProgram,
     PiecewiseProgram,
@@ -99,3 +104,22 @@ def test_spectrum_finds_a_sine() -> None:
     f, a = spectrum(e, 0.125)
     assert f[np.argmax(a)] == pytest.approx(0.01)
     assert a.max() == pytest.approx(0.5, rel=1e-3)
+
+
+def test_steady_state_error_counts_only_the_steps_with_room_at_the_actuator() -> None:
+    # three 10 s steps, settle 5 s: step 0 misses by 2 um with the current at 0.5 A,
+    # step 1 by 3 um with the current at 95 % of the 1.2 A limit, step 2 by 0.2 um
+    t = np.arange(0, 30, 0.125)
+    e = np.select([t < 10, t < 20], [2.0, 3.0], 0.2)
+    current = np.select([t < 10, t < 20], [0.5, 1.14], -0.3)
+    out = steady_state_unsaturated(t, e, current, 10.0, 3, 5.0, -1.2, 1.2)
+    assert out["steady_state_error_unsaturated_max_um"] == pytest.approx(2.0)
+    assert out["steady_state_steps_unsaturated"] == 2
+    # the current at the cooling limit for one tick of step 0's window: only step 2 is left
+    current[np.searchsorted(t, 7.0)] = -1.2
+    out = steady_state_unsaturated(t, e, current, 10.0, 3, 5.0, -1.2, 1.2)
+    assert out["steady_state_error_unsaturated_max_um"] == pytest.approx(0.2)
+    # every window at a limit: no figure
+    out = steady_state_unsaturated(t, e, np.full_like(t, 1.2), 10.0, 3, 5.0, -1.2, 1.2)
+    assert out == {"steady_state_error_unsaturated_max_um": None,
+                   "steady_state_steps_unsaturated": 0.0}

@@ -53,7 +53,10 @@ METRICS = ("rmse_um", "max_error_um", "steady_state_error_um", "effort_sd_ma",
 # how much of the scored time the current sat at a limit, and the error there and elsewhere
 # (`vo2rig.experiments.metrics.saturation_split`): which errors a better law could remove.
 # Reported beside METRICS, not scored: a None (no saturated tick) is no missing value.
-SATURATION_METRICS = ("saturated_share", "rmse_saturated_um", "rmse_unsaturated_um")
+SATURATION_METRICS = ("saturated_share", "rmse_saturated_um", "rmse_unsaturated_um",
+                      # steps: the largest steady error where the current had room
+                      # (`metrics.steady_state_unsaturated`)
+                      "steady_state_error_unsaturated_max_um")
 PARAM_PREFIX = "p_"  # results.csv: the draw's parameters are columns p_<name>
 CALIBRATION_FIGURES = ("peak_C",  # the major loop's peak: 85 C, or lower on a weak stage
                        "max_error_um", "hysteresis_model_max_error_um",
@@ -62,7 +65,12 @@ CALIBRATION_FIGURES = ("peak_C",  # the major loop's peak: 85 C, or lower on a w
                        "polynomial_minor_loop_rms_error_um",
                        "polynomial_minor_loop_max_error_um",
                        "hysteresis_model_minor_loop_rms_error_um",
-                       "hysteresis_model_minor_loop_max_error_um")
+                       "hysteresis_model_minor_loop_max_error_um",
+                       # the model chosen on validation (`sensing.model: calibrated`)
+                       "selected_minor_loop_rms_error_um",
+                       "selected_minor_loop_max_error_um")
+# the chosen model's name: a text figure (`calibrate --json`'s self_sensing_selection.winner)
+CALIBRATION_LABELS = ("selected_model",)
 
 # controllers designed per draw from its calibration (a design task before their points);
 # there is no batch form of them: with `engine: batch` their points run scalar
@@ -192,7 +200,8 @@ def _cycle_overrides(task: CalibrationTask) -> dict[str, Any]:
 def _calibrated(task: CalibrationTask, cal: Any, model_text: str) -> dict[str, Any]:
     s = {**cal.result.summary(), "peak_C": cal.checks[0].peak_requested_C}
     return {"index": task.index, "ok": True, "error": None, "model_text": model_text,
-            "figures": {k: _finite(s.get(k)) for k in CALIBRATION_FIGURES}}
+            "figures": {**{k: _finite(s.get(k)) for k in CALIBRATION_FIGURES},
+                        **{k: s.get(k) for k in CALIBRATION_LABELS}}}
 
 
 @_timed
@@ -227,7 +236,7 @@ def _calibrate_one(task: CalibrationTask, failed: Any = None) -> dict[str, Any]:
         # run ids carry the wall-clock start: dropped, so the table depends on the draw alone
         error = _clean_message(str(exc), tmp)
         return {"index": task.index, "ok": False, "error": error, "model_text": None,
-                "figures": dict.fromkeys(CALIBRATION_FIGURES)}
+                "figures": dict.fromkeys((*CALIBRATION_FIGURES, *CALIBRATION_LABELS))}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

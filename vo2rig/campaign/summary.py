@@ -36,6 +36,7 @@ import numpy as np
 
 from vo2rig.campaign.points import (
     CALIBRATION_FIGURES,
+    CALIBRATION_LABELS,
     METRICS,
     PARAM_PREFIX,
     PER_DRAW_DESIGN,
@@ -69,6 +70,9 @@ BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
      "within control.saturation.margin_A of a current limit"),
     ("rmse_saturated_um", "number", "RMS tracking error over those ticks (um; empty: none)"),
     ("rmse_unsaturated_um", "number", "RMS tracking error over the other scored ticks (um)"),
+    ("steady_state_error_unsaturated_max_um", "number", "steps only: the largest |mean error| "
+     "over a step's last settle_s among the steps whose commanded current stayed below 95 % "
+     "of its limit there (um; empty: every step came that close to a limit)"),
     ("cal_ok", "boolean", "the draw's calibration succeeded"),
     ("cal_peak_C", "number", "calibration: the cycles' peak temperature, 85 C or lower on a "
      "stage that cannot hold it (`calibration.adapt_peak`); empty when it failed"),
@@ -83,6 +87,13 @@ BASE_COLUMNS: tuple[tuple[str, str, str], ...] = (
      "calibration: Preisach model's RMS error on the minor loops (validation, not fitted)"),
     ("cal_hysteresis_minor_loop_max_error_um", "number",
      "calibration: Preisach model's max error on the minor loops"),
+    ("cal_selected_minor_loop_rms_error_um", "number",
+     "calibration: the self-sensing model chosen on validation, its RMS error on the minor "
+     "loops (um)"),
+    ("cal_selected_minor_loop_max_error_um", "number",
+     "calibration: the chosen model's max error on the minor loops (um)"),
+    ("cal_selected_model", "string", "calibration: which self-sensing model won on "
+     "validation (polynomial, preisach_assumed, preisach_fitted, preisach_fitted_t)"),
     ("design_outer_ki", "number", "controllers designed per draw (cascade): the outer gain "
      "chosen"),
     ("design_robust_stability_bound", "number", "cascade: the design's small-gain bound over "
@@ -133,7 +144,7 @@ def table_rows(campaign: Campaign, rows: Mapping[str, dict[str, Any]],
             **{m: row.get(m) for m in (*METRICS, *SATURATION_METRICS)},
             "cal_ok": bool(cal.get("ok")),
             **{f"cal_{k.replace('hysteresis_model', 'hysteresis')}": figs.get(k)
-               for k in CALIBRATION_FIGURES},
+               for k in (*CALIBRATION_FIGURES, *CALIBRATION_LABELS)},
             "design_outer_ki": dfigs.get("outer_ki"),
             "design_robust_stability_bound": dfigs.get("robust_stability_bound"),
             **{PARAM_PREFIX + k: v for k, v in draws[p.index].items()},
@@ -237,6 +248,10 @@ def summarise(campaign: Campaign, rows: list[dict[str, Any]]) -> dict[str, Any]:
                 # the actuator's share: over the completed points that have the figure
                 "saturation": {m: _stats([r[m] for r in ok if r.get(m) is not None])
                                for m in SATURATION_METRICS},
+                # steps: points with a steady error above 1 um where the current had room
+                "unsaturated_steady_over_1um": sum(
+                    1 for r in ok
+                    if (r.get("steady_state_error_unsaturated_max_um") or 0.0) > 1.0),
             }
             if ctrl != base:
                 entry["vs_baseline"] = {m: _paired(ok, base_rows, m) for m in metrics}
@@ -300,6 +315,21 @@ def markdown(summary: dict[str, Any]) -> str:
                              f"{_f(st['rmse_saturated_um']['median'])} | "
                              f"{_f(st['rmse_unsaturated_um']['median'])} |")
             lines.append("")
+            free = [c for c in sat if c["saturation"].get(
+                "steady_state_error_unsaturated_max_um", {}).get("n")]
+            if free:
+                lines.append("Steady-state error of the steps whose current stayed below 95 % "
+                             "of its limit (the largest per point): a steady error the "
+                             "actuator had room to remove")
+                lines.append("")
+                lines.append("| controller | median | p95 | worst | points above 1 um |")
+                lines.append("|---" * 5 + "|")
+                for c in free:
+                    st = c["saturation"]["steady_state_error_unsaturated_max_um"]
+                    lines.append(f"| {c['controller']} | {_f(st['median'])} | "
+                                 f"{_f(st['p95'])} | {_f(st['worst'])} | "
+                                 f"{c['unsaturated_steady_over_1um']} |")
+                lines.append("")
         paired = [(c, b, v) for c in e["controllers"] for b, v in c.get("vs", {}).items()]
         if paired and len(summary.get("baselines", [])) > 1:
             lines.append(f"Paired, {e['experiment']}: share of the calibrated draws where the "

@@ -59,7 +59,7 @@ from vo2rig.drivers.config import SimDriverConfig
 from vo2rig.experiments import definitions as defs
 from vo2rig.experiments.bench import load_sensing_models
 from vo2rig.experiments.controllers import bind_controller
-from vo2rig.experiments.metrics import SaturationAccumulator
+from vo2rig.experiments.metrics import SaturationAccumulator, near_limit
 from vo2rig.experiments.programs import MultisineProgram, StepProgram
 from vo2rig.experiments.reach import current_limits
 from vo2rig.loop import safety as sf
@@ -230,7 +230,8 @@ def _program_arrays(programs: Sequence[Program], t_run: np.ndarray
 class _Metrics:
     """`run_metrics` accumulated tick by tick over each point's scored ticks."""
 
-    def __init__(self, n: int, step: tuple[float, Sequence[float], float] | None) -> None:
+    def __init__(self, n: int, step: tuple[float, Sequence[float], float] | None,
+                 limits_A: tuple[float, float] = (-math.inf, math.inf)) -> None:
         self.count = np.zeros(n)
         self.e2 = np.zeros(n)
         self.emax = np.zeros(n)
@@ -241,9 +242,13 @@ class _Metrics:
         if step is not None:
             self.win_sum = np.zeros((n, len(step[1])))
             self.win_n = np.zeros((n, len(step[1])))
+            # whether the commanded current came near a limit in the window
+            # (`metrics.steady_state_unsaturated`)
+            self.win_near = np.zeros((n, len(step[1])), dtype=bool)
+        self.limits_A = limits_A
 
     def add(self, scored: np.ndarray, t_scored: float | np.ndarray, e: np.ndarray,
-            self_err: np.ndarray, u: np.ndarray) -> None:
+            self_err: np.ndarray, u: np.ndarray, current_A: np.ndarray | None = None) -> None:
         w = scored.astype(float)
         self.count += w
         self.e2 += w * e * e
@@ -263,6 +268,8 @@ class _Metrics:
                 if inw.any():
                     self.win_sum[:, i] += np.where(inw, e, 0.0)
                     self.win_n[:, i] += inw
+                    if current_A is not None:
+                        self.win_near[:, i] |= inw & near_limit(current_A, *self.limits_A)
 
     def result(self) -> list[dict[str, float | None]]:
         out = []
@@ -280,6 +287,11 @@ class _Metrics:
                 have = self.win_n[p] > 0
                 errs = np.abs(self.win_sum[p][have] / self.win_n[p][have])
                 m["steady_state_error_um"] = float(np.mean(errs)) if errs.size else nan
+                free = have & ~self.win_near[p]
+                free_errs = np.abs(self.win_sum[p][free] / self.win_n[p][free])
+                m["steady_state_error_unsaturated_max_um"] = (float(np.max(free_errs))
+                                                              if free_errs.size else None)
+                m["steady_state_steps_unsaturated"] = float(free_errs.size)
             out.append(m)
         return out
 
@@ -369,7 +381,7 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
     n_ticks = int(max(math.ceil(d / period) + 1 for d in durations))
     t_run_all = np.arange(n_ticks) * period
     refs, rgroup, dists, dgroup = _program_arrays(points.programs, t_run_all)
-    metrics = _Metrics(n, points.step)
+    metrics = _Metrics(n, points.step, current_limits(rig))
     saturation = SaturationAccumulator(n, *current_limits(rig), rig.control.saturation.margin_A)
     samples = {k: np.full((n, n_ticks), np.nan) for k in keep}
     active = np.ones(n, dtype=bool)
@@ -412,7 +424,7 @@ def run_batch(rig: RigConfig, points: BatchPoints, *,
         rigs.set_current(u)
         t_sc = t_run_all[k] - scored_from
         scored = active & (t_run_all[k] >= scored_from - 1e-9)
-        metrics.add(scored, t_sc, r - actual, y_self - actual, command)
+        metrics.add(scored, t_sc, r - actual, y_self - actual, command, u)
         saturation.add(scored, r - actual, u)
         for name in keep:
             value = {"reference": r, "deflection_self_um": y_self,

@@ -17,6 +17,11 @@ e(t) = reference - actual deflection over the ticks the program ran:
   rmse_unsaturated_um = the RMSE over those ticks and over the others (None where there are
   none); saturated_error_share = their share of the summed squared error: the part of the
   error the actuator, not the law, accounts for (`saturation_split`)
+- steady_state_error_unsaturated_max_um (steps only) = the largest |mean(e)| over the last
+  `settle_s` of a step among the steps whose commanded current stayed below
+  UNSATURATED_SHARE of its limit over that window: a steady error the actuator had room to
+  remove, which only the law (or the self-sensing) can account for; None when every step's
+  window came that close to a limit (`steady_state_unsaturated`)
 """
 
 from __future__ import annotations
@@ -93,6 +98,38 @@ def run_metrics(t_s: np.ndarray, reference: np.ndarray, actual: np.ndarray,
         out["steady_state_error_um"] = steady_state_error(t_s, e, hold, len(setpoints), settle)
         out["overshoot_um"] = overshoot(t_s, actual, reference, hold, setpoints, before)
     return out
+
+
+# A step's settle window counts as unsaturated while |commanded current| stays below this share
+# of the limit on its side (the goal: no steady error above 1 um with the current below 95 %).
+UNSATURATED_SHARE = 0.95
+
+
+def near_limit(current_A: np.ndarray, lo_A: float, hi_A: float,
+               share: float = UNSATURATED_SHARE) -> np.ndarray:
+    """Per tick, whether the current reached `share` of a limit (of `lo_A` when negative or
+    zero: with a zero lower limit any current at or below zero is at it)."""
+    u = np.asarray(current_A, dtype=float)
+    return (u >= share * hi_A) | (u <= share * lo_A)
+
+
+def steady_state_unsaturated(t_s: np.ndarray, e: np.ndarray, current_A: np.ndarray,
+                             hold_s: float, n_steps: int, settle_s: float, lo_A: float,
+                             hi_A: float) -> dict[str, float | None]:
+    """The largest steady-state error among the steps whose settle window kept the current
+    below UNSATURATED_SHARE of its limits, and how many steps did."""
+    near = near_limit(current_A, lo_A, hi_A)
+    worst: float | None = None
+    count = 0
+    for i in range(n_steps):
+        end = (i + 1) * hold_s
+        mask = (t_s >= end - settle_s) & (t_s < end) & np.isfinite(e)
+        if mask.any() and not near[mask].any():
+            count += 1
+            err = abs(float(np.mean(e[mask])))
+            worst = err if worst is None else max(worst, err)
+    return {"steady_state_error_unsaturated_max_um": worst,
+            "steady_state_steps_unsaturated": float(count)}
 
 
 def saturated_ticks(current_A: np.ndarray, lo_A: float, hi_A: float,

@@ -270,10 +270,13 @@ def current_limits(rig: Any) -> tuple[float, float]:
     return max(rig.control.limits.min_A, -limit), min(rig.control.limits.max_A, limit)
 
 
-def record_saturation(data: Any, program: Any, rig: Any) -> dict[str, float | None]:
+def record_saturation(data: Any, program: Any, rig: Any,
+                      step: tuple[float, Any, float] | None = None
+                      ) -> dict[str, float | None]:
     """`metrics.saturation_split` over a record's scored ticks (those `run_metrics` scores:
-    from the program's scored_from_s to its end, with a reference)."""
-    from vo2rig.experiments.metrics import saturation_split
+    from the program's scored_from_s to its end, with a reference); with `step` = (hold_s,
+    setpoints, settle_s) also `metrics.steady_state_unsaturated`."""
+    from vo2rig.experiments.metrics import saturation_split, steady_state_unsaturated
 
     t = np.asarray(data["t_s"], dtype=float)
     ref = np.asarray(data["reference"], dtype=float)
@@ -281,8 +284,13 @@ def record_saturation(data: Any, program: Any, rig: Any) -> dict[str, float | No
     keep = (t >= t0 - 1e-9) & (t < program.duration_s) & np.isfinite(ref)
     e = ref[keep] - np.asarray(data["deflection_actual_um"], dtype=float)[keep]
     lo, hi = current_limits(rig)
-    return saturation_split(e, np.asarray(data["current_cmd_A"], dtype=float)[keep], lo, hi,
-                            rig.control.saturation.margin_A)
+    current = np.asarray(data["current_cmd_A"], dtype=float)[keep]
+    out = saturation_split(e, current, lo, hi, rig.control.saturation.margin_A)
+    if step is not None:
+        hold, setpoints, settle = step
+        out.update(steady_state_unsaturated(t[keep] - t0, e, current, hold, len(setpoints),
+                                            settle, lo, hi))
+    return out
 
 
 def predict_reach(rig: Any, models: Any, experiment: Any, delta: float | None = None

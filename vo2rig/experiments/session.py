@@ -260,7 +260,11 @@ class Session:
             if "rmse_um" in prepared.metrics:  # deflection tracking: the actuator's share
                 from vo2rig.experiments.reach import record_saturation
 
-                prepared.metrics.update(record_saturation(data, prepared.run.program, self.rig))
+                params = prepared.experiment.params
+                step = ((params.hold_s, params.setpoints_um, params.settle_s)
+                        if prepared.experiment.kind == "step" else None)
+                prepared.metrics.update(record_saturation(data, prepared.run.program, self.rig,
+                                                          step))
             prepared.metrics["ticks"] = n
             writer.write_metrics(prepared.metrics)
         except OSError as exc:

@@ -18,7 +18,8 @@ CORE_KEYS = ("rmse_um", "max_error_um", "steady_state_error_um", "overshoot_um",
              "effort_sd_ma", "self_sensing_rmse_um")
 # present on deflection runs (`vo2rig.experiments.metrics.saturation_split`)
 SATURATION_KEYS = ("saturated_share", "rmse_saturated_um", "rmse_unsaturated_um",
-                   "saturated_error_share")
+                   "saturated_error_share", "steady_state_error_unsaturated_max_um",
+                   "steady_state_steps_unsaturated")
 
 
 @dataclass(frozen=True)

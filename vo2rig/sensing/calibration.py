@@ -350,6 +350,15 @@ class CalibrationResult:
             },
             "self_sensing_selection": self.selection_summary(),
         }
+        # the model the rig will use (`sensing.model: calibrated`) on the validation set
+        sel = self.models.selection
+        won = (next(c for c in sel.candidates if c.name == sel.winner)
+               if sel is not None else None)
+        out["selected_model"] = sel.winner if sel is not None else None
+        out["selected_minor_loop_rms_error_um"] = (num(won.validation_rms_error_um)
+                                                   if won else None)
+        out["selected_minor_loop_max_error_um"] = (num(won.validation_max_error_um)
+                                                   if won else None)
         return out
 
 
