@@ -501,13 +501,17 @@ def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
                 inflight[pool.submit(design_draw, st.design_task(index))] = ("design", index)
                 bar.designing += 1
             elif cal_queue and batch and st.batchable(cal_queue[0]):
-                # batches of up to batch_size draws, spread over the slots (a draw whose
-                # film has no batch form ends the batch: it is calibrated on its own)
+                # batches of up to batch_size draws, spread over the slots; a draw whose
+                # film has no batch form stays in the queue, in order, and is calibrated on
+                # its own (a family of several structures interleaves them)
                 size = max(1, min(campaign.spec.batch_size,
                                   math.ceil(len(cal_queue) / pool.slots)))
                 indices: list[int] = []
-                while cal_queue and len(indices) < size and st.batchable(cal_queue[0]):
-                    indices.append(cal_queue.popleft())
+                alone: list[int] = []
+                while cal_queue and len(indices) < size:
+                    i = cal_queue.popleft()
+                    (indices if st.batchable(i) else alone).append(i)
+                cal_queue.extendleft(reversed(alone))
                 inflight[pool.submit(calibrate_draws, CalibrationBatchTask(tuple(
                     st.calibration_task(i) for i in indices)))] = ("calibrations", indices)
                 bar.calibrating += len(indices)
