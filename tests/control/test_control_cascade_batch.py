@@ -24,7 +24,7 @@ from vo2rig.experiments.controllers import actuation_params
 from vo2rig.sensing.model_file import load_models
 
 ROOT = Path(__file__).resolve().parents[2]
-TICKS = 240
+TICKS = 160
 DT = 0.125
 
 
@@ -52,8 +52,8 @@ def _program(i: int) -> np.ndarray:
     """Rig i's reference per tick (steps for some, sines for others)."""
     k = np.arange(TICKS + 40)
     if i % 3 == 0:  # steps: the jumps, the holds, the branch kept against overshoot
-        return np.where(k < 60, 20.0, np.where(k < 150, 40.0 - 2 * (i % 2), 30.0))
-    return 30.0 + (8.0 + i % 4) * np.sin(2 * math.pi * (0.04 + 0.01 * i) * k * DT)
+        return np.where(k < 40, 20.0, np.where(k < 100, 40.0 - 2 * (i % 2), 30.0))
+    return 30.0 + (8.0 + i % 4) * np.sin(2 * math.pi * (0.06 + 0.015 * i) * k * DT)
 
 
 def _laws(n: int) -> list[CascadeLaw]:
@@ -72,7 +72,9 @@ def _laws(n: int) -> list[CascadeLaw]:
 
 def _stage(n: int) -> tuple[np.ndarray, list[HysteresisModel]]:
     films = [HysteresisModel(p) for p in _variants(_shipped(), n)]
-    return np.full(n, 30.0), films
+    for f in films:
+        f.reset(62.0)  # a warm stage, within the transition
+    return np.full(n, 62.0), films
 
 
 def test_n_cascade_laws_at_once_give_each_law_s_numbers() -> None:

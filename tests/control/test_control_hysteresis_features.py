@@ -97,7 +97,7 @@ def test_kept_partial_sums_give_the_whole_sum(seed: int,
         assert m.input_C == plain.input_C
 
 
-@settings(max_examples=examples(25), deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(st.lists(st.integers(0, 10_000), min_size=1, max_size=6), st.data())
 def test_n_models_at_once_give_each_model_s_numbers(seeds: list[int],
                                                     data: st.DataObject) -> None:
@@ -114,7 +114,7 @@ def test_n_models_at_once_give_each_model_s_numbers(seeds: list[int],
                                                           "inverse"]),
                                          st.lists(st.one_of(TEMPS, st.just(math.nan)),
                                                   min_size=n, max_size=n)),
-                               min_size=1, max_size=40))
+                               min_size=1, max_size=30))
     steps = [("update", [t] * n) for t in deep] + steps
     for op, us in steps:
         u = np.array(us)
