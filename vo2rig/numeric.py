@@ -77,6 +77,13 @@ def clip(v: Any, lo: Any, hi: Any) -> Any:
     return np.where(below, lo, np.where(v > hi, hi, v))
 
 
+def clamp(v: Any, lo: Any, hi: Any) -> Any:
+    """`clip` where lo <= hi holds (one numpy call on arrays: the same numbers)."""
+    if isinstance(v, np.ndarray):
+        return np.minimum(np.maximum(v, lo), hi)
+    return lo if v < lo else (hi if v > hi else v)
+
+
 def maximum(a: Any, b: Any) -> Any:
     """The larger of a and b, elementwise, as Python's `max(a, b)`: a unless b > a."""
     gt = b > a
@@ -265,8 +272,8 @@ def everett_rows(tables: np.ndarray, rows: np.ndarray | None, lo: Any, step: Any
     One table (`rows` None: `tables` is (n + 1) x (n + 1), `lo`, `step`, `last` = n numbers),
     or one per rig (`tables` N x M x M, padded; `rows` = arange(N); `lo`, `step`, `last` per
     rig), with a and b one entry per rig (or any shape, for one table)."""
-    fa = np.clip((a - lo) / step, 0.0, last)
-    fb = np.clip((b - lo) / step, 0.0, last)
+    fa = np.minimum(np.maximum((a - lo) / step, 0.0), last)
+    fb = np.minimum(np.maximum((b - lo) / step, 0.0), last)
     below = last - 1
     i = np.minimum(fa.astype(np.int64), below)
     j = np.minimum(fb.astype(np.int64), below)

@@ -43,6 +43,7 @@ from vo2rig.numeric import (
     any_,
     as_num,
     choose,
+    clamp,
     clip,
     everett_interpolator,
     everett_rows,
@@ -343,8 +344,8 @@ class HysteresisModel:
 
     def trial(self, u: Any) -> Any:
         """The output if the input moved to u now (the memory is left as it is)."""
-        u = clip(u, self.t_min, self.t_max)
-        k, partial, a, b, sign = self.memory.probe(clip(u, self.lo, self.hi))
+        u = clamp(u, self.t_min, self.t_max)
+        k, partial, a, b, sign = self.memory.probe(clamp(u, self.lo, self.hi))
         return table_at(self._f, self._rows, (u - self._f0) * self._fih, self._flast) + (
             partial + sign * self.everett(a, b))  # single_valued(u) + the Preisach part
 
@@ -365,9 +366,9 @@ class HysteresisModel:
         ok = isfinite(t)
         if ok is False:
             return self.output()
-        t = clip(where(ok, t, self.input_C), self.t_min, self.t_max)
+        t = clamp(where(ok, t, self.input_C), self.t_min, self.t_max)
         self.input_C = t
-        u = self._clip(t)
+        u = clamp(t, self.lo, self.hi)
         k, _, total = self._moved(u)
         self.memory.commit(k, u, total)
         return self.output()
@@ -399,7 +400,7 @@ class HysteresisModel:
         step = first_step_C
         while True:
             # (from within the range a step meets only the end it goes towards)
-            u = where(searching, clip(lo_u + direction * step, t_min, t_max), u)
+            u = where(searching, clamp(lo_u + direction * step, t_min, t_max), u)
             y = self.trial(u)
             passed = (y - target_um) * (lo_y - target_um) <= 0.0
             at_end = not_(passed) & ((u == t_max) | (u == t_min))
