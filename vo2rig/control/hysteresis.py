@@ -148,6 +148,10 @@ class _Memories:
         self.n = np.ones(n, dtype=np.int64)
         self.entries = np.zeros((n, depth))
         self.entries[:, 0] = lo
+        # before[:, k] = entries[:, k - 1], lo at k = 0: the other end of entry k's term
+        self.before = np.zeros((n, depth))
+        self.before[:, 0] = lo
+        self.before[:, 1] = lo
         self.last = lo.copy()  # entries[rows, n - 1]
         self.sums = np.zeros((n, depth + 1))
         self._shape(depth)
@@ -161,34 +165,39 @@ class _Memories:
         self._masks()
 
     def _masks(self) -> None:
-        """Per model, the entries a maximum (`_up`) or a minimum (`_down`) may wipe, and the
-        column past the last entry (`_end`: where a new entry goes)."""
+        """Per model, the entries a maximum (`_up`) or a minimum (`_down`) may wipe, the
+        column past the last entry (`_end`: where a new entry goes), and whether the last
+        segment rises (`_odd`: an odd number of entries)."""
         n = self.n[:, None]
         inside = self._cols < n
         self._end = self._cols == n
         self._up = inside & self._even
         self._down = inside & ~self._even
+        self._odd = self.n % 2 == 1
 
     def _grow(self) -> None:
         depth = 2 * self.entries.shape[1]
         rows = len(self.rows)
-        entries = np.zeros((rows, depth))
-        entries[:, :self.entries.shape[1]] = self.entries
+        old = self.entries.shape[1]
+        entries, before = np.zeros((rows, depth)), np.zeros((rows, depth))
+        entries[:, :old] = self.entries
+        before[:, :old] = self.before
         sums = np.zeros((rows, depth + 1))
-        sums[:, :self.sums.shape[1]] = self.sums
-        self.entries, self.sums = entries, sums
+        sums[:, :old + 1] = self.sums
+        self.entries, self.before, self.sums = entries, before, sums
         self._shape(depth)
 
     def probe(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                             np.ndarray]:
-        up = np.where(self.n % 2 == 1, u >= self.last, u > self.last)
-        sign = np.where(up, 1.0, -1.0)
+        up = np.where(self._odd, u >= self.last, u > self.last)
         # a maximum wipes the maxima at or below it, a minimum the minima at or above it
-        wiped = (u[:, None] - self.entries) * sign[:, None] >= 0.0
-        k = ((np.where(up[:, None], self._up, self._down) & wiped) | self._end).argmax(axis=1)
-        before = np.where(k > 0, self.entries.ravel()[self._flat_rows + k - 1], self.lo)
+        uc = u[:, None]
+        wiped = np.where(up[:, None], self._up & (self.entries <= uc),
+                         self._down & (self.entries >= uc))
+        k = (wiped | self._end).argmax(axis=1)
+        before = self.before.ravel()[self._flat_rows + k]
         return (k, self.sums.ravel()[self._flat_sums + k], np.where(up, u, before),
-                np.where(up, before, u), sign)
+                np.where(up, before, u), np.where(up, 1.0, -1.0))
 
     def commit(self, k: np.ndarray, u: np.ndarray, total: np.ndarray,
                mask: np.ndarray | None = None) -> None:
@@ -198,6 +207,7 @@ class _Memories:
         if mask is not None:
             k, u, total = k[mask], u[mask], total[mask]
         self.entries[rows, k] = u
+        self.before[rows, k + 1] = u
         self.sums[rows, k + 1] = total
         self.n[rows] = k + 1
         self.last[rows] = u
@@ -206,6 +216,7 @@ class _Memories:
     def reset(self, u: np.ndarray) -> None:
         self.n[:] = 1
         self.entries[:, 0] = u
+        self.before[:, 1] = u
         self.last[:] = u
         self.sums[:, :2] = 0.0
         self._masks()
