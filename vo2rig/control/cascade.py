@@ -312,8 +312,8 @@ class CascadeLaw:
         measured = isfinite(t_meas)
         if any_(measured):
             fm = self._film
-            fm.update(t_meas)
-            lag = fm.trial(self._tref[1]) - fm.output()  # T_ref(k), asked N ticks ago
+            y_film = fm.update(t_meas)  # (its output)
+            lag = fm.trial(self._tref[1]) - y_film  # T_ref(k), asked N ticks ago
             # the share of the error the lag explains (never more than the error itself:
             # a lag larger than the error says the film is ahead of the model, which the
             # hold will show once the stage has arrived)

@@ -380,9 +380,11 @@ class HysteresisModel:
         t = clamp(where(ok, t, self.input_C), self.t_min, self.t_max)
         self.input_C = t
         u = clamp(t, self.lo, self.hi)
-        k, _, total = self._moved(u)
+        k, partial, a, b, sign = self.memory.probe(u)
+        total = partial + sign * self.everett(a, b)
         self.memory.commit(k, u, total)
-        return self.output()
+        # output(): the single-valued part plus the whole sum, which is `total`
+        return table_at(self._f, self._rows, (t - self._f0) * self._fih, self._flast) + total
 
     # -- inverse ---------------------------------------------------------------------------
     def inverse(self, target_um: Any, *, first_step_C: float = 0.05, max_step_C: float = 2.0,
@@ -413,10 +415,10 @@ class HysteresisModel:
             # (from within the range a step meets only the end it goes towards)
             u = where(searching, clamp(lo_u + direction * step, t_min, t_max), u)
             y = self.trial(u)
-            passed = (y - target_um) * (lo_y - target_um) <= 0.0
-            at_end = not_(passed) & ((u == t_max) | (u == t_min))
+            missed = not_((y - target_um) * (lo_y - target_um) <= 0.0)  # not passed yet
+            at_end = missed & ((u == t_max) | (u == t_min))
             ended = ended | (searching & at_end)
-            moving = searching & not_(passed) & not_(at_end)
+            moving = searching & missed & not_(at_end)
             if not any_(moving):
                 break
             lo_u, lo_y = choose(moving, (u, y), (lo_u, lo_y))
