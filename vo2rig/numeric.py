@@ -79,9 +79,12 @@ def clip(v: Any, lo: Any, hi: Any) -> Any:
 
 def clamp(v: Any, lo: Any, hi: Any) -> Any:
     """`clip` where lo <= hi holds (one numpy call on arrays: the same numbers)."""
-    if isinstance(v, np.ndarray):
-        return np.minimum(np.maximum(v, lo), hi)
-    return lo if v < lo else (hi if v > hi else v)
+    below = v < lo
+    if below is True:
+        return lo
+    if below is False:
+        return hi if v > hi else v
+    return np.minimum(np.maximum(v, lo), hi)
 
 
 def maximum(a: Any, b: Any) -> Any:

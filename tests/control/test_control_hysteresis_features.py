@@ -93,7 +93,7 @@ def test_kept_partial_sums_give_the_whole_sum(seed: int,
             target = m.output() + (u - 50.0) / 10.0
             assert m.inverse(target) == plain.inverse(target)
         assert m.stack_entries == plain.stack
-        assert m.output() == plain.output()
+        assert m.output() == plain.output() == m.trial(m.input_C)  # (`inverse`'s output=)
         assert m.input_C == plain.input_C
 
 

@@ -166,6 +166,7 @@ class CascadeLaw:
         self._branch: Any = 0.0  # +1 heating, -1 cooling, 0 not known yet (program ahead)
         self._r_lead: Any = math.nan  # the previewed reference of the last lead
         self._jumped: Any = False  # the last lead's reference jumped
+        self._y_model: Any = math.nan  # `model`'s output (since its last update)
 
     @classmethod
     def stack(cls, laws: Sequence[CascadeLaw]) -> CascadeLaw:
@@ -259,7 +260,7 @@ class CascadeLaw:
         self._film.reset(t)
         # the temperature reference so far: the present one, then the previewed
         t_now = clip(self.model.inverse(reference), self._tmin, self._tmax)
-        self.model.update(t_now)
+        self._y_model = self.model.update(t_now)  # the model's output, kept for `_lead`
         self._tref = [t_now]
         self._jumps = [False]
         for j in range(1, self._n + 1):
@@ -278,17 +279,18 @@ class CascadeLaw:
         self._r_lead = r
         m = self.model
         want = r + self._c
-        gap = want - m.output()
+        gap = want - self._y_model  # m.output()
         # close enough: no reversal for what is within the tolerance; against the branch,
         # within the hold band: keep the branch
         keep = (abs(gap) <= self._tol) | ((gap * self._branch < 0.0) & (abs(gap) <= self._band))
         t = m.input_C if all_(keep) else where(keep, m.input_C,
-                                                 m.inverse(want, search=not_(keep)))
+                                                 m.inverse(want, search=not_(keep),
+                                                           output=self._y_model))
         t_hi, t_lo = self._tmax, self._tmin
         self._t_limited = where((t >= t_hi) | ((t >= m.t_max) & (gap > 0.0)), 1.0,
                                 where((t <= t_lo) | ((t <= m.t_min) & (gap < 0.0)), -1.0, 0.0))
         t = clip(t, t_lo, t_hi)
-        m.update(t)
+        self._y_model = m.update(t)
         return t
 
     # -- tick --------------------------------------------------------------------------------

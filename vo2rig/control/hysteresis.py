@@ -388,7 +388,7 @@ class HysteresisModel:
 
     # -- inverse ---------------------------------------------------------------------------
     def inverse(self, target_um: Any, *, first_step_C: float = 0.05, max_step_C: float = 2.0,
-                bisections: int = 14, search: Any = True) -> Any:
+                bisections: int = 14, search: Any = True, output: Any = None) -> Any:
         """The temperature, from the present input, at which the output reaches target_um.
 
         The deflection rises with temperature overall, so the search heats for a larger
@@ -397,10 +397,12 @@ class HysteresisModel:
         target (or the range ends: then the end), then bisects the last step. The memory
         is not changed; call `update` with the temperature that is applied. For N models
         each searches on its own (the ones found wait for the others, unchanged); where
-        `search` is false the present input is returned without a search.
+        `search` is false the present input is returned without a search. `output`: the
+        present output when the caller has it (`update` returned it): the same number as
+        `trial` at the present input.
         """
         u0 = self.input_C
-        y0 = self.trial(u0)
+        y0 = self.trial(u0) if output is None else output
         go = search & isfinite(target_um) & (target_um != y0)
         if not any_(go):
             return u0
