@@ -8,26 +8,38 @@ STAMP := $(VENV)/.installed
 	board firmware-report web-deps web-report screenshots
 
 # The venv holds exactly the lock's versions (requirements/test.txt, hashes checked), then
-# vo2rig itself, editable, without dependencies of its own choosing. --no-compile: a module is
-# compiled when first imported (and cached, see PYTEST below), not every file of every package
-# at install (half of the install's time, most of it for modules no command imports). `make lock` refreshes the
-# lock from pyproject's ranges; `make test-latest` tries the newest versions those ranges allow.
+# vo2rig itself, editable, without dependencies of its own choosing. The installer is uv
+# (about 10x pip's speed on the lock's ~130 packages: parallel downloads, a cache of unpacked
+# wheels linked into the venv), itself installed by the venv's pip from its own hashed pin
+# (requirements/uv.txt), so a fresh machine needs nothing but Python; its cache is uv's
+# default (~/.cache/uv, UV_CACHE_DIR to move it). --system-certs: the machine's certificate
+# authorities, as pip's. Not compiled at install (uv's default; pip's --no-compile): a
+# module is compiled when first imported (and cached, see PYTEST below), not every file of
+# every package at install (half of the install's time, most of it for modules no command
+# imports). `make lock` refreshes both locks from pyproject's ranges and requirements/uv.in;
+# `make test-latest` tries the newest versions those ranges allow.
 LOCK := requirements/test.txt
-$(STAMP): pyproject.toml $(LOCK)
+UV_LOCK := requirements/uv.txt
+VENV_UV := $(BIN)/uv pip install --quiet --system-certs --python $(BIN)/python
+$(STAMP): pyproject.toml $(LOCK) $(UV_LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile \
-	    --require-hashes -r $(LOCK)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
-	    --no-build-isolation -e .
+	    --only-binary :all: --require-hashes -r $(UV_LOCK)
+	$(VENV_UV) --require-hashes -r $(LOCK)
+	$(VENV_UV) --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
 # uv resolves the ranges of pyproject.toml (extra `test`, which pulls in every other extra the
-# tests use) and the build requirement for CPython 3.11 on x86_64 Linux, with hashes
+# tests use) and the build requirement for CPython 3.11 on x86_64 Linux, with hashes; and the
+# pin of uv itself (requirements/uv.in: bump the release there)
 UV ?= uv
 lock:
 	$(UV) pip compile pyproject.toml requirements/build.in --extra test --python-version 3.11 \
 	    --python-platform x86_64-unknown-linux-gnu --generate-hashes --no-emit-package vo2rig \
 	    --custom-compile-command "make lock" -q -o $(LOCK)
+	$(UV) pip compile requirements/uv.in --python-version 3.11 \
+	    --python-platform x86_64-unknown-linux-gnu --generate-hashes \
+	    --custom-compile-command "make lock" -q -o $(UV_LOCK)
 
 # the newest versions pyproject's ranges allow, in a venv of their own, on the fast tier and
 # lint: what a lab's `pip install vo2rig` may resolve today

@@ -1,4 +1,8 @@
-"""The pins of a lock file (requirements/test.txt) and of `pip freeze`, as name -> version."""
+"""The pins of the lock files (requirements/test.txt, requirements/uv.txt) and of `pip freeze`.
+
+`make venv` installs uv from requirements/uv.txt and then, with it, requirements/test.txt:
+the venv holds exactly the pins of both (`venv_pins`), pip aside.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import re
 from pathlib import Path
 
 LOCK = Path(__file__).resolve().parents[1] / "requirements" / "test.txt"
+UV_LOCK = LOCK.with_name("uv.txt")
 _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;\\]+)")
 
 
@@ -17,6 +22,11 @@ def pins(text: str) -> dict[str, str]:
         if m:
             out[re.sub(r"[-_.]+", "-", m.group(1)).lower()] = m.group(2)
     return out
+
+
+def venv_pins() -> dict[str, str]:
+    """What `make venv` installs: the lock's pins and the installer's own (uv)."""
+    return {**pins(LOCK.read_text()), **pins(UV_LOCK.read_text())}
 
 
 def differences(installed: dict[str, str], locked: dict[str, str]) -> list[str]:

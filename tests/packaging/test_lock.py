@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from _lockfile import LOCK, differences, pins
+from _lockfile import LOCK, UV_LOCK, differences, pins, venv_pins
 
 pytestmark = pytest.mark.subprocess
 
@@ -16,7 +16,7 @@ def test_the_venv_holds_exactly_the_locked_versions() -> None:
     freeze = subprocess.run([sys.executable, "-m", "pip", "freeze", "--all",
                              "--exclude-editable"], capture_output=True, text=True, check=True,
                             timeout=120).stdout
-    assert differences(pins(freeze), pins(LOCK.read_text())) == []
+    assert differences(pins(freeze), venv_pins()) == []
 
 
 def test_every_locked_package_has_hashes_and_the_lock_names_its_command() -> None:
@@ -31,6 +31,15 @@ def test_every_locked_package_has_hashes_and_the_lock_names_its_command() -> Non
         i = next(i for i, line in enumerate(text.splitlines())
                  if line.lower().replace("_", "-").startswith(f"{name}=="))
         assert "--hash=sha256:" in text.splitlines()[i + 1], name
+
+
+def test_the_installer_is_one_hashed_release_apart_from_the_lock() -> None:
+    text = UV_LOCK.read_text()
+    assert "make lock" in text.splitlines()[1]
+    assert list(pins(text)) == ["uv"]
+    assert "--hash=sha256:" in text.splitlines()[3]
+    # one version of a package in the venv: uv is not also resolved into the lock
+    assert "uv" not in pins(LOCK.read_text())
 
 
 def test_differences_name_what_is_off() -> None:

@@ -7,8 +7,9 @@ test), and runs there, as root as on the project's machines: `make demo` (the fi
 README's commands, verbatim), then `make lint` and `make test-fast` (the set-up and the first
 tiers of the second; its other tiers need the cross compiler, Chromium and a container of
 their own, which the host tiers run). Everything they install comes from the lock and the
-package registries; pip's download cache is shared with the host (a cache of the registry,
-not of an environment), so a repeated run downloads nothing again.
+package registries; pip's and uv's caches are kept on the host between runs (caches of the
+registry's files, not of an environment: every run makes its venv anew), so a repeated run
+downloads nothing again.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import Any
 
 import pytest
 
-from _lockfile import LOCK, differences, pins
+from _lockfile import differences, pins, venv_pins
 from _service_fixture import ARTIFACTS, REPO, copy_checkout
 from _service_root import CACHE, Container, booted, ensure_root
 
@@ -43,12 +44,14 @@ def readme_commands() -> list[str]:
 @pytest.fixture(scope="module")
 def fresh(service_available: None) -> Iterator[Container]:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    (CACHE / "pip").mkdir(parents=True, exist_ok=True)
+    caches = [(CACHE / tool, f"/root/.cache/{tool}") for tool in ("pip", "uv")]
+    for host, _ in caches:
+        host.mkdir(parents=True, exist_ok=True)
     (CACHE / "work").mkdir(parents=True, exist_ok=True)
     pristine = ensure_root(ARTIFACTS / "debootstrap.log")
     work = Path(tempfile.mkdtemp(prefix="fresh-", dir=CACHE / "work"))
     try:
-        with booted(work / "c", pristine, [(str(CACHE / "pip"), "/root/.cache/pip")]) as c:
+        with booted(work / "c", pristine, [(str(h), inside) for h, inside in caches]) as c:
             if Path(HOST_CA).is_file():  # the network's certificate authorities, as the host
                 c.write(HOST_CA, Path(HOST_CA).read_text())
                 c.write("/etc/pip.conf", f"[global]\ncert = {HOST_CA}\n")
@@ -88,8 +91,9 @@ def test_the_readme_commands_set_up_and_pass_on_a_fresh_machine(
     assert "| paper PID |" in table and "| sim cascade |" in table, table[:500]
     for fig in ("step", "multisine", "multisine-noise"):
         assert (fresh.root / HOME.lstrip("/") / "out" / "reproduce" / f"{fig}.png").is_file()
-    # the venv holds the lock's versions, checked inside as on any machine
+    # the venv holds the lock's versions (and the installer's), checked inside as on any
+    # machine
     freeze = fresh.run(f"{HOME}/.venv/bin/python -m pip freeze --all --exclude-editable").stdout
-    assert differences(pins(freeze), pins(LOCK.read_text())) == []
+    assert differences(pins(freeze), venv_pins()) == []
     fresh_report.append("fresh-machine tier ran in a booted Debian root: "
                         + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()))
