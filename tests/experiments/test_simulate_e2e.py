@@ -15,6 +15,7 @@ from vo2rig.experiments.reproduce import (
     EXPERIMENTS,
     EXTRA_CONTROLLERS,
     EXTRA_DELTAS,
+    QUICK,
     reproduce,
 )
 from vo2rig.experiments.simulate import simulate
@@ -97,9 +98,24 @@ def test_simulate_cli_json_and_errors(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_reproduce_quick(tmp_path: Path) -> None:
+    # in two worker processes: the rows in the serial order, each the run a serial
+    # `simulate` gives (checked on the first and the last)
     result = reproduce(LOADED, tmp_path, quick=True, feedforward_off_too=False,
-                       reference_yaml=REPO / "config" / "paper-results.yaml")
+                       reference_yaml=REPO / "config" / "paper-results.yaml", workers=2)
     rows = result["rows"]
+    assert [(r["experiment"], r["controller"], r.get("delta")) for r in rows] == [
+        (e, c, None) for e in EXPERIMENTS for c in CONTROLLERS] + [
+        (e, c, d) for e in EXPERIMENTS for c in EXTRA_CONTROLLERS for d in EXTRA_DELTAS]
+    first, last = rows[0], rows[-1]
+    serial = [simulate(LOADED, first["experiment"], first["controller"], seed=1,
+                       runs_dir=str(tmp_path / "serial"), overrides=QUICK[first["experiment"]]),
+              simulate(LOADED, last["experiment"], last["controller"], seed=1,
+                       delta=last["delta"], runs_dir=str(tmp_path / "serial"),
+                       overrides=QUICK[last["experiment"]])]
+    for row, run in zip((first, last), serial, strict=True):
+        s = run.summary()
+        assert row["ticks"] == s["ticks"] and row["rmse_um"] == s["metrics"]["rmse_um"]
+        assert row["max_error_um"] == s["metrics"]["max_error_um"]
     assert {(r["experiment"], r["controller"]) for r in rows if "delta" not in r} == {
         (e, c) for e in EXPERIMENTS for c in CONTROLLERS}
     # the controllers beyond the paper, at each delta, beside them
@@ -114,3 +130,12 @@ def test_reproduce_quick(tmp_path: Path) -> None:
         assert load_run(r["run_dir"]).meta["outcome"] == "completed"
     assert result["paper"]["step"]["PID"]["rmse_um"] == 6.28
     assert len(result["improvement_vs_pid_percent"]) == 9
+
+
+def test_reproduce_refuses_a_worker_count_out_of_range(capsys: pytest.CaptureFixture[str],
+                                                       tmp_path: Path) -> None:
+    from vo2rig.cli.main import main
+
+    assert main(["reproduce", "--workers", "0", "--out", str(tmp_path / "x")]) == 2
+    assert capsys.readouterr().err.strip() == "vo2rig: --workers: expected 1 .. 1024, got 0"
+    assert not (tmp_path / "x").exists()

@@ -126,3 +126,20 @@ def test_the_record_errors_say_which_way_they_failed() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert issubclass(vo2rig.RigError, vo2rig.Vo2rigError)
+
+
+def test_errors_cross_a_process_boundary_intact() -> None:
+    """A worker process's failure (`vo2rig reproduce --workers`) is re-raised in the parent:
+    pickled there and back, whatever the class's constructor takes."""
+    import pickle
+
+    from vo2rig.api.errors import RigError
+    from vo2rig.config.schema import ConfigError
+
+    config = ConfigError("rig.yaml", "loop.period_s", "too small")
+    rig = RigError("no daemon", code="daemon_down")
+    for exc in (config, rig):
+        back = pickle.loads(pickle.dumps(exc))
+        assert type(back) is type(exc) and str(back) == str(exc)
+        assert back.__dict__ == exc.__dict__ and back.code == exc.code
+    assert pickle.loads(pickle.dumps(config)).path == "loop.period_s"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from vo2rig.cli.errors import CliError
@@ -27,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="skip the second table with the feedforward switched off")
     p.add_argument("--no-figures", action="store_true",
                    help="tables only (the figures, one per comparison, take a second each)")
+    p.add_argument("--workers", type=int,
+                   help="processes the runs and the figures are spread over (default: all "
+                        "cores; 1: one after another in this process); the results and "
+                        "their order are the same for any number")
     p.add_argument("--json", action="store_true",
                    help="one JSON result on stdout (progress as JSON lines on stderr)")
     p.set_defaults(func=run_reproduce)
@@ -48,6 +53,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         write_outputs,
     )
 
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise CliError(f"--workers: expected 1 .. 1024, got {args.workers}")
+    workers = args.workers or os.cpu_count() or 1
     loaded = load_config(args.config)
     out = Path(args.out)
     progress = for_command(args.json)
@@ -55,10 +63,10 @@ def run_reproduce(args: argparse.Namespace) -> int:
         result = reproduce(loaded, out, quick=args.quick, seed=args.seed,
                            feedforward_off_too=not args.no_feedforward_comparison,
                            reference_yaml=loaded.path.parent / "paper-results.yaml",
-                           progress=progress)
+                           progress=progress, workers=workers)
     finally:
         progress.end()
-    files = write_outputs(result, out, figures=not args.no_figures)
+    files = write_outputs(result, out, figures=not args.no_figures, workers=workers)
     result["files"] = files
     if args.json:
         print(json.dumps(result))

@@ -10,12 +10,20 @@ same experiments at delta = -1, 0 and +1 (the stage's time constant 20, 25, 30 s
 and cooling), rows with a `delta` key and the step's overshoot; they carry their own
 feedforward, so they run once (`feedforward: "own"`), and the paper's figures keep the
 paper's four controllers.
+
+The runs are independent (each its own rig, clock and seed) and so are the figures: with
+`workers` > 1 they run in that many processes (forked, as the campaign's local pool), the
+results in the same order and identical to a serial run's; `workers=1` runs them here.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import contextlib
 import dataclasses
 import json
+import multiprocessing
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -65,38 +73,59 @@ def _with_feedforward(loaded: LoadedConfig, enabled: bool) -> LoadedConfig:
     return dataclasses.replace(loaded, rig=dataclasses.replace(rig, control=control))
 
 
+@contextlib.contextmanager
+def _mapper(workers: int, tasks: int) -> Iterator[Callable[..., Iterable[Any]]]:
+    """`map` over at most `workers` processes (results in the tasks' order), or here when
+    one is enough; on an exception or an interrupt the tasks not started are dropped."""
+    workers = min(workers, tasks)
+    if workers <= 1:
+        yield map
+        return
+    ex = cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
+    try:
+        yield ex.map
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run(task: tuple[LoadedConfig, str, str, dict[str, Any]]) -> dict[str, Any]:
+    """One run of the reproduction (in a worker process or here): its summary."""
+    cfg, exp, ctrl, kwargs = task
+    return simulate(cfg, exp, ctrl, **kwargs).summary()
+
+
 def reproduce(loaded: LoadedConfig, out: Path, *, quick: bool = False, seed: int = 1,
               feedforward_off_too: bool = True, reference_yaml: Path | None = None,
-              extra: bool = True, progress: Progress = NO_PROGRESS) -> dict[str, Any]:
+              extra: bool = True, progress: Progress = NO_PROGRESS,
+              workers: int = 1) -> dict[str, Any]:
     runs_dir = out / "runs"
     variants = [("on", True)] + ([("off", False)] if feedforward_off_too else [])
     rows: list[dict[str, Any]] = []
-    progress.phase("reproduce", len(variants) * len(EXPERIMENTS) * len(CONTROLLERS), "run")
-    for ff_label, ff in variants:
-        cfg = _with_feedforward(loaded, ff)
-        for exp in EXPERIMENTS:
-            for ctrl in CONTROLLERS:
-                res = simulate(cfg, exp, ctrl, seed=seed, runs_dir=str(runs_dir),
-                               overrides=QUICK[exp] if quick else None)
-                s = res.summary()
-                metrics = {k: v for k, v in s["metrics"].items() if k != "overshoot_um"}
-                rows.append({"experiment": exp, "controller": ctrl, "feedforward": ff_label,
-                             "outcome": s["outcome"], "run_dir": s["run_dir"],
-                             "ticks": s["ticks"], **metrics})
-                progress.advance(len(rows), f"{exp} {ctrl} feedforward {ff_label}: "
-                                 f"{s['outcome']}")
-    progress.end()
-    if extra:
-        for exp in EXPERIMENTS:
-            for ctrl in EXTRA_CONTROLLERS:
-                for delta in EXTRA_DELTAS:
-                    res = simulate(loaded, exp, ctrl, seed=seed, delta=delta,
-                                   runs_dir=str(runs_dir),
-                                   overrides=QUICK[exp] if quick else None)
-                    s = res.summary()
-                    rows.append({"experiment": exp, "controller": ctrl, "feedforward": "own",
-                                 "delta": delta, "outcome": s["outcome"],
-                                 "run_dir": s["run_dir"], "ticks": s["ticks"], **s["metrics"]})
+    paper_runs = [(ff_label, _with_feedforward(loaded, ff), exp, ctrl)
+                  for ff_label, ff in variants for exp in EXPERIMENTS for ctrl in CONTROLLERS]
+    extra_runs = [(exp, ctrl, delta) for exp in EXPERIMENTS for ctrl in EXTRA_CONTROLLERS
+                  for delta in EXTRA_DELTAS] if extra else []
+    tasks = [(cfg, exp, ctrl, {"seed": seed, "runs_dir": str(runs_dir),
+                               "overrides": QUICK[exp] if quick else None})
+             for _, cfg, exp, ctrl in paper_runs]
+    tasks += [(loaded, exp, ctrl, {"seed": seed, "delta": delta, "runs_dir": str(runs_dir),
+                                   "overrides": QUICK[exp] if quick else None})
+              for exp, ctrl, delta in extra_runs]
+    progress.phase("reproduce", len(paper_runs), "run")
+    with _mapper(workers, len(tasks)) as run_all:
+        summaries = iter(run_all(_run, tasks))  # the paper's runs, then the extra ones
+        for (ff_label, _, exp, ctrl), s in zip(paper_runs, summaries, strict=False):
+            metrics = {k: v for k, v in s["metrics"].items() if k != "overshoot_um"}
+            rows.append({"experiment": exp, "controller": ctrl, "feedforward": ff_label,
+                         "outcome": s["outcome"], "run_dir": s["run_dir"],
+                         "ticks": s["ticks"], **metrics})
+            progress.advance(len(rows), f"{exp} {ctrl} feedforward {ff_label}: "
+                             f"{s['outcome']}")
+        progress.end()
+        for (exp, ctrl, delta), s in zip(extra_runs, summaries, strict=True):
+            rows.append({"experiment": exp, "controller": ctrl, "feedforward": "own",
+                         "delta": delta, "outcome": s["outcome"],
+                         "run_dir": s["run_dir"], "ticks": s["ticks"], **s["metrics"]})
     paper = paper_results(reference_yaml)
     return {"quick": quick, "seed": seed, "rows": rows, "paper": paper,
             "improvement_vs_pid_percent": improvements(rows)}
@@ -232,9 +261,21 @@ def figure_plan(rows: list[dict[str, Any]]) -> dict[str, tuple[str, tuple[str, .
     return plan
 
 
-def write_outputs(result: dict[str, Any], out: Path, figures: bool = True) -> dict[str, str]:
+def _draw(task: tuple[list[Path], Path, str]) -> str:
+    """One figure (in a worker process or here): the file written, or why none was."""
+    dirs, png, title = task
+    try:
+        report_figure(dirs, png, title=title)
+    except ImportError:
+        return "matplotlib not installed: no figure"
+    return str(png)
+
+
+def write_outputs(result: dict[str, Any], out: Path, figures: bool = True,
+                  workers: int = 1) -> dict[str, str]:
     """The tables (table.json, table.md) and, unless not `figures`, the figures of
-    `figure_plan` (<name>.png) in `out`; name -> the file written."""
+    `figure_plan` (<name>.png) in `out`, drawn in up to `workers` processes; name -> the
+    file written."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.json").write_text(json.dumps(result, indent=2))
     md = markdown_table(result, "on")
@@ -246,16 +287,14 @@ def write_outputs(result: dict[str, Any], out: Path, figures: bool = True) -> di
     (out / "table.md").write_text(md)
     files = {"table_json": str(out / "table.json"), "table_md": str(out / "table.md")}
     plan = figure_plan(result["rows"]) if figures else {}
+    tasks = []
     for name, (exp, controllers, feedforward, title) in plan.items():
         # the noise runs overlaid on the same controllers without noise (the paper's Fig. 12)
         shown = (exp, "multisine") if exp == "multisine-noise" else (exp,)
         dirs = [Path(r["run_dir"]) for ctrl in controllers for e in shown
                 for r in result["rows"] if r["experiment"] == e and r["controller"] == ctrl
                 and r["feedforward"] == feedforward and "delta" not in r]
-        png = out / f"{name}.png"
-        try:
-            report_figure(dirs, png, title=title)
-            files[name] = str(png)
-        except ImportError:
-            files[name] = "matplotlib not installed: no figure"
+        tasks.append((dirs, out / f"{name}.png", title))
+    with _mapper(workers, len(tasks)) as draw_all:
+        files.update(zip(plan, draw_all(_draw, tasks), strict=True))
     return files
