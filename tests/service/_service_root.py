@@ -3,8 +3,12 @@
 The root (debootstrap minbase with systemd, dbus, python3-venv, sudo) is built once and kept
 in a cache directory keyed by a hash of what it is made of; every session boots a throw-away
 overlay on top of it (or a copy when overlayfs is not available), so the cached root stays
-pristine. pip's download cache is bind-mounted into the container at /root/.cache/pip, so the
-install section's `pip install` fetches the dependencies from the network only once per cache.
+pristine. The overlay's writable layer lives in memory (a tmpfs, when one can be mounted):
+what a container writes (a venv of ~33,000 files in the fresh-machine tier) is gone with
+it in a moment, where deleting it from a disk mounted with online discard (the project's
+machines) costs ~3 ms a file, over 100 s per container. pip's download cache is
+bind-mounted into the container at /root/.cache/pip (and uv's at /root/.cache/uv in the
+fresh-machine tier), so the dependencies come from the network only once per cache.
 
 Commands run inside with nsenter into the container's namespaces: machinectl and machine
 registration need systemd as the host's PID 1, which CI machines do not have.
@@ -75,10 +79,15 @@ class Container:
         self.proc: subprocess.Popen[bytes] | None = None
         self.leader = 0
         self._overlay = False
+        self._tmpfs = False
 
     # -- life cycle --------------------------------------------------------------------------
 
     def prepare(self, pristine: Path) -> None:
+        self.work.mkdir(parents=True, exist_ok=True)
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "mode=0755", "vo2rig-test",
+                            str(self.work)], capture_output=True, text=True)
+        self._tmpfs = r.returncode == 0  # else on the disk, as the directory it is in
         for d in ("upper", "wk", "merged"):
             (self.work / d).mkdir(parents=True, exist_ok=True)
         opts = f"lowerdir={pristine},upperdir={self.work / 'upper'},workdir={self.work / 'wk'}"
@@ -131,6 +140,8 @@ class Container:
                 self.proc.wait(timeout=10)
         if self._overlay:
             subprocess.run(["umount", "-l", str(self.root)], check=False)
+        if self._tmpfs:
+            subprocess.run(["umount", "-l", str(self.work)], check=False)
         shutil.rmtree(self.work, ignore_errors=True)
 
     # -- commands inside ---------------------------------------------------------------------
