@@ -64,7 +64,10 @@ def test_the_wheel_runs_in_an_empty_directory_and_in_a_rig_directory_of_its_own(
     assert json.loads(r.stdout)["outcome"] == "completed"
     assert r.stderr.count("using the built-in simulated rig") == 1
 
-    r = _run(installed, empty, "vo2rig", "reproduce", "--out", "repro", "--json", "--no-figures")
+    # the shortened experiments (the same commands and code): the full ones' 33 runs are
+    # `make demo`'s, on the fresh machine
+    r = _run(installed, empty, "vo2rig", "reproduce", "--out", "repro", "--json", "--no-figures",
+             "--quick")
     rows = json.loads(r.stdout)
     assert rows and (empty / "repro" / "table.md").is_file()
 
