@@ -7,15 +7,18 @@ test), and runs there, as root as on the project's machines: `make demo` (the fi
 README's commands, verbatim), then `make lint` and `make test-fast` (the set-up and the first
 tiers of the second; its other tiers need the cross compiler, Chromium and a container of
 their own, which the host tiers run). Everything they install comes from the lock and the
-package registries; pip's and uv's caches are kept on the host between runs (caches of the
-registry's files, not of an environment: every run makes its venv anew), so a repeated run
-downloads nothing again.
+package registries; the caches of the registry's files are the host's (not of an
+environment: every run makes its venv anew, hashes checked): pip's is kept for the tier,
+uv's is the host's own, so the container downloads nothing the host's `make venv` already
+has.
 """
 
 from __future__ import annotations
 
 import re
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -41,10 +44,22 @@ def readme_commands() -> list[str]:
             if line.split("#", 1)[0].strip()]
 
 
+def uv_cache() -> Path:
+    """The host's own uv cache (the one `make venv` just filled: the container's venv links
+    nothing from it, it copies the same hash-checked wheels), else one kept for the tier."""
+    uv = Path(sys.executable).parent / "uv"
+    if uv.is_file():
+        r = subprocess.run([str(uv), "cache", "dir"], capture_output=True, text=True,
+                           timeout=30)
+        if r.returncode == 0 and r.stdout.strip():
+            return Path(r.stdout.strip())
+    return CACHE / "uv"
+
+
 @pytest.fixture(scope="module")
 def fresh(service_available: None) -> Iterator[Container]:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    caches = [(CACHE / tool, f"/root/.cache/{tool}") for tool in ("pip", "uv")]
+    caches = [(CACHE / "pip", "/root/.cache/pip"), (uv_cache(), "/root/.cache/uv")]
     for host, _ in caches:
         host.mkdir(parents=True, exist_ok=True)
     (CACHE / "work").mkdir(parents=True, exist_ok=True)
