@@ -285,256 +285,16 @@ def _decimate(columns: dict[str, Any], max_points: int) -> dict[str, list[float 
     return out
 
 
-def create_app(settings: Settings, link: DaemonLink) -> Starlette:
-    hub = Hub()
-    link.add_listener(hub.from_thread)
+class ReportCache:
+    """`vo2rig report`'s figures by (run id, samples.csv mtime): drawn once, kept for 32 runs."""
 
-    def runs_dir() -> Path:
-        from vo2rig.recording.catalog import resolve_runs_dir
+    SIZE = 32
 
-        if settings.runs_dir is not None:
-            return settings.runs_dir
-        last = (link.status or {}).get("run_dir")
-        if last:
-            return Path(last).parent
-        return resolve_runs_dir(None, None)
+    def __init__(self) -> None:
+        self.lock = threading.Lock()  # matplotlib draws one figure at a time
+        self.pngs: dict[tuple[str, float], bytes] = {}
 
-    def record_dir(run_id: str) -> Path:
-        if not RUN_ID.fullmatch(run_id) or ".." in run_id:
-            raise Refused(400, "bad_request", "a run id is letters, digits and _ . + - "
-                          "(at most 200), as the run list gives it")
-        base = runs_dir()
-        d = base / run_id
-        if d.is_symlink() or not d.is_dir() or d.resolve().parent != base.resolve():
-            raise Refused(404, "unknown_run", f"no run {run_id!r} in {base}")
-        return d
-
-    async def page(request: Request) -> Response:
-        return FileResponse(STATIC_DIR / "index.html", media_type="text/html; charset=utf-8",
-                            headers={"Cache-Control": "no-store"})
-
-    async def static(request: Request) -> Response:
-        name = request.path_params["name"]
-        if name not in STATIC:
-            raise Refused(404, "not_found", f"no static file {name[:80]!r}")
-        return FileResponse(STATIC_DIR / name, media_type=STATIC[name],
-                            headers={"Cache-Control": "no-cache"})
-
-    async def status(request: Request) -> Response:
-        return JSONResponse(status_body(link, request.state.authorized))
-
-    async def stream(request: Request) -> Response:
-        # a stream without the token exists only with --read-only-open (the guard refuses it
-        # otherwise); those take at most MAX_STREAMS, the token's streams TOKEN_STREAMS more
-        authorized = request.state.authorized
-        held = len(hub.queues)
-        if held >= MAX_STREAMS + TOKEN_STREAMS or (held >= MAX_STREAMS and not authorized):
-            more = "" if authorized else (f" (the {TOKEN_STREAMS} kept for browsers with the "
-                                          "token are not for read-only viewing)")
-            raise Refused(503, "too_many_streams", f"{held} browsers are watching{more}; "
-                          "close one and reload")
-        q: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue(maxsize=_STREAM_QUEUE)
-        hub.queues.add(q)
-
-        async def events() -> AsyncIterator[bytes]:
-            seq = -1
-            idle = 0.0
-            try:
-                while True:
-                    if link.status_seq != seq:
-                        seq = link.status_seq
-                        body = json.dumps(finite(status_body(link, authorized)),
-                                          allow_nan=False)
-                        yield f"event: status\ndata: {body}\n\n".encode()
-                    try:
-                        line = await asyncio.wait_for(q.get(), _STATUS_CHECK_S)
-                    except TimeoutError:
-                        idle += _STATUS_CHECK_S
-                        if idle >= _KEEPALIVE_S:
-                            idle = 0.0
-                            yield b": keepalive\n\n"
-                        continue
-                    if line is None:
-                        return  # fell behind: the browser's EventSource reconnects
-                    idle = 0.0
-                    tick = json.dumps(finite(line), allow_nan=False)
-                    yield f"event: tick\ndata: {tick}\n\n".encode()
-            finally:
-                hub.queues.discard(q)
-
-        return StreamingResponse(events(), media_type="text/event-stream",
-                                 headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
-
-    async def experiments(request: Request) -> Response:
-        body = await run_in_threadpool(list_experiments, settings.experiments_dir,
-                                       settings.config_error, settings.rig_or_default(),
-                                       settings.curve, settings.reach)
-        return JSONResponse(body)
-
-    def _profile(name: str, overrides: dict[str, Any]) -> dict[str, Any]:
-        from vo2rig.config.schema import ConfigError
-        from vo2rig.experiments.definitions import load_experiment
-        from vo2rig.web.panel import experiment_profile
-
-        if settings.experiments_dir is None:
-            raise Refused(404, "unknown_experiment", settings.config_error or
-                          "no experiments directory")
-        rig = settings.rig_or_default()
-        try:
-            e = load_experiment(settings.experiments_dir, name, overrides or None)
-            return {"name": e.name, **experiment_profile(
-                e, rig.loop.period_s, rig.web.confirm_longer_than_s, rig.web.confirm_above_C,
-                settings.curve, settings.reach)}
-        except ConfigError as exc:
-            code = exc.code  # unknown_experiment, or invalid_parameter for a bad value
-            raise Refused(HTTP_FOR_CODE.get(code, 400), code, str(exc)) from None
-        except ValueError as exc:  # a program that cannot be built from these parameters
-            raise Refused(400, "invalid_parameter", f"{name}: {exc}") from None
-
-    async def profile(request: Request) -> Response:
-        text = request.query_params.get("set") or "{}"
-        if len(text) > MAX_BODY_BYTES:
-            raise Refused(413, "too_large", f"set: over {MAX_BODY_BYTES} bytes")
-        try:
-            overrides = json.loads(text)
-        except (ValueError, RecursionError) as exc:
-            raise Refused(400, "bad_request", f"set: not JSON: {exc}") from None
-        if not isinstance(overrides, dict):
-            raise Refused(400, "bad_request", "set: expected a JSON object of parameters")
-        body = await run_in_threadpool(_profile, request.path_params["name"], overrides)
-        return JSONResponse(body)
-
-    async def panel(request: Request) -> Response:
-        return JSONResponse(await run_in_threadpool(panel_body, settings))
-
-    def _int_query(request: Request, key: str, default: int, lo: int, hi: int) -> int:
-        text = request.query_params.get(key)
-        if text is None:
-            return default
-        if not re.fullmatch(r"[0-9]{1,9}", text) or not lo <= int(text) <= hi:
-            raise Refused(400, "bad_request", f"{key} must be a whole number {lo}..{hi}")
-        return int(text)
-
-    async def runs(request: Request) -> Response:
-        from vo2rig.recording.catalog import list_runs
-
-        limit = _int_query(request, "limit", 50, 1, 500)
-        offset = _int_query(request, "offset", 0, 0, 10**9)
-        base = runs_dir()
-        try:
-            page_ = await run_in_threadpool(list_runs, base, limit + 1, offset)
-        except OSError as exc:
-            raise Refused(500, "record_io", f"{base}: cannot read the runs directory: "
-                          f"{exc.strerror}") from None
-        return JSONResponse({"runs_dir": str(base), "runs": page_[:limit], "offset": offset,
-                             "next_offset": offset + limit if len(page_) > limit else None})
-
-    def _read_json(path: Path) -> Any:
-        from vo2rig.config.schema import ConfigError
-        from vo2rig.recording.files import read_record_json
-
-        try:
-            return read_record_json(path)
-        except ConfigError as exc:  # a symlink (never followed), not JSON
-            return {"unreadable": f"{path.name}: {exc.detail}"}
-
-    def _run_detail(d: Path) -> dict[str, Any]:
-        from vo2rig.recording.catalog import UNREADABLE, summary
-        from vo2rig.recording.files import is_record_file
-
-        meta = _read_json(d / "meta.json")
-        meta = meta if isinstance(meta, dict) else {UNREADABLE: "meta.json: not a JSON object"}
-        from vo2rig.web.panel import metrics_note
-
-        figures = sorted(p.name for p in d.iterdir()
-                         if FILE_NAME.fullmatch(p.name) and is_record_file(p))
-        metrics = _read_json(d / "metrics.json")
-        if not (d / "metrics.json").exists():
-            metrics = None
-        head = summary(d, meta)
-        period = (meta.get("loop") or {}).get("period_s") if isinstance(
-            meta.get("loop"), dict) else None
-        if not isinstance(period, int | float):
-            period = settings.rig_or_default().loop.period_s
-        return {"summary": head, "meta": meta, "metrics": metrics,
-                "metrics_note": metrics_note(metrics, head.get("outcome"), float(period)),
-                "figures": figures,
-                "has_samples": is_record_file(d / "samples.csv"),
-                "report": importlib.util.find_spec("matplotlib") is not None}
-
-    async def run_detail(request: Request) -> Response:
-        d = record_dir(request.path_params["run_id"])
-        return JSONResponse(await run_in_threadpool(_run_detail, d))
-
-    def _samples(d: Path, max_points: int) -> dict[str, Any]:
-        from vo2rig.config.schema import ConfigError
-        from vo2rig.recording import load_run
-
-        try:
-            data = load_run(d)
-        except ConfigError as exc:
-            raise Refused(404 if "no samples.csv" in str(exc) else 422, "bad_record",
-                          str(exc)) from None
-        cols = dict(data.samples)
-        if "t_s" in cols and len(cols["t_s"]):
-            cols["t_s"] = cols["t_s"] - cols["t_s"][0]
-        mode = None
-        prog = (data.meta.get("experiment") or {}).get("mode") or data.meta.get("mode")
-        if isinstance(prog, str):
-            mode = prog
-        return {"rows": len(data), "mode": mode, "columns": _decimate(cols, max_points)}
-
-    async def run_samples(request: Request) -> Response:
-        d = record_dir(request.path_params["run_id"])
-        max_points = _int_query(request, "max_points", 4000, 10, 100_000)
-        return JSONResponse(await run_in_threadpool(_samples, d, max_points))
-
-    def _samples_csv(d: Path) -> bytes:
-        from vo2rig.config.schema import ConfigError
-        from vo2rig.recording.files import read_record_bytes
-
-        try:
-            data = read_record_bytes(d / "samples.csv")  # a symlink is refused, never followed
-        except ConfigError as exc:
-            raise Refused(404, "bad_record", f"run {d.name}: samples.csv: {exc.detail}") from None
-        if data is None:
-            raise Refused(404, "bad_record", f"run {d.name} has no samples.csv")
-        return data
-
-    async def run_samples_csv(request: Request) -> Response:
-        d = record_dir(request.path_params["run_id"])
-        data = await run_in_threadpool(_samples_csv, d)
-        return Response(data, media_type="text/csv; charset=utf-8", headers={
-            "Content-Disposition": f'attachment; filename="{d.name}-samples.csv"',
-            "Cache-Control": "no-cache"})
-
-    def _netcdf(d: Path) -> bytes:
-        if importlib.util.find_spec("h5netcdf") is None or importlib.util.find_spec(
-                "xarray") is None:
-            raise Refused(404, "no_netcdf", "the NetCDF download needs xarray and h5netcdf: "
-                          "pip install 'vo2rig[data]'")
-        from vo2rig.api.errors import RecordUnreadable
-        from vo2rig.api.records import open_run
-
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "record.nc"
-            try:
-                open_run(d).to_netcdf(out)  # reads through the no-symlink record reader
-            except RecordUnreadable as exc:
-                raise Refused(422, "bad_record", str(exc)) from None
-            return out.read_bytes()
-
-    async def run_netcdf(request: Request) -> Response:
-        d = record_dir(request.path_params["run_id"])
-        data = await run_in_threadpool(_netcdf, d)
-        return Response(data, media_type="application/x-netcdf", headers={
-            "Content-Disposition": f'attachment; filename="{d.name}.nc"',
-            "Cache-Control": "no-cache"})
-
-    report_lock = threading.Lock()  # matplotlib draws one figure at a time
-    reports: dict[tuple[str, float], bytes] = {}  # (run id, samples.csv mtime) -> PNG
-
-    def _report(d: Path) -> bytes:
+    def png(self, d: Path) -> bytes:
         if importlib.util.find_spec("matplotlib") is None:
             raise Refused(404, "no_matplotlib", "the report figure needs matplotlib: pip "
                           "install 'vo2rig[plot]'")
@@ -545,8 +305,8 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
             key = (d.name, (d / "samples.csv").lstat().st_mtime)
         except OSError:
             raise Refused(404, "bad_record", f"run {d.name} has no samples.csv") from None
-        with report_lock:
-            if key not in reports:
+        with self.lock:
+            if key not in self.pngs:
                 with tempfile.TemporaryDirectory() as tmp:
                     out = Path(tmp) / "report.png"
                     try:
@@ -556,113 +316,425 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
                     except KeyError as exc:  # a record of another version or a stray file
                         raise Refused(422, "bad_record", f"run {d.name}: samples.csv has no "
                                       f"column {exc}") from None
-                    if len(reports) >= 32:
-                        reports.pop(next(iter(reports)))
-                    reports[key] = out.read_bytes()
-            return reports[key]
+                    if len(self.pngs) >= self.SIZE:
+                        self.pngs.pop(next(iter(self.pngs)))
+                    self.pngs[key] = out.read_bytes()
+            return self.pngs[key]
 
-    async def run_report(request: Request) -> Response:
-        d = record_dir(request.path_params["run_id"])
-        png = await run_in_threadpool(_report, d)
-        return Response(png, media_type="image/png", headers={"Cache-Control": "no-cache"})
 
-    def _figure(d: Path, name: str) -> bytes:
-        from vo2rig.config.schema import ConfigError
-        from vo2rig.recording.files import read_record_bytes
+# -- what the endpoints read from `app.state` (set by `create_app`) ------------------------------
 
+def _settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def _link(request: Request) -> DaemonLink:
+    link: DaemonLink = request.app.state.link
+    return link
+
+
+def _hub(request: Request) -> Hub:
+    hub: Hub = request.app.state.hub
+    return hub
+
+
+def runs_dir(settings: Settings, link: DaemonLink) -> Path:
+    """The runs directory: the configured one, else the daemon's (its last run's parent), else
+    ./runs."""
+    from vo2rig.recording.catalog import resolve_runs_dir
+
+    if settings.runs_dir is not None:
+        return settings.runs_dir
+    last = (link.status or {}).get("run_dir")
+    if last:
+        return Path(last).parent
+    return resolve_runs_dir(None, None)
+
+
+def record_dir(request: Request) -> Path:
+    """The record directory the path's `run_id` names, or a 400/404 refusal."""
+    run_id = request.path_params["run_id"]
+    if not RUN_ID.fullmatch(run_id) or ".." in run_id:
+        raise Refused(400, "bad_request", "a run id is letters, digits and _ . + - "
+                      "(at most 200), as the run list gives it")
+    base = runs_dir(_settings(request), _link(request))
+    d = base / run_id
+    if d.is_symlink() or not d.is_dir() or d.resolve().parent != base.resolve():
+        raise Refused(404, "unknown_run", f"no run {run_id!r} in {base}")
+    return d
+
+
+def _int_query(request: Request, key: str, default: int, lo: int, hi: int) -> int:
+    text = request.query_params.get(key)
+    if text is None:
+        return default
+    if not re.fullmatch(r"[0-9]{1,9}", text) or not lo <= int(text) <= hi:
+        raise Refused(400, "bad_request", f"{key} must be a whole number {lo}..{hi}")
+    return int(text)
+
+
+# -- the page and the live state ---------------------------------------------------------------
+
+async def page(request: Request) -> Response:
+    return FileResponse(STATIC_DIR / "index.html", media_type="text/html; charset=utf-8",
+                        headers={"Cache-Control": "no-store"})
+
+
+async def static(request: Request) -> Response:
+    name = request.path_params["name"]
+    if name not in STATIC:
+        raise Refused(404, "not_found", f"no static file {name[:80]!r}")
+    return FileResponse(STATIC_DIR / name, media_type=STATIC[name],
+                        headers={"Cache-Control": "no-cache"})
+
+
+async def status(request: Request) -> Response:
+    return JSONResponse(status_body(_link(request), request.state.authorized))
+
+
+async def stream(request: Request) -> Response:
+    # a stream without the token exists only with --read-only-open (the guard refuses it
+    # otherwise); those take at most MAX_STREAMS, the token's streams TOKEN_STREAMS more
+    authorized = request.state.authorized
+    hub, link = _hub(request), _link(request)
+    held = len(hub.queues)
+    if held >= MAX_STREAMS + TOKEN_STREAMS or (held >= MAX_STREAMS and not authorized):
+        more = "" if authorized else (f" (the {TOKEN_STREAMS} kept for browsers with the "
+                                      "token are not for read-only viewing)")
+        raise Refused(503, "too_many_streams", f"{held} browsers are watching{more}; "
+                      "close one and reload")
+    q: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue(maxsize=_STREAM_QUEUE)
+    hub.queues.add(q)
+    return StreamingResponse(_events(hub, link, q, authorized), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
+
+
+async def _events(hub: Hub, link: DaemonLink, q: asyncio.Queue[dict[str, Any] | None],
+                  authorized: bool) -> AsyncIterator[bytes]:
+    """One browser's event stream: `status` on change, `tick` per tick, a keepalive comment."""
+    seq = -1
+    idle = 0.0
+    try:
+        while True:
+            if link.status_seq != seq:
+                seq = link.status_seq
+                body = json.dumps(finite(status_body(link, authorized)), allow_nan=False)
+                yield f"event: status\ndata: {body}\n\n".encode()
+            try:
+                line = await asyncio.wait_for(q.get(), _STATUS_CHECK_S)
+            except TimeoutError:
+                idle += _STATUS_CHECK_S
+                if idle >= _KEEPALIVE_S:
+                    idle = 0.0
+                    yield b": keepalive\n\n"
+                continue
+            if line is None:
+                return  # fell behind: the browser's EventSource reconnects
+            idle = 0.0
+            tick = json.dumps(finite(line), allow_nan=False)
+            yield f"event: tick\ndata: {tick}\n\n".encode()
+    finally:
+        hub.queues.discard(q)
+
+
+# -- experiments and the panel -------------------------------------------------------------------
+
+async def experiments(request: Request) -> Response:
+    settings = _settings(request)
+    body = await run_in_threadpool(list_experiments, settings.experiments_dir,
+                                   settings.config_error, settings.rig_or_default(),
+                                   settings.curve, settings.reach)
+    return JSONResponse(body)
+
+
+def experiment_body(settings: Settings, name: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """One definition's profile with `overrides`, checked as a start would check them."""
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.experiments.definitions import load_experiment
+    from vo2rig.web.panel import experiment_profile
+
+    if settings.experiments_dir is None:
+        raise Refused(404, "unknown_experiment", settings.config_error or
+                      "no experiments directory")
+    rig = settings.rig_or_default()
+    try:
+        e = load_experiment(settings.experiments_dir, name, overrides or None)
+        return {"name": e.name, **experiment_profile(
+            e, rig.loop.period_s, rig.web.confirm_longer_than_s, rig.web.confirm_above_C,
+            settings.curve, settings.reach)}
+    except ConfigError as exc:
+        code = exc.code  # unknown_experiment, or invalid_parameter for a bad value
+        raise Refused(HTTP_FOR_CODE.get(code, 400), code, str(exc)) from None
+    except ValueError as exc:  # a program that cannot be built from these parameters
+        raise Refused(400, "invalid_parameter", f"{name}: {exc}") from None
+
+
+async def profile(request: Request) -> Response:
+    text = request.query_params.get("set") or "{}"
+    if len(text) > MAX_BODY_BYTES:
+        raise Refused(413, "too_large", f"set: over {MAX_BODY_BYTES} bytes")
+    try:
+        overrides = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise Refused(400, "bad_request", f"set: not JSON: {exc}") from None
+    if not isinstance(overrides, dict):
+        raise Refused(400, "bad_request", "set: expected a JSON object of parameters")
+    body = await run_in_threadpool(experiment_body, _settings(request),
+                                   request.path_params["name"], overrides)
+    return JSONResponse(body)
+
+
+async def panel(request: Request) -> Response:
+    return JSONResponse(await run_in_threadpool(panel_body, _settings(request)))
+
+
+# -- run records -------------------------------------------------------------------------------
+
+async def runs(request: Request) -> Response:
+    from vo2rig.recording.catalog import list_runs
+
+    limit = _int_query(request, "limit", 50, 1, 500)
+    offset = _int_query(request, "offset", 0, 0, 10**9)
+    base = runs_dir(_settings(request), _link(request))
+    try:
+        page_ = await run_in_threadpool(list_runs, base, limit + 1, offset)
+    except OSError as exc:
+        raise Refused(500, "record_io", f"{base}: cannot read the runs directory: "
+                      f"{exc.strerror}") from None
+    return JSONResponse({"runs_dir": str(base), "runs": page_[:limit], "offset": offset,
+                         "next_offset": offset + limit if len(page_) > limit else None})
+
+
+def _read_json(path: Path) -> Any:
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.recording.files import read_record_json
+
+    try:
+        return read_record_json(path)
+    except ConfigError as exc:  # a symlink (never followed), not JSON
+        return {"unreadable": f"{path.name}: {exc.detail}"}
+
+
+def run_detail_body(settings: Settings, d: Path) -> dict[str, Any]:
+    """One record: summary, meta.json, metrics.json (with its note), its figure files."""
+    from vo2rig.recording.catalog import UNREADABLE, summary
+    from vo2rig.recording.files import is_record_file
+
+    meta = _read_json(d / "meta.json")
+    meta = meta if isinstance(meta, dict) else {UNREADABLE: "meta.json: not a JSON object"}
+    from vo2rig.web.panel import metrics_note
+
+    figures = sorted(p.name for p in d.iterdir()
+                     if FILE_NAME.fullmatch(p.name) and is_record_file(p))
+    metrics = _read_json(d / "metrics.json")
+    if not (d / "metrics.json").exists():
+        metrics = None
+    head = summary(d, meta)
+    period = (meta.get("loop") or {}).get("period_s") if isinstance(
+        meta.get("loop"), dict) else None
+    if not isinstance(period, int | float):
+        period = settings.rig_or_default().loop.period_s
+    return {"summary": head, "meta": meta, "metrics": metrics,
+            "metrics_note": metrics_note(metrics, head.get("outcome"), float(period)),
+            "figures": figures,
+            "has_samples": is_record_file(d / "samples.csv"),
+            "report": importlib.util.find_spec("matplotlib") is not None}
+
+
+async def run_detail(request: Request) -> Response:
+    d = record_dir(request)
+    return JSONResponse(await run_in_threadpool(run_detail_body, _settings(request), d))
+
+
+def samples_body(d: Path, max_points: int) -> dict[str, Any]:
+    """A record's samples, decimated to at most `max_points` rows, time from 0."""
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.recording import load_run
+
+    try:
+        data = load_run(d)
+    except ConfigError as exc:
+        raise Refused(404 if "no samples.csv" in str(exc) else 422, "bad_record",
+                      str(exc)) from None
+    cols = dict(data.samples)
+    if "t_s" in cols and len(cols["t_s"]):
+        cols["t_s"] = cols["t_s"] - cols["t_s"][0]
+    mode = None
+    prog = (data.meta.get("experiment") or {}).get("mode") or data.meta.get("mode")
+    if isinstance(prog, str):
+        mode = prog
+    return {"rows": len(data), "mode": mode, "columns": _decimate(cols, max_points)}
+
+
+async def run_samples(request: Request) -> Response:
+    d = record_dir(request)
+    max_points = _int_query(request, "max_points", 4000, 10, 100_000)
+    return JSONResponse(await run_in_threadpool(samples_body, d, max_points))
+
+
+def _samples_csv(d: Path) -> bytes:
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.recording.files import read_record_bytes
+
+    try:
+        data = read_record_bytes(d / "samples.csv")  # a symlink is refused, never followed
+    except ConfigError as exc:
+        raise Refused(404, "bad_record", f"run {d.name}: samples.csv: {exc.detail}") from None
+    if data is None:
+        raise Refused(404, "bad_record", f"run {d.name} has no samples.csv")
+    return data
+
+
+async def run_samples_csv(request: Request) -> Response:
+    d = record_dir(request)
+    data = await run_in_threadpool(_samples_csv, d)
+    return Response(data, media_type="text/csv; charset=utf-8", headers={
+        "Content-Disposition": f'attachment; filename="{d.name}-samples.csv"',
+        "Cache-Control": "no-cache"})
+
+
+def _netcdf(d: Path) -> bytes:
+    if importlib.util.find_spec("h5netcdf") is None or importlib.util.find_spec(
+            "xarray") is None:
+        raise Refused(404, "no_netcdf", "the NetCDF download needs xarray and h5netcdf: "
+                      "pip install 'vo2rig[data]'")
+    from vo2rig.api.errors import RecordUnreadable
+    from vo2rig.api.records import open_run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "record.nc"
         try:
-            data = read_record_bytes(d / name)  # a symlink is refused, never followed
-        except ConfigError as exc:
-            raise Refused(404, "not_found", f"figure {name} in run {d.name}: "
-                          f"{exc.detail}") from None
-        if data is None:
-            raise Refused(404, "not_found", f"no figure {name!r} in run {d.name}")
-        return data
+            open_run(d).to_netcdf(out)  # reads through the no-symlink record reader
+        except RecordUnreadable as exc:
+            raise Refused(422, "bad_record", str(exc)) from None
+        return out.read_bytes()
 
-    async def run_file(request: Request) -> Response:
-        d = record_dir(request.path_params["run_id"])
-        name = request.path_params["name"]
-        m = FILE_NAME.fullmatch(name)
-        if not m:
-            raise Refused(404, "not_found", f"no figure {name[:80]!r} in run {d.name}")
-        data = await run_in_threadpool(_figure, d, name)
-        return Response(data, media_type=_MEDIA[m.group(1)])
 
-    async def _body(request: Request) -> dict[str, Any]:
-        size = request.headers.get("content-length")
-        if size is not None and (not size.isdigit() or int(size) > MAX_BODY_BYTES):
+async def run_netcdf(request: Request) -> Response:
+    d = record_dir(request)
+    data = await run_in_threadpool(_netcdf, d)
+    return Response(data, media_type="application/x-netcdf", headers={
+        "Content-Disposition": f'attachment; filename="{d.name}.nc"',
+        "Cache-Control": "no-cache"})
+
+
+async def run_report(request: Request) -> Response:
+    d = record_dir(request)
+    reports: ReportCache = request.app.state.reports
+    png = await run_in_threadpool(reports.png, d)
+    return Response(png, media_type="image/png", headers={"Cache-Control": "no-cache"})
+
+
+def _figure(d: Path, name: str) -> bytes:
+    from vo2rig.config.schema import ConfigError
+    from vo2rig.recording.files import read_record_bytes
+
+    try:
+        data = read_record_bytes(d / name)  # a symlink is refused, never followed
+    except ConfigError as exc:
+        raise Refused(404, "not_found", f"figure {name} in run {d.name}: "
+                      f"{exc.detail}") from None
+    if data is None:
+        raise Refused(404, "not_found", f"no figure {name!r} in run {d.name}")
+    return data
+
+
+async def run_file(request: Request) -> Response:
+    d = record_dir(request)
+    name = request.path_params["name"]
+    m = FILE_NAME.fullmatch(name)
+    if not m:
+        raise Refused(404, "not_found", f"no figure {name[:80]!r} in run {d.name}")
+    data = await run_in_threadpool(_figure, d, name)
+    return Response(data, media_type=_MEDIA[m.group(1)])
+
+
+# -- commands to the daemon ------------------------------------------------------------------
+
+async def _body(request: Request) -> dict[str, Any]:
+    size = request.headers.get("content-length")
+    if size is not None and (not size.isdigit() or int(size) > MAX_BODY_BYTES):
+        raise Refused(413, "too_large", f"request body over {MAX_BODY_BYTES} bytes")
+    raw = b""
+    async for chunk in request.stream():
+        raw += chunk
+        if len(raw) > MAX_BODY_BYTES:
             raise Refused(413, "too_large", f"request body over {MAX_BODY_BYTES} bytes")
-        raw = b""
-        async for chunk in request.stream():
-            raw += chunk
-            if len(raw) > MAX_BODY_BYTES:
-                raise Refused(413, "too_large", f"request body over {MAX_BODY_BYTES} bytes")
-        if not raw.strip():
-            return {}
-        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
-        if ctype != "application/json":
-            raise Refused(415, "bad_request", "the body must be JSON (Content-Type: "
-                          "application/json)")
-        try:
-            body = json.loads(raw)
-        except (ValueError, RecursionError) as exc:
-            raise Refused(400, "bad_request", f"the body is not JSON: {exc}") from None
-        if not isinstance(body, dict):
-            raise Refused(400, "bad_request", "the body must be a JSON object")
-        return body
+    if not raw.strip():
+        return {}
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype != "application/json":
+        raise Refused(415, "bad_request", "the body must be JSON (Content-Type: "
+                      "application/json)")
+    try:
+        body = json.loads(raw)
+    except (ValueError, RecursionError) as exc:
+        raise Refused(400, "bad_request", f"the body is not JSON: {exc}") from None
+    if not isinstance(body, dict):
+        raise Refused(400, "bad_request", "the body must be a JSON object")
+    return body
 
-    async def command(request: Request) -> Response:
-        cmd = request.path_params["cmd"]
-        body = await _body(request)
-        args: dict[str, Any] = {}
-        if cmd == "start":
-            for key, value in body.items():
-                if key not in _START_KEYS:
-                    raise Refused(400, "bad_request", f"start: unknown field {key[:40]!r} "
-                                  f"(expected {', '.join(_START_KEYS)})")
-                if isinstance(value, bool) or not isinstance(value, _START_KEYS[key]):
-                    raise Refused(400, "bad_request", f"start: {key} has the wrong type")
-            if not isinstance(body.get("experiment"), str):
-                raise Refused(400, "bad_request", "start: missing 'experiment' (a name)")
-            args = {k: body.get(k) for k in _START_KEYS}
-        elif cmd == "set":
-            args = _set_args(body)
-        elif body:
-            raise Refused(400, "bad_request", f"{cmd} takes no arguments")
-        try:
-            reply = await run_in_threadpool(link.request, cmd, **args)
-        except ClientError as exc:
-            raise Refused(HTTP_FOR_CODE.get(exc.code, 502), exc.code or "daemon_error",
-                          str(exc)) from None
-        return JSONResponse(reply)
 
-    async def refused(request: Request, exc: Exception) -> Response:
-        assert isinstance(exc, Refused)
-        return problem(exc.status, exc.code, exc.message)
+async def command(request: Request) -> Response:
+    cmd = request.path_params["cmd"]
+    body = await _body(request)
+    args: dict[str, Any] = {}
+    if cmd == "start":
+        args = _start_args(body)
+    elif cmd == "set":
+        args = _set_args(body)
+    elif body:
+        raise Refused(400, "bad_request", f"{cmd} takes no arguments")
+    try:
+        reply = await run_in_threadpool(_link(request).request, cmd, **args)
+    except ClientError as exc:
+        raise Refused(HTTP_FOR_CODE.get(exc.code, 502), exc.code or "daemon_error",
+                      str(exc)) from None
+    return JSONResponse(reply)
 
-    async def http_error(request: Request, exc: Exception) -> Response:
-        assert isinstance(exc, HTTPException)
-        code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "bad_request")
-        message = {404: f"no such page or API: {request.url.path[:100]}",
-                   405: f"{request.method} is not allowed on {request.url.path[:100]}"}.get(
-            exc.status_code, str(exc.detail))
-        return problem(exc.status_code, code, message)
 
-    async def crashed(request: Request, exc: Exception) -> Response:
-        print(f"vo2rig web: {request.method} {request.url.path}: {type(exc).__name__}: {exc}",
-              file=sys.stderr)
-        return problem(500, "internal", f"internal error ({type(exc).__name__}); see the "
-                       "server's log")
+# -- errors ------------------------------------------------------------------------------------
 
-    @contextlib.asynccontextmanager
-    async def lifespan(app: Starlette) -> AsyncIterator[None]:
-        hub.loop = asyncio.get_running_loop()
-        yield
-        hub.loop = None
-        for q in list(hub.queues):
-            with contextlib.suppress(asyncio.QueueFull):
-                q.put_nowait(None)
+async def refused(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, Refused)
+    return problem(exc.status, exc.code, exc.message)
 
+
+async def http_error(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, HTTPException)
+    code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "bad_request")
+    message = {404: f"no such page or API: {request.url.path[:100]}",
+               405: f"{request.method} is not allowed on {request.url.path[:100]}"}.get(
+        exc.status_code, str(exc.detail))
+    return problem(exc.status_code, code, message)
+
+
+async def crashed(request: Request, exc: Exception) -> Response:
+    print(f"vo2rig web: {request.method} {request.url.path}: {type(exc).__name__}: {exc}",
+          file=sys.stderr)
+    return problem(500, "internal", f"internal error ({type(exc).__name__}); see the "
+                   "server's log")
+
+
+@contextlib.asynccontextmanager
+async def lifespan(app: Starlette) -> AsyncIterator[None]:
+    hub: Hub = app.state.hub
+    hub.loop = asyncio.get_running_loop()
+    yield
+    hub.loop = None
+    for q in list(hub.queues):
+        with contextlib.suppress(asyncio.QueueFull):
+            q.put_nowait(None)
+
+
+# -- wiring ------------------------------------------------------------------------------------
+
+COMMANDS = ("start", "stop", "abort", "reset", "set")
+
+
+def create_app(settings: Settings, link: DaemonLink) -> Starlette:
+    """The live view's app: the routes above over `settings` and `link` (in `app.state`)."""
     routes = [
         Route("/", page, methods=["GET"]),
         Route("/static/{name:path}", static, methods=["GET"]),
@@ -678,14 +750,32 @@ def create_app(settings: Settings, link: DaemonLink) -> Starlette:
         Route("/api/runs/{run_id}/record.nc", run_netcdf, methods=["GET"]),
         Route("/api/runs/{run_id}/files/{name}", run_file, methods=["GET"]),
         Route("/api/runs/{run_id}/report.png", run_report, methods=["GET"]),
-        Route("/api/{cmd:str}", _only(("start", "stop", "abort", "reset", "set"), command),
-              methods=["POST"]),
+        Route("/api/{cmd:str}", _only(COMMANDS, command), methods=["POST"]),
     ]
     handlers: dict[Any, Callable[[Request, Exception], Awaitable[Response]]] = {
         Refused: refused, HTTPException: http_error, Exception: crashed}
     app = Starlette(routes=routes, exception_handlers=handlers, lifespan=lifespan)
+    hub = Hub()
+    link.add_listener(hub.from_thread)
+    app.state.settings = settings
+    app.state.link = link
+    app.state.hub = hub
+    app.state.reports = ReportCache()
     app.add_middleware(GuardMiddleware, guard=settings.guard)
     return app
+
+
+def _start_args(body: dict[str, Any]) -> dict[str, Any]:
+    """POST /api/start's body checked: known fields of the right types, an experiment named."""
+    for key, value in body.items():
+        if key not in _START_KEYS:
+            raise Refused(400, "bad_request", f"start: unknown field {key[:40]!r} "
+                          f"(expected {', '.join(_START_KEYS)})")
+        if isinstance(value, bool) or not isinstance(value, _START_KEYS[key]):
+            raise Refused(400, "bad_request", f"start: {key} has the wrong type")
+    if not isinstance(body.get("experiment"), str):
+        raise Refused(400, "bad_request", "start: missing 'experiment' (a name)")
+    return {k: body.get(k) for k in _START_KEYS}
 
 
 def _set_args(body: dict[str, Any]) -> dict[str, Any]:
