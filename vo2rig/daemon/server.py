@@ -10,15 +10,18 @@ Nothing a client sends or fails to read can take `stop` away from the others:
 - Output is bounded: a client whose unread replies (or samples) would pass `_MAX_OUTPUT_BYTES`
   is disconnected.
 - Clients are bounded: `MAX_CLIENTS` ordinary connections, then `RESERVE_CLIENTS` reserve slots
-  that serve only `stop` and `abort` (one request, within `_RESERVE_GRACE_S`); a reserve slot
+  that serve only `stop` and `abort` (one request, within `RESERVE_GRACE_S`); a reserve slot
   that has sent nothing yet is given to the newest connection, so a `stop` from a new client
   gets through however many idle connections are held open. Beyond that a connection gets one
   `too_many_clients` line and is closed.
-- Fairness: per pass of the selector each client gets at most `_REQUESTS_PER_PASS` requests and
-  one read of at most `_READ_CHUNK` bytes, and each client's requests and bytes are
+- Fairness: per pass of the selector each client gets at most `REQUESTS_PER_PASS` requests and
+  one read of at most `READ_CHUNK` bytes, and each client's requests and bytes are
   rate-limited by token buckets; a client over its budget is simply not read (the kernel's
   socket buffer then makes it wait), so a pipelining or newline-flooding client costs the
   control thread, and the loop thread sharing the interpreter, a bounded share.
+
+These rules (slots, reserve, buckets, order) are `admission`'s, a module without sockets or
+clocks; this one does the I/O: accepting, framing, the worker thread, the fan-out.
 - Slow work (`Offload`: listing runs, preparing a start) runs on a worker thread; requests the
   loop answers (`Waiting`: stop, abort, reset) are polled, so the selector thread never blocks.
   The reply comes back through the selector in request order (one request in flight per client).
@@ -53,18 +56,25 @@ from pathlib import Path
 from typing import Any
 
 from vo2rig.daemon import protocol
+from vo2rig.daemon.admission import (
+    MAX_CLIENTS,
+    REQUESTS_PER_PASS,
+    RESERVE_CLIENTS,
+    RESERVE_ONLY,
+    Admission,
+    Budget,
+    Refuse,
+    reserve_allows,
+    reserve_expired,
+    serve_order,
+)
 from vo2rig.errors import Vo2rigError
 
-MAX_CLIENTS = 64  # ordinary connections served at once
-RESERVE_CLIENTS = 8  # further connections served `stop` and `abort` only
-_RESERVE_COMMANDS = ("stop", "abort")
-_RESERVE_GRACE_S = 2.0  # a reserve connection must have its request in within this
+__all__ = ["MAX_CLIENTS", "RESERVE_CLIENTS", "ControlServer", "Handler", "Offload", "Reply",
+           "SocketPathError", "Waiting", "bind_socket", "peer_uid"]
+
 _MAX_OUTPUT_BYTES = 128 * 1024  # unread reply/sample bytes before a client is disconnected
 _MAX_DISCARD_BYTES = 16 * 1024  # an oversized line is skipped this far, then dropped
-_READ_CHUNK = protocol.MAX_REQUEST_BYTES + 1  # bytes read from one client per pass
-_REQUESTS_PER_PASS = 4  # requests answered for one client per pass
-_REQUEST_RATE, _REQUEST_BURST = 64.0, 32.0  # per client: requests per second, bucket size
-_BYTE_RATE, _BYTE_BURST = 256.0 * 1024, 64.0 * 1024  # per client: bytes per second, bucket
 _MAX_JOBS = 16  # offloaded requests queued or running at once
 _ACCEPT_PER_PASS = 32
 _BACKLOG = 128
@@ -111,7 +121,7 @@ class SocketPathError(Vo2rigError):
 class _Client:
     __slots__ = ("sock", "fd", "uid", "inbuf", "outbuf", "subscribed", "reserve", "since",
                  "discarding", "discarded", "eof", "closing", "pending", "deadline",
-                 "req_tokens", "byte_tokens", "events", "received")
+                 "budget", "events", "received")
 
     def __init__(self, sock: socket.socket, uid: int, reserve: bool, now: float) -> None:
         self.sock = sock
@@ -128,13 +138,20 @@ class _Client:
         self.closing = False  # close once the output is flushed
         self.pending: Offload | Waiting | None = None
         self.deadline = 0.0
-        self.req_tokens = _REQUEST_BURST
-        self.byte_tokens = _BYTE_BURST
+        self.budget = Budget()
         self.events = 0  # the selector mask registered (0: not registered)
         self.received = 0
 
     def has_line(self) -> bool:
         return b"\n" in self.inbuf
+
+    @property
+    def in_progress(self) -> bool:
+        return self.pending is not None
+
+    @property
+    def busy(self) -> bool:
+        return self.pending is not None or self.closing
 
 
 def peer_uid(sock: socket.socket) -> int:
@@ -236,7 +253,7 @@ class ControlServer:
         self._listening = False
         self._listen_resume = 0.0
         self._last_sweep = 0.0
-        self._evicted = 0
+        self._admission = Admission()
         self._logged: dict[str, tuple[float, int]] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -345,7 +362,7 @@ class ControlServer:
         for c in list(self._waiting.values()):
             self._guard(c, self._check_waiting, c, now)
         # round robin; the reserve (a new client's stop) first
-        for c in sorted(self._ready.values(), key=lambda c: not c.reserve):
+        for c in serve_order(self._ready.values()):
             if self._clients.get(c.fd) is c:
                 self._guard(c, self._process, c)
         if now - self._last_sweep >= _SWEEP_S:
@@ -387,9 +404,9 @@ class ControlServer:
             return None
 
     def _accept(self, now: float) -> None:
-        self._evicted = 0
+        self._admission.begin_pass()
         for _ in range(_ACCEPT_PER_PASS):
-            if self._evicted >= RESERVE_CLIENTS // 2:
+            if not self._admission.may_accept():
                 return  # the reserve turns over at most half per pass: a stop that came in
                 # during the last pass is read before it could be evicted
             try:
@@ -429,36 +446,28 @@ class ControlServer:
         sock.close()
 
     def _admit(self, sock: socket.socket, now: float) -> None:
-        reserve_count = sum(1 for c in self._clients.values() if c.reserve)
-        reserve = len(self._clients) - reserve_count >= MAX_CLIENTS
-        if reserve and reserve_count >= RESERVE_CLIENTS:
-            # the oldest reserve slot without a stop or abort in progress goes to the newcomer
-            open_slots = [c for c in self._clients.values()
-                          if c.reserve and c.pending is None and not c.closing]
-            if not open_slots:
-                self._warn("client_refused", reason="client limit", clients=len(self._clients))
-                self._refuse(sock, f"{MAX_CLIENTS + RESERVE_CLIENTS} clients connected; "
-                                   "try again shortly")
-                return
-            victim = min(open_slots, key=lambda c: (c.received > 0, c.since))
+        decision = self._admission.admit(list(self._clients.values()))
+        if isinstance(decision, Refuse):
+            self._warn("client_refused", reason="client limit", clients=len(self._clients))
+            self._refuse(sock, decision.message)
+            return
+        if decision.evict is not None:
+            victim = decision.evict
             self._warn("client_evicted", uid=victim.uid, reason="reserve slot taken over")
             self._refuse_client(victim)
-            self._evicted += 1
         sock.setblocking(False)
-        c = _Client(sock, peer_uid(sock), reserve, now)
+        c = _Client(sock, peer_uid(sock), decision.reserve, now)
         self._clients[c.fd] = c
         self._interest(c)
 
     def _refuse_client(self, c: _Client) -> None:
         with contextlib.suppress(OSError):
-            c.sock.send(protocol.error("too_many_clients",
-                                       f"{MAX_CLIENTS} clients connected; beyond that only "
-                                       f"{' and '.join(_RESERVE_COMMANDS)} are served"))
+            c.sock.send(protocol.error("too_many_clients", RESERVE_ONLY))
         self._drop(c)
 
     def _interest(self, c: _Client) -> None:
         want = 0
-        if not (c.eof or c.closing) and c.byte_tokens >= 1 and len(c.inbuf) <= \
+        if not (c.eof or c.closing) and c.budget.may_read() and len(c.inbuf) <= \
                 protocol.MAX_REQUEST_BYTES:
             want |= selectors.EVENT_READ
         if c.outbuf:
@@ -490,7 +499,7 @@ class ControlServer:
     def _set_ready(self, c: _Client) -> None:
         """Queue `c` for `_process` (at the back: round robin) if it has something to answer."""
         self._ready.pop(c.fd, None)
-        if c.pending is None and not c.closing and c.req_tokens >= 1 and (
+        if c.pending is None and not c.closing and c.budget.may_request() and (
                 c.has_line() or len(c.inbuf) > protocol.MAX_REQUEST_BYTES):
             self._ready[c.fd] = c
 
@@ -512,12 +521,12 @@ class ControlServer:
             self._flush(c)
 
     def _read(self, c: _Client) -> None:
-        budget = min(_READ_CHUNK, int(c.byte_tokens))
-        if budget <= 0:
+        size = c.budget.read_size()
+        if size <= 0:
             self._interest(c)
             return
         try:
-            data = c.sock.recv(budget)
+            data = c.sock.recv(size)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
@@ -529,7 +538,7 @@ class ControlServer:
                 self._set_ready(c)
                 self._interest(c)
             return
-        c.byte_tokens -= len(data)
+        c.budget.spend_bytes(len(data))
         c.received += len(data)
         if c.discarding:
             nl = data.find(b"\n")
@@ -549,7 +558,7 @@ class ControlServer:
 
     def _process(self, c: _Client) -> None:
         answered = 0
-        while answered < _REQUESTS_PER_PASS and c.pending is None and not c.closing:
+        while answered < REQUESTS_PER_PASS and c.pending is None and not c.closing:
             blank = _BLANK.match(c.inbuf)
             if blank:
                 del c.inbuf[:blank.end()]
@@ -563,11 +572,11 @@ class ControlServer:
                     self._send(c, protocol.error(
                         "too_large", f"request over {protocol.MAX_REQUEST_BYTES} bytes"))
                 break
-            if c.req_tokens < 1:
+            if not c.budget.may_request():
                 break
             line = bytes(c.inbuf[:nl])
             del c.inbuf[:nl + 1]
-            c.req_tokens -= 1
+            c.budget.spend_request()
             answered += 1
             self._answer(c, line)
             if self._clients.get(c.fd) is not c:
@@ -587,10 +596,8 @@ class ControlServer:
         cmd = req["cmd"]
         if c.reserve:
             c.closing = True  # one request, then the slot is free again
-            if cmd not in _RESERVE_COMMANDS:
-                self._send(c, protocol.error(
-                    "too_many_clients", f"{MAX_CLIENTS} clients connected; beyond that only "
-                                        f"{' and '.join(_RESERVE_COMMANDS)} are served"))
+            if not reserve_allows(cmd):
+                self._send(c, protocol.error("too_many_clients", RESERVE_ONLY))
                 return
         if cmd == "subscribe":
             if not c.subscribed:
@@ -664,13 +671,10 @@ class ControlServer:
                 self._spare_fd = self._open_spare()
             self._listen(True)
         for c in list(self._clients.values()):
-            if c.reserve and c.pending is None and now - c.since > _RESERVE_GRACE_S:
+            if reserve_expired(c, now):
                 self._drop(c)  # a reserve slot is for one prompt request
                 continue
-            refill_req = c.req_tokens < 1
-            c.req_tokens = min(_REQUEST_BURST, c.req_tokens + _REQUEST_RATE * dt)
-            c.byte_tokens = min(_BYTE_BURST, c.byte_tokens + _BYTE_RATE * dt)
-            if refill_req and c.req_tokens >= 1:
+            if c.budget.refill(dt):
                 self._set_ready(c)
             if c.events == 0 or not c.events & selectors.EVENT_READ:
                 self._interest(c)
