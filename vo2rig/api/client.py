@@ -16,7 +16,7 @@ from typing import Any
 
 from vo2rig.api.errors import DaemonNotRunning, InvalidParameter, RigError, error_for
 from vo2rig.config.schema import ConfigError
-from vo2rig.daemon.client import DAEMON_DOWN, Client, ClientError
+from vo2rig.daemon.client import DAEMON_DOWN, Client, ClientError, wait_settled
 from vo2rig.daemon.paths import resolve_socket
 
 _ACTIVE = ("running", "stopping")
@@ -175,8 +175,6 @@ class RigClient:
         reply = self.request("set", value=float(value), tolerance_um=tolerance_um,
                              tolerance_C=tolerance_C)
         if wait:
-            from vo2rig.daemon.client import wait_settled
-
             try:
                 reply["settled"] = wait_settled(self.status, int(reply["seq"]), timeout_s)
             except ClientError as exc:

@@ -34,6 +34,8 @@ import numpy as np
 
 from vo2rig.api.errors import RecordUnreadable
 from vo2rig.config.schema import ConfigError
+from vo2rig.recording import column_long_names, load_run
+from vo2rig.version import __version__
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -221,8 +223,6 @@ class Run:
             import xarray as xr
         except ImportError:
             raise ImportError("Run.to_xarray needs xarray: pip install 'vo2rig[data]'") from None
-        from vo2rig.recording import column_long_names
-
         frame = self.data.drop(columns=[c for c in ("time_utc", "t_s") if c in self.data])
         frame.index.name = "t_s"
         ds = xr.Dataset.from_dataframe(frame)
@@ -246,8 +246,6 @@ class Run:
     def attributes(self) -> dict[str, Any]:
         """The run's metadata as netCDF-legal global attributes (strings, numbers, arrays of
         numbers), described in `to_xarray`."""
-        from vo2rig.version import __version__
-
         attrs: dict[str, Any] = {
             "Conventions": "CF-1.8",
             "title": f"vo2rig run {self.run_id}",
@@ -297,8 +295,6 @@ class Run:
         except ImportError:
             raise ImportError("Run.to_parquet needs pyarrow: pip install 'vo2rig[parquet]'"
                               ) from None
-        from vo2rig.recording import column_long_names
-
         frame = self.data.reset_index(drop=True)
         frame.attrs = {"units": dict(self.data.attrs["units"]), "run_id": self.run_id}
         table = pa.Table.from_pandas(frame, preserve_index=False)
@@ -355,8 +351,6 @@ def open_run(path: str | Path) -> Run:
     Raises:
         RecordUnreadable: not a readable run record (no samples.csv, a corrupt row, a bad
             meta.json); the message names the file."""
-    from vo2rig.recording import load_run
-
     try:
         raw = load_run(path)
     except ConfigError as exc:

@@ -17,6 +17,7 @@ from vo2rig.campaign.spec import Campaign
 
 
 def write_figures(campaign: Campaign, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    # here: matplotlib (the plot extra) costs 1.0 s, only the figures need it
     import matplotlib
 
     matplotlib.use("Agg")

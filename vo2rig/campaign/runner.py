@@ -127,6 +127,7 @@ class DaskPool(_Pool):
         return self._client.submit(fn, arg, pure=False)
 
     def wait_any(self, futures: set[Any]) -> set[Any]:
+        # here: distributed (the cluster extra) costs 1.1 s, only a Dask run needs it
         from distributed import wait
 
         done, _ = wait(list(futures), return_when="FIRST_COMPLETED")
@@ -382,6 +383,7 @@ class _State:
         has one and the film does not age)."""
         known = self._batchable.get(index)
         if known is None:
+            # here: the batch plant costs 0.24 s, only a campaign with `engine: batch` asks
             from vo2rig.plant.batch import batch_modelled
 
             fam = self.campaign.family

@@ -88,6 +88,7 @@ def sim_from_config(config_path: str) -> Driver:
     port this emulator serves), so the emulated board has the same physics,
     seed included, as an in-process simulated run of the same config.
     """
+    # here: drivers.sim costs 0.03 s; --help and usage errors answer without it
     from vo2rig.clock import WallClock
     from vo2rig.drivers.sim import SimDriver
     from vo2rig.plant.config import PlantConfig

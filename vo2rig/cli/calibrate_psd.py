@@ -36,6 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # here: experiments.psd costs 1.02 s; --help and usage errors answer without it
     from vo2rig.config.rig import load_config
     from vo2rig.config.schema import to_plain
     from vo2rig.experiments.psd import calibrate_psd

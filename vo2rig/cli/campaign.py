@@ -39,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_campaign_cmd(args: argparse.Namespace) -> int:
+    # here: campaign.runner costs 0.45 s; --help and usage errors answer without it
     from vo2rig.campaign.runner import CampaignBusy, default_out, progress_stream, run_campaign
     from vo2rig.campaign.spec import load_campaign
     from vo2rig.campaign.summary import markdown
@@ -70,6 +71,7 @@ def run_campaign_cmd(args: argparse.Namespace) -> int:
 
 
 def run_family_sample(args: argparse.Namespace) -> int:
+    # here: plant.family costs 0.11 s; --help and usage errors answer without it
     from vo2rig.config.rig import find_config
     from vo2rig.plant.family import MAX_DRAWS, PARAMETERS, find_family, load_family
 

@@ -10,6 +10,8 @@ import contextlib
 import sys
 from typing import TYPE_CHECKING
 
+from vo2rig.config.trust import announcing_imports
+
 if TYPE_CHECKING:
     from vo2rig.config.rig import LoadedConfig
 
@@ -25,8 +27,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def note_factory_imports(command: str) -> contextlib.AbstractContextManager[None]:
     """Within: a note on stderr before a factory module is imported (its code runs)."""
-    from vo2rig.config.trust import announcing_imports
-
     def say(module: str, path: str) -> None:
         print(f"vo2rig: note: {command} imports factory module {module} from {path} (a "
               f"config that names a factory is code: it runs as this user)", file=sys.stderr)
@@ -35,6 +35,7 @@ def note_factory_imports(command: str) -> contextlib.AbstractContextManager[None
 
 
 def run(args: argparse.Namespace) -> int:
+    # here: sensing.psd_calibration costs 0.11 s; --help and usage errors answer without it
     from vo2rig.config.rig import load_config
     from vo2rig.sensing.psd_calibration import calibrated_channels
 
@@ -60,6 +61,7 @@ def _note_edits(loaded: LoadedConfig) -> None:
 
 def _note_model(loaded: LoadedConfig) -> None:
     """Say so when the self-sensing model would not be used on this rig (not an error)."""
+    # here: sensing.model_file costs 0.05 s; --help and usage errors answer without it
     from vo2rig.sensing.model_file import load_models, rig_id_refusal
 
     sensing = loaded.rig.sensing

@@ -13,7 +13,7 @@ from typing import Any
 from vo2rig.cli.errors import CliError
 from vo2rig.cli.listing import list_offered_in_help
 from vo2rig.config.schema import ConfigError
-from vo2rig.daemon.client import DAEMON_DOWN, Client, ClientError
+from vo2rig.daemon.client import DAEMON_DOWN, Client, ClientError, wait_settled
 from vo2rig.daemon.paths import resolve_socket
 
 
@@ -77,6 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _client(args: argparse.Namespace) -> Client:
     loaded = None
     if not args.socket:
+        # here: config.rig costs 0.17 s; --help and usage errors answer without it
         from vo2rig.config.rig import load_config
 
         try:
@@ -87,6 +88,7 @@ def _client(args: argparse.Namespace) -> Client:
 
 
 def run_daemon(args: argparse.Namespace) -> int:
+    # here: daemon.service costs 0.65 s; --help and usage errors answer without it
     from vo2rig.config.rig import load_config
     from vo2rig.daemon.server import SocketPathError
     from vo2rig.daemon.service import Daemon
@@ -102,6 +104,7 @@ def run_daemon(args: argparse.Namespace) -> int:
 
 
 def cmd_start(args: argparse.Namespace) -> int:
+    # here: experiments.definitions costs 0.10 s; --help and usage errors answer without it
     from vo2rig.experiments.definitions import check_name, parse_overrides
 
     check_name(args.experiment)  # the daemon checks it too; this one needs no daemon
@@ -132,8 +135,6 @@ def _finite(text: str) -> float:
 
 
 def cmd_set(args: argparse.Namespace) -> int:
-    from vo2rig.daemon.client import wait_settled
-
     client = _client(args)
     reply = client.request("set", value=args.value, tolerance_um=args.tolerance_um,
                            tolerance_C=args.tolerance_C)
@@ -150,6 +151,7 @@ def _fmt(x: Any, spec: str) -> str:
 
 
 def cmd_status(args: argparse.Namespace) -> int:
+    # here: `vo2rig --help` imports every command's module; it draws no bar
     from vo2rig.cli.progress import bar, duration
 
     s = _client(args).request("status")
@@ -211,10 +213,12 @@ def _offline_runs(args: argparse.Namespace) -> tuple[Path, list[dict[str, Any]]]
     """The records read from the runs directory itself: --runs-dir, else the config's
     (the daemon's lookup), and that directory. Live or interrupted is told by the records'
     writer locks. A directory that is not there is a CliError (exit 2) saying so."""
+    # here: recording.catalog costs 0.02 s; --help and usage errors answer without it
     from vo2rig.recording.catalog import list_runs, resolve_runs_dir
 
     configured = None
     if not args.runs_dir:
+        # here: config.rig costs 0.13 s; --help and usage errors answer without it
         from vo2rig.config.rig import load_config
 
         loaded = load_config(args.config)
@@ -279,6 +283,7 @@ class _RunBar:
         self.close()
         if not self.enabled or not status.get("duration_s") or status.get("elapsed_s") is None:
             return
+        # here: tqdm costs 0.08 s, only a drawn bar needs it
         from tqdm import tqdm
 
         self.origin = status["elapsed_s"] - status["last"]["t_s"]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from vo2rig.cli.check_config import note_factory_imports
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("drivers", help="list the installed drivers and their options")
@@ -16,11 +18,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # here: drivers.registry costs 0.11 s; --help and usage errors answer without it
     from vo2rig.drivers.registry import PYTHON_TYPE, info_for, installed
 
     infos = installed()
     if args.config:
-        from vo2rig.cli.check_config import note_factory_imports
+        # here: config.rig costs 0.18 s; --help and usage errors answer without it
         from vo2rig.config.rig import load_config
 
         with note_factory_imports("drivers"):

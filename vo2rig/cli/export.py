@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # here: api.records costs 0.35 s; --help and usage errors answer without it
     from vo2rig.api.errors import RecordUnreadable
     from vo2rig.api.records import open_run
 

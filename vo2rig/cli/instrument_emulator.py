@@ -68,6 +68,7 @@ def _load(path: str) -> tuple[VisaOptions, ChannelsConfig]:
 
 
 def run(args: argparse.Namespace) -> int:
+    # here: instruments.emulator costs 0.03 s; --help and usage errors answer without it
     from vo2rig.instruments.emulator import build_emulator, socket_port
 
     path = args.config or str(defaults_dir() / DEFAULT_CONFIG)

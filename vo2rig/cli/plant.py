@@ -21,6 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_characterize(args: argparse.Namespace) -> int:
+    # here: experiments.characterize costs 0.56 s; --help and usage errors answer without it
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.characterize import characterize
 

@@ -39,6 +39,7 @@ class BarProgress:
         self._bar: Any = None
 
     def phase(self, name: str, total: float, unit: str) -> None:
+        # here: tqdm costs 0.08 s, only a drawn bar needs it
         from tqdm import tqdm
 
         self.end()

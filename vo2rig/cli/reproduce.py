@@ -39,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
+    # here: experiments.reproduce costs 0.94 s; --help and usage errors answer without it
     from vo2rig.cli.progress import for_command
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.reproduce import (
@@ -73,6 +74,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
 
 
 def run_report(args: argparse.Namespace) -> int:
+    # here: experiments.report costs 0.23 s; --help and usage errors answer without it
     from vo2rig.experiments.report import report_figure
     from vo2rig.recording import load_run
 

@@ -7,6 +7,7 @@ import json
 import sys
 
 from vo2rig.cli.errors import EXIT_FAILURE, EXIT_OK, CliError
+from vo2rig.experiments.pulse_limits import PULSE_MAX_A, PULSE_MAX_S
 
 
 def _bounded(lo: float, hi: float, what: str) -> type:
@@ -23,8 +24,6 @@ def _bounded(lo: float, hi: float, what: str) -> type:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from vo2rig.experiments.pulse_limits import PULSE_MAX_A, PULSE_MAX_S
-
     p = sub.add_parser("rig-check", help="check a rig's channels (and, with --pulse, its "
                                          "heating direction) before its first run")
     p.add_argument("--config", help="rig config file")
@@ -43,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # here: experiments.rigcheck costs 1.06 s; --help and usage errors answer without it
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.rigcheck import rig_check
 

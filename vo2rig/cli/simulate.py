@@ -33,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # here: experiments.simulate costs 0.99 s; --help and usage errors answer without it
     from vo2rig.config.rig import load_config
     from vo2rig.experiments.controllers import UnknownController
     from vo2rig.experiments.definitions import check_name, parse_overrides

@@ -52,6 +52,7 @@ def cmd_web(args: argparse.Namespace) -> int:
     rig = curve = reach = None
     controller_dirs: tuple[Path, ...] = ()
     if loaded is not None:
+        # here: experiments.definitions costs 0.21 s; --help and usage errors answer without it
         from vo2rig.experiments.definitions import experiments_dir
         from vo2rig.sensing.model_file import load_models
 
@@ -65,6 +66,7 @@ def cmd_web(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             models = None
         curve = models.feedforward_arrays() if models is not None else None
+        # here: experiments.reach costs 0.45 s; --help and usage errors answer without it
         from vo2rig.experiments.reach import RigReach
 
         # the current each program needs on this rig (the profile's saturation warning)

@@ -55,6 +55,7 @@ prediction from the measured temperature with u0 held (bumpless: the first outpu
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -173,8 +174,6 @@ class CascadeLaw:
 
     def stage_current(self, temperature_C: float) -> float:
         """S^-1: the steady current for a stage temperature (the map's range clamps)."""
-        import bisect
-
         ts = self._ti
         if temperature_C <= ts[0]:
             return self._ii[0]

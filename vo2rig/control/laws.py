@@ -22,7 +22,7 @@ import scipy.linalg as sla
 
 from vo2rig.control.base import NO_LIMITS, Law, LawOutput, Limits, uniform
 from vo2rig.control.conventions import PLANT_SIGN
-from vo2rig.control.lti import DiscreteController
+from vo2rig.control.lti import DiscreteController, runtime_realisation
 from vo2rig.numeric import any_, where
 
 __all__ = ["NO_LIMITS", "Law", "LawOutput", "Limits", "PidLaw", "StateSpaceLaw"]
@@ -353,8 +353,6 @@ class PidLaw:
 
     def discrete(self) -> DiscreteController:
         """The linear difference equations above as a DiscreteController (for analysis)."""
-        from vo2rig.control.lti import runtime_realisation
-
         s = self._sign
         # states at tick k: I_k and q_k = D_k - Kd/(Tf+dt) e_k (what D_k is before e_k)
         A = np.array([[1.0, 0.0], [0.0, self._ad]])

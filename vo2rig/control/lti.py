@@ -77,6 +77,7 @@ class StateSpace:
 
     def to_control(self) -> object:
         """As a python-control system (imported lazily: design/analysis only)."""
+        # here: python-control costs 2.7 s at start-up, only design and analysis need it
         import control
 
         return control.ss(self.A, self.B, self.C, self.D)

@@ -23,6 +23,7 @@ def write_design_plot(
     gamma: float | None = None,
 ) -> None:
     """Weighted closed loop (|M11|, sigma_max(M22), mu bound), controller Bode, loop shapes."""
+    # here: matplotlib (the plot extra) costs 1.0 s, only the design plot needs it
     import matplotlib
 
     matplotlib.use("Agg")

@@ -300,6 +300,7 @@ def _waveform_program(p: WaveformParams, period_s: float, seed: int | None) -> P
 
 
 def _hold_program(p: HoldParams, period_s: float, seed: int | None) -> Program:
+    # here: numpy (0.1 s), not needed to list or check experiments
     from vo2rig.experiments.programs import HoldProgram
 
     deflection = p.mode == "deflection"
@@ -371,6 +372,7 @@ def _score_waveform(data: RunData, run: ActiveRun, p: WaveformParams) -> dict[st
 def _score_hold(data: RunData, run: ActiveRun, p: HoldParams) -> dict[str, Any]:
     """The tracking of the whole run (the slewed reference against the PSD deflection, or
     the RTD temperature), and how many setpoints were set (the record's events)."""
+    # here: numpy (0.1 s), only to score a run
     import numpy as np
 
     setpoints = len(getattr(data, "events", ()))

@@ -35,6 +35,8 @@ from vo2rig.control.reach import (
     reference_direction,
     saturation_spans,
 )
+from vo2rig.experiments.definitions import KINDS
+from vo2rig.experiments.metrics import saturation_split
 from vo2rig.experiments.programs import MultisineProgram, PiecewiseProgram, StepProgram
 from vo2rig.sensing.model_file import SensingModels
 
@@ -249,8 +251,6 @@ class RigReach:
 
     def predict(self, experiment: Any) -> ProgramReach | None:
         """The prediction for an `Experiment` (None where the kind is not predicted)."""
-        from vo2rig.experiments.definitions import KINDS
-
         if experiment.kind in NOT_PREDICTED:
             return None
         program = KINDS[experiment.kind].program(experiment.params, self.stage.period_s, None)
@@ -273,8 +273,6 @@ def current_limits(rig: Any) -> tuple[float, float]:
 def record_saturation(data: Any, program: Any, rig: Any) -> dict[str, float | None]:
     """`metrics.saturation_split` over a record's scored ticks (those `run_metrics` scores:
     from the program's scored_from_s to its end, with a reference)."""
-    from vo2rig.experiments.metrics import saturation_split
-
     t = np.asarray(data["t_s"], dtype=float)
     ref = np.asarray(data["reference"], dtype=float)
     t0 = float(getattr(program, "scored_from_s", 0.0))

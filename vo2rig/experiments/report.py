@@ -63,6 +63,7 @@ def run_labels(runs: Sequence[RunData]) -> list[str]:
 
 def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
     """The report as a matplotlib Figure (Agg), not saved; all runs must share one mode."""
+    # here: matplotlib (the plot extra) costs 1.0 s, only a figure needs it
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,6 +181,7 @@ def build_report_figure(runs: Sequence[RunData], title: str = "") -> Any:
 
 
 def report_figure(run_dirs: Sequence[Path], out: Path, title: str = "") -> Path:
+    # here: matplotlib (the plot extra), as in build_report_figure
     import matplotlib.pyplot as plt
 
     runs = [load_run(d) for d in run_dirs]

@@ -32,6 +32,7 @@ from vo2rig.experiments.controllers import (
     bind_controller,
 )
 from vo2rig.experiments.programs import HoldProgram
+from vo2rig.experiments.reach import record_saturation
 from vo2rig.loop.cycle import ActiveRun
 from vo2rig.loop.drift import DriftWatch
 from vo2rig.loop.safety import Fault
@@ -258,8 +259,6 @@ class Session:
             prepared.metrics = (score(data, prepared.run, prepared.experiment.params)
                                 if n and score is not None else {})
             if "rmse_um" in prepared.metrics:  # deflection tracking: the actuator's share
-                from vo2rig.experiments.reach import record_saturation
-
                 prepared.metrics.update(record_saturation(data, prepared.run.program, self.rig))
             prepared.metrics["ticks"] = n
             writer.write_metrics(prepared.metrics)

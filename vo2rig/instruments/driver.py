@@ -189,6 +189,7 @@ def _no_delay(session: Any) -> None:
     in a row, which Nagle's algorithm would hold until the instrument's delayed ACK (tens
     of ms). The VISA attribute where the library has it, else pyvisa-py's socket."""
     try:
+        # here: pyvisa (the visa extra) costs 0.16 s, only a VISA session needs it
         from pyvisa import constants
 
         session.set_visa_attribute(constants.ResourceAttribute.tcpip_nodelay, True)

@@ -48,7 +48,7 @@ from vo2rig.config.builtin import defaults_dir, find_in, search_path, tried
 from vo2rig.config.files import read_yaml
 from vo2rig.config.rig import LoadedConfig, RigConfig, find_config, load_config
 from vo2rig.config.schema import SEED_MAX, ConfigError, build, num, to_plain
-from vo2rig.plant.config import PlantConfig
+from vo2rig.plant.config import FILM_MODELS, PlantConfig
 
 SEED_SETS = ("design", "held-out")
 MAX_DRAWS = 1_000_000
@@ -304,8 +304,6 @@ def _param(name: str, low: float, high: float, doc: str,
 
 
 def _film_model() -> Parameter:
-    from vo2rig.plant.config import FILM_MODELS
-
     def get(p: Plain) -> float:
         return float(FILM_MODELS.index(p["film"]["model"]))
 

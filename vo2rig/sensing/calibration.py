@@ -611,6 +611,7 @@ def fit_all(
 
 def plot(result: CalibrationResult, path: str | Path) -> Path:
     """Write the Fig. 3 analogue as a PNG: deflection vs R, and error vs R (and minor loops)."""
+    # here: matplotlib (the plot extra) costs 1.2 s, only the plot needs it
     import matplotlib
 
     matplotlib.use("Agg")

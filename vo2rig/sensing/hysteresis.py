@@ -296,6 +296,7 @@ def fit_preisach_plane(
     A = np.vstack([X, scale * math.sqrt(s.smoothness) * D, scale * math.sqrt(s.ridge) * R])
     B = np.concatenate([Y, np.zeros(len(pairs) + m)])
     if s.nonnegative:
+        # here: scipy.optimize costs 0.8 s at start-up, only a nonnegative fit needs it
         from scipy.optimize import lsq_linear
 
         # The same problem on the triangular factor of A (a few hundred rows, not thousands):

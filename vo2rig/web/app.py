@@ -51,6 +51,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
@@ -60,8 +61,24 @@ from starlette.responses import JSONResponse as _JSONResponse
 from starlette.routing import Route
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from vo2rig.api.errors import RecordUnreadable
+from vo2rig.api.records import open_run
+from vo2rig.config.rig import ViewConfig
+from vo2rig.config.schema import ConfigError
 from vo2rig.daemon.client import ClientError
+from vo2rig.experiments.definitions import available, load_experiment
+from vo2rig.experiments.report import report_figure
+from vo2rig.recording import load_run
+from vo2rig.recording.catalog import UNREADABLE, list_runs, resolve_runs_dir, summary
+from vo2rig.recording.files import is_record_file, read_record_bytes, read_record_json
 from vo2rig.web.link import DaemonLink
+from vo2rig.web.panel import (
+    controller_descriptions,
+    experiment_profile,
+    metrics_note,
+    recommendation,
+    request_table,
+)
 from vo2rig.web.security import COOKIE, Guard, Refused, lower_headers
 
 STATIC_DIR = Path(__file__).parent / "static"
@@ -124,8 +141,6 @@ class Settings:
 
     def rig_or_default(self) -> Any:
         if self.rig is None:
-            from vo2rig.config.rig import ViewConfig
-
             self.rig = ViewConfig()
         return self.rig
 
@@ -231,15 +246,9 @@ def _plain(x: Any) -> Any:
 def list_experiments(directory: Path | tuple[Path, ...] | None,
                      config_error: str | None, rig: Any = None,
                      curve: tuple[Any, Any] | None = None, reach: Any = None) -> dict[str, Any]:
-    from vo2rig.config.schema import ConfigError
-    from vo2rig.experiments.definitions import available, load_experiment
-    from vo2rig.web.panel import experiment_profile, recommendation
-
     if directory is None:
         return {"experiments": [], "error": config_error or "no experiments directory"}
     if rig is None:
-        from vo2rig.config.rig import ViewConfig
-
         rig = ViewConfig()
     out: list[dict[str, Any]] = []
     for name in available(directory):
@@ -259,8 +268,6 @@ def list_experiments(directory: Path | tuple[Path, ...] | None,
 
 
 def panel_body(settings: Settings) -> dict[str, Any]:
-    from vo2rig.web.panel import controller_descriptions, request_table
-
     rig = settings.rig_or_default()
     safety = rig.safety
     return {**request_table(),
@@ -274,8 +281,6 @@ def panel_body(settings: Settings) -> dict[str, Any]:
 
 
 def _decimate(columns: dict[str, Any], max_points: int) -> dict[str, list[float | None]]:
-    import numpy as np
-
     n = len(next(iter(columns.values()), []))
     step = max(1, -(-n // max_points))
     out: dict[str, list[float | None]] = {}
@@ -298,9 +303,6 @@ class ReportCache:
         if importlib.util.find_spec("matplotlib") is None:
             raise Refused(404, "no_matplotlib", "the report figure needs matplotlib: pip "
                           "install 'vo2rig[plot]'")
-        from vo2rig.config.schema import ConfigError
-        from vo2rig.experiments.report import report_figure
-
         try:
             key = (d.name, (d / "samples.csv").lstat().st_mtime)
         except OSError:
@@ -342,8 +344,6 @@ def _hub(request: Request) -> Hub:
 def runs_dir(settings: Settings, link: DaemonLink) -> Path:
     """The runs directory: the configured one, else the daemon's (its last run's parent), else
     ./runs."""
-    from vo2rig.recording.catalog import resolve_runs_dir
-
     if settings.runs_dir is not None:
         return settings.runs_dir
     last = (link.status or {}).get("run_dir")
@@ -450,10 +450,6 @@ async def experiments(request: Request) -> Response:
 
 def experiment_body(settings: Settings, name: str, overrides: dict[str, Any]) -> dict[str, Any]:
     """One definition's profile with `overrides`, checked as a start would check them."""
-    from vo2rig.config.schema import ConfigError
-    from vo2rig.experiments.definitions import load_experiment
-    from vo2rig.web.panel import experiment_profile
-
     if settings.experiments_dir is None:
         raise Refused(404, "unknown_experiment", settings.config_error or
                       "no experiments directory")
@@ -492,8 +488,6 @@ async def panel(request: Request) -> Response:
 # -- run records -------------------------------------------------------------------------------
 
 async def runs(request: Request) -> Response:
-    from vo2rig.recording.catalog import list_runs
-
     limit = _int_query(request, "limit", 50, 1, 500)
     offset = _int_query(request, "offset", 0, 0, 10**9)
     base = runs_dir(_settings(request), _link(request))
@@ -507,9 +501,6 @@ async def runs(request: Request) -> Response:
 
 
 def _read_json(path: Path) -> Any:
-    from vo2rig.config.schema import ConfigError
-    from vo2rig.recording.files import read_record_json
-
     try:
         return read_record_json(path)
     except ConfigError as exc:  # a symlink (never followed), not JSON
@@ -518,13 +509,8 @@ def _read_json(path: Path) -> Any:
 
 def run_detail_body(settings: Settings, d: Path) -> dict[str, Any]:
     """One record: summary, meta.json, metrics.json (with its note), its figure files."""
-    from vo2rig.recording.catalog import UNREADABLE, summary
-    from vo2rig.recording.files import is_record_file
-
     meta = _read_json(d / "meta.json")
     meta = meta if isinstance(meta, dict) else {UNREADABLE: "meta.json: not a JSON object"}
-    from vo2rig.web.panel import metrics_note
-
     figures = sorted(p.name for p in d.iterdir()
                      if FILE_NAME.fullmatch(p.name) and is_record_file(p))
     metrics = _read_json(d / "metrics.json")
@@ -549,9 +535,6 @@ async def run_detail(request: Request) -> Response:
 
 def samples_body(d: Path, max_points: int) -> dict[str, Any]:
     """A record's samples, decimated to at most `max_points` rows, time from 0."""
-    from vo2rig.config.schema import ConfigError
-    from vo2rig.recording import load_run
-
     try:
         data = load_run(d)
     except ConfigError as exc:
@@ -574,9 +557,6 @@ async def run_samples(request: Request) -> Response:
 
 
 def _samples_csv(d: Path) -> bytes:
-    from vo2rig.config.schema import ConfigError
-    from vo2rig.recording.files import read_record_bytes
-
     try:
         data = read_record_bytes(d / "samples.csv")  # a symlink is refused, never followed
     except ConfigError as exc:
@@ -599,9 +579,6 @@ def _netcdf(d: Path) -> bytes:
             "xarray") is None:
         raise Refused(404, "no_netcdf", "the NetCDF download needs xarray and h5netcdf: "
                       "pip install 'vo2rig[data]'")
-    from vo2rig.api.errors import RecordUnreadable
-    from vo2rig.api.records import open_run
-
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "record.nc"
         try:
@@ -627,9 +604,6 @@ async def run_report(request: Request) -> Response:
 
 
 def _figure(d: Path, name: str) -> bytes:
-    from vo2rig.config.schema import ConfigError
-    from vo2rig.recording.files import read_record_bytes
-
     try:
         data = read_record_bytes(d / name)  # a symlink is refused, never followed
     except ConfigError as exc:

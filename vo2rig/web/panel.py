@@ -20,6 +20,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from vo2rig.config.builtin import find_in
+from vo2rig.config.files import read_yaml
+from vo2rig.config.schema import ConfigError
+from vo2rig.experiments.controllers import CONTROLLERS
+from vo2rig.experiments.definitions import KINDS
+from vo2rig.experiments.reach import warning_text
+from vo2rig.loop.cycle import REQUESTS, STATES
+
 MAX_SAMPLES = 20_000  # reference evaluations per profile (a day at 8 Hz is 691 200 ticks)
 
 # Controllers built from the rig config (no file of their own) and what they are.
@@ -37,8 +47,6 @@ BUILT_IN = {
 
 def request_table() -> dict[str, Any]:
     """{"states": [...], "requests": {command: {state: null (accepted) | refusal message}}}."""
-    from vo2rig.loop.cycle import REQUESTS, STATES
-
     requests = {cmd: {state: None if rule is None else rule[1] for state, rule in row.items()}
                 for cmd, row in REQUESTS.items()}
     return {"states": list(STATES), "requests": requests}
@@ -49,8 +57,6 @@ def _peak_temperature(peak_um: float, curve: tuple[Sequence[float], Sequence[flo
     """The temperature the calibration's branch-average curve gives for `peak_um`."""
     if curve is None:
         return None
-    import numpy as np
-
     d, t = np.asarray(curve[0], dtype=float), np.asarray(curve[1], dtype=float)
     if len(d) < 2:
         return None
@@ -65,8 +71,6 @@ def experiment_profile(experiment: Any, period_s: float, confirm_longer_than_s: 
     """Duration, peak reference and peak temperature of `experiment` (an `Experiment`), the
     confirmation question a start asks ("" for none), and with `reach` (a
     `vo2rig.experiments.reach.RigReach`) the predicted saturation and its warnings."""
-    from vo2rig.experiments.definitions import KINDS
-
     program = KINDS[experiment.kind].program(experiment.params, period_s, None)
     duration = float(program.duration_s)
     n = min(MAX_SAMPLES, int(duration / period_s) + 1)
@@ -99,8 +103,6 @@ def experiment_profile(experiment: Any, period_s: float, confirm_longer_than_s: 
         confirm += "."
     saturation, warnings = None, []
     if reach is not None:
-        from vo2rig.experiments.reach import warning_text
-
         try:
             p = reach.predict(experiment)
         except (ValueError, ArithmeticError) as exc:  # advice only: the profile still shows
@@ -135,11 +137,6 @@ def recommendation(experiment: Any) -> dict[str, str] | None:
 
 def controller_descriptions(controller_dirs: Sequence[Path]) -> dict[str, dict[str, str]]:
     """{name: {"description", "source"}} for every controller of the registry."""
-    from vo2rig.config.builtin import find_in
-    from vo2rig.config.files import read_yaml
-    from vo2rig.config.schema import ConfigError
-    from vo2rig.experiments.controllers import CONTROLLERS
-
     out: dict[str, dict[str, str]] = {}
     for name in CONTROLLERS:
         path = find_in(tuple(controller_dirs), f"{name}.yaml")

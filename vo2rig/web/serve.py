@@ -8,7 +8,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import uvicorn
+
 from vo2rig.errors import Vo2rigError
+from vo2rig.web.app import Settings, create_app
+from vo2rig.web.connections import KEEPALIVE_IDLE_S, protocol_class
+from vo2rig.web.link import DaemonLink
 from vo2rig.web.security import Guard, allowed_hosts, new_token
 
 DEFAULT_LISTEN = "127.0.0.1:8765"
@@ -70,10 +75,6 @@ def bind(host: str, port: int) -> socket.socket:
 def server_config(app: Any, **bounds: float) -> Any:
     """uvicorn's settings for the app: its HTTP/1.1 protocol with the connection bounds of
     `vo2rig.web.connections` (`bounds`: `stall_timeout_s`, `header_timeout_s`)."""
-    import uvicorn
-
-    from vo2rig.web.connections import KEEPALIVE_IDLE_S, protocol_class
-
     return uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2,
                           access_log=False, http=protocol_class(**bounds),
                           timeout_keep_alive=KEEPALIVE_IDLE_S)
@@ -84,11 +85,6 @@ def serve(socket_path: Path, listen: str, runs_dir: Path | None,
           config_error: str | None, read_only_open: bool, rig: Any = None,
           controller_dirs: tuple[Path, ...] = (), curve: tuple[Any, Any] | None = None,
           reach: Any = None) -> int:
-    import uvicorn
-
-    from vo2rig.web.app import Settings, create_app
-    from vo2rig.web.link import DaemonLink
-
     host, port = parse_listen(listen)
     sock = bind(host, port)
     port = int(sock.getsockname()[1])
