@@ -23,12 +23,7 @@ from typing import Any
 
 from vo2rig.bridge.board_sim import BOARD_COMMANDS, DEFAULT_IMAGE, BoardSim, HarnessError
 from vo2rig.bridge.emulator import COMMANDS
-from vo2rig.cli.bridge_emulator import (
-    DEFAULT_CONFIG,
-    _make_inner,
-    config_and_link,
-    serve_board,
-)
+from vo2rig.cli.bridge_emulator import _make_inner, add_board_options, config_and_link, serve_board
 from vo2rig.cli.errors import CliError
 from vo2rig.drivers.base import DriverError
 
@@ -41,17 +36,9 @@ def register(subparsers: Any) -> None:
         epilog="commands on stdin / the control FIFO:\n" + COMMANDS + "\n" + BOARD_COMMANDS,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--link", help="symlink to create to the pty "
-                   "(default: driver.options.port of --config)")
-    p.add_argument("--config", help=f"rig config (default: {DEFAULT_CONFIG})")
+    add_board_options(p)
     p.add_argument("--image", default=str(DEFAULT_IMAGE),
                    help="firmware image, .uf2 or raw .bin (default: the built one)")
-    p.add_argument("--inner", default="sim",
-                   help="the board's physics: 'sim' (the simulated rig of --config) or "
-                        "module:function returning a Driver")
-    p.add_argument("--control", help="also read commands from this FIFO (created if missing)")
-    p.add_argument("--status-interval", type=float, default=1.0, metavar="S",
-                   help="seconds between status lines (default 1)")
     p.add_argument("--bus-timing", action="store_true",
                    help="model SPI and I2C transfer times (slower to emulate)")
     p.add_argument("--seed", type=int, default=None, help="seed of the link fault injector")

@@ -46,6 +46,14 @@ def register(subparsers: Any) -> None:
         epilog="commands on stdin / the control FIFO:\n" + COMMANDS,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_board_options(p)
+    p.add_argument("--seed", type=int, default=None, help="seed of the fault injector")
+    p.set_defaults(func=run)
+
+
+def add_board_options(p: argparse.ArgumentParser) -> None:
+    """The options an emulated board takes (`bridge-emulator` and `board-sim`): its pty link,
+    its config, its physics, its control FIFO and its status lines."""
     p.add_argument("--link", help="symlink to create to the pty "
                    "(default: driver.options.port of --config)")
     p.add_argument("--config", help=f"rig config (default: {DEFAULT_CONFIG})")
@@ -55,8 +63,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--control", help="also read commands from this FIFO (created if missing)")
     p.add_argument("--status-interval", type=float, default=1.0, metavar="S",
                    help="seconds between status lines (default 1)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the fault injector")
-    p.set_defaults(func=run)
 
 
 def _read_config(path: str) -> Any:

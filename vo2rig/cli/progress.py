@@ -62,8 +62,8 @@ class BarProgress:
             self._bar = None
 
 
-class LineProgress:
-    """One JSON line per phase start and end and per noted step."""
+class _Lines:
+    """A phase's name, total and unit, and when it started, for progress told in lines."""
 
     def __init__(self, stream: IO[str] | None = None, clock: Any = time.monotonic) -> None:
         self.stream = stream or sys.stderr
@@ -73,6 +73,10 @@ class LineProgress:
         self._unit = ""
         self._done = 0.0
         self._started = 0.0
+
+
+class LineProgress(_Lines):
+    """One JSON line per phase start and end and per noted step."""
 
     def _line(self, state: str, note: str = "") -> None:
         elapsed = self.clock() - self._started
@@ -105,17 +109,9 @@ class LineProgress:
             self._name = None
 
 
-class TextProgress:
+class TextProgress(_Lines):
     """Plain lines for a log: `vo2rig: <phase>: ...` when a phase starts, per noted step and
     when it ends; stdout is flushed before each, so a shared stream keeps their order."""
-
-    def __init__(self, stream: IO[str] | None = None, clock: Any = time.monotonic) -> None:
-        self.stream = stream or sys.stderr
-        self.clock = clock
-        self._name: str | None = None
-        self._total = 0.0
-        self._unit = ""
-        self._started = 0.0
 
     def _line(self, text: str) -> None:
         sys.stdout.flush()

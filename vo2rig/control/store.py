@@ -220,6 +220,15 @@ def _matrix(src: str, where: str, data: Any, shape: tuple[int | None, int | None
     return a
 
 
+def _abcd(src: str, where: str, m: dict[str, Any]
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A single-input single-output realisation's A, B, C, D from `m` (at `where` in `src`),
+    each checked for its shape: n x n, n x 1, 1 x n, 1 x 1 with n the rows of A."""
+    n = len(m["A"])
+    return (_matrix(src, f"{where}.A", m["A"], (n, n)), _matrix(src, f"{where}.B", m["B"], (n, 1)),
+            _matrix(src, f"{where}.C", m["C"], (1, n)), _matrix(src, f"{where}.D", m["D"], (1, 1)))
+
+
 def _redo(name: str) -> str:
     return f"run `vo2rig design --controller {name}` to (re)create it"
 
@@ -270,19 +279,9 @@ def load_controller(
                          ("provenance", "continuous", "discrete"), _checksum)
     c, d, prov = body["continuous"], body["discrete"], body["provenance"]
     try:
-        n = len(c["A"])
-        cont = StateSpace.of(
-            _matrix(src, "continuous.A", c["A"], (n, n)),
-            _matrix(src, "continuous.B", c["B"], (n, 1)),
-            _matrix(src, "continuous.C", c["C"], (1, n)),
-            _matrix(src, "continuous.D", c["D"], (1, 1)),
-        )
-        nd = len(d["A"])
+        cont = StateSpace.of(*_abcd(src, "continuous", c))
         disc = DiscreteController.of(
-            _matrix(src, "discrete.A", d["A"], (nd, nd)),
-            _matrix(src, "discrete.B", d["B"], (nd, 1)),
-            _matrix(src, "discrete.C", d["C"], (1, nd)),
-            _matrix(src, "discrete.D", d["D"], (1, 1)),
+            *_abcd(src, "discrete", d),
             float(d["sample_time_s"]),
             str(d["method"]),
             [complex(re, im) for re, im in d.get("residualised_poles_rad_s", [])],

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -148,14 +149,11 @@ def markdown_table(result: dict[str, Any], feedforward: str = "on") -> str:
         lines.append(f"**{exp}** (feedforward {feedforward})\n")
         lines.append(f"| controller | {head} | vs PID (%) |")
         lines.append("|---" * (len(metrics) + 2) + "|")
-        table = paper.get(PAPER_KEYS[exp]) or {}
-        for label, key in (("paper PID", "PID"), ("paper robust (Eq. 11)", "Hinf")):
-            if key in table:
-                vals = " | ".join(_f(table[key].get(PAPER_METRIC.get(m, m))) for m in metrics)
-                extra = ""
-                if key == "Hinf" and exp in paper_imp:
-                    extra = ", ".join(f"{_f(v, '+.0f')}" for v in paper_imp[exp].values())
-                lines.append(f"| {label} | {vals} | {extra} |")
+        for label, key, vals in _paper_rows(paper.get(PAPER_KEYS[exp]) or {}, metrics):
+            extra = ""
+            if key == "Hinf" and exp in paper_imp:
+                extra = ", ".join(f"{_f(v, '+.0f')}" for v in paper_imp[exp].values())
+            lines.append(f"| {label} | {vals} | {extra} |")
         for r in result["rows"]:
             if r["experiment"] != exp or r["feedforward"] != feedforward:
                 continue
@@ -166,6 +164,15 @@ def markdown_table(result: dict[str, Any], feedforward: str = "on") -> str:
             lines.append(f"| sim {r['controller']}{outcome} | {vals} | {extra} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _paper_rows(table: dict[str, Any], metrics: Sequence[str]
+                ) -> Iterator[tuple[str, str, str]]:
+    """(label, key, the metrics' cells) of the paper's PID and robust rows in `table`."""
+    for label, key in (("paper PID", "PID"), ("paper robust (Eq. 11)", "Hinf")):
+        if key in table:
+            yield label, key, " | ".join(_f(table[key].get(PAPER_METRIC.get(m, m)))
+                                         for m in metrics)
 
 
 def extra_table(result: dict[str, Any]) -> str:
@@ -182,11 +189,8 @@ def extra_table(result: dict[str, Any]) -> str:
         lines.append(f"**{exp}**, controllers beyond the paper, at delta -1 / 0 / +1\n")
         lines.append(f"| controller | delta | {' | '.join(metrics)} |")
         lines.append("|---" * (len(metrics) + 2) + "|")
-        table = paper.get(PAPER_KEYS[exp]) or {}
-        for label, key in (("paper PID", "PID"), ("paper robust (Eq. 11)", "Hinf")):
-            if key in table:
-                vals = " | ".join(_f(table[key].get(PAPER_METRIC.get(m, m))) for m in metrics)
-                lines.append(f"| {label} | | {vals} |")
+        for label, _, vals in _paper_rows(paper.get(PAPER_KEYS[exp]) or {}, metrics):
+            lines.append(f"| {label} | | {vals} |")
         for ctrl in ("pid", "hinf-integral"):
             r = nominal.get((exp, ctrl))
             if r is not None:

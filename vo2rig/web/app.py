@@ -470,12 +470,7 @@ async def profile(request: Request) -> Response:
     text = request.query_params.get("set") or "{}"
     if len(text) > MAX_BODY_BYTES:
         raise Refused(413, "too_large", f"set: over {MAX_BODY_BYTES} bytes")
-    try:
-        overrides = json.loads(text)
-    except (ValueError, RecursionError) as exc:
-        raise Refused(400, "bad_request", f"set: not JSON: {exc}") from None
-    if not isinstance(overrides, dict):
-        raise Refused(400, "bad_request", "set: expected a JSON object of parameters")
+    overrides = json_object(text, "set: not JSON", "set: expected a JSON object of parameters")
     body = await run_in_threadpool(experiment_body, _settings(request),
                                    request.path_params["name"], overrides)
     return JSONResponse(body)
@@ -641,13 +636,19 @@ async def _body(request: Request) -> dict[str, Any]:
     if ctype != "application/json":
         raise Refused(415, "bad_request", "the body must be JSON (Content-Type: "
                       "application/json)")
+    return json_object(raw, "the body is not JSON", "the body must be a JSON object")
+
+
+def json_object(text: str | bytes, not_json: str, not_object: str) -> dict[str, Any]:
+    """`text` parsed as a JSON object, else a 400 refusal: `not_json` (with the parser's
+    reason) or `not_object`."""
     try:
-        body = json.loads(raw)
+        value = json.loads(text)
     except (ValueError, RecursionError) as exc:
-        raise Refused(400, "bad_request", f"the body is not JSON: {exc}") from None
-    if not isinstance(body, dict):
-        raise Refused(400, "bad_request", "the body must be a JSON object")
-    return body
+        raise Refused(400, "bad_request", f"{not_json}: {exc}") from None
+    if not isinstance(value, dict):
+        raise Refused(400, "bad_request", not_object)
+    return value
 
 
 async def command(request: Request) -> Response:
