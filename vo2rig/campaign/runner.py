@@ -127,6 +127,7 @@ class DaskPool(_Pool):
         return self._client.submit(fn, arg, pure=False)
 
     def wait_any(self, futures: set[Any]) -> set[Any]:
+        # here: distributed (the cluster extra) costs 1.1 s, only a Dask run needs it
         from distributed import wait
 
         done, _ = wait(list(futures), return_when="FIRST_COMPLETED")
@@ -382,6 +383,7 @@ class _State:
         has one and the film does not age)."""
         known = self._batchable.get(index)
         if known is None:
+            # here: the batch plant costs 0.24 s, only a campaign with `engine: batch` asks
             from vo2rig.plant.batch import batch_modelled
 
             fam = self.campaign.family
@@ -501,13 +503,17 @@ def _drive(st: _State, pool: _Pool, sink: TextIO, bar: Progress) -> None:
                 inflight[pool.submit(design_draw, st.design_task(index))] = ("design", index)
                 bar.designing += 1
             elif cal_queue and batch and st.batchable(cal_queue[0]):
-                # batches of up to batch_size draws, spread over the slots (a draw whose
-                # film has no batch form ends the batch: it is calibrated on its own)
+                # batches of up to batch_size draws, spread over the slots; a draw whose
+                # film has no batch form stays in the queue, in order, and is calibrated on
+                # its own (a family of several structures interleaves them)
                 size = max(1, min(campaign.spec.batch_size,
                                   math.ceil(len(cal_queue) / pool.slots)))
                 indices: list[int] = []
-                while cal_queue and len(indices) < size and st.batchable(cal_queue[0]):
-                    indices.append(cal_queue.popleft())
+                alone: list[int] = []
+                while cal_queue and len(indices) < size:
+                    i = cal_queue.popleft()
+                    (indices if st.batchable(i) else alone).append(i)
+                cal_queue.extendleft(reversed(alone))
                 inflight[pool.submit(calibrate_draws, CalibrationBatchTask(tuple(
                     st.calibration_task(i) for i in indices)))] = ("calibrations", indices)
                 bar.calibrating += len(indices)

@@ -35,6 +35,8 @@ from vo2rig.control.reach import (
     reference_direction,
     saturation_spans,
 )
+from vo2rig.experiments.definitions import KINDS
+from vo2rig.experiments.metrics import saturation_split, steady_state_unsaturated
 from vo2rig.experiments.programs import MultisineProgram, PiecewiseProgram, StepProgram
 from vo2rig.sensing.model_file import SensingModels
 
@@ -249,8 +251,6 @@ class RigReach:
 
     def predict(self, experiment: Any) -> ProgramReach | None:
         """The prediction for an `Experiment` (None where the kind is not predicted)."""
-        from vo2rig.experiments.definitions import KINDS
-
         if experiment.kind in NOT_PREDICTED:
             return None
         program = KINDS[experiment.kind].program(experiment.params, self.stage.period_s, None)
@@ -270,19 +270,25 @@ def current_limits(rig: Any) -> tuple[float, float]:
     return max(rig.control.limits.min_A, -limit), min(rig.control.limits.max_A, limit)
 
 
-def record_saturation(data: Any, program: Any, rig: Any) -> dict[str, float | None]:
+def record_saturation(data: Any, program: Any, rig: Any,
+                      step: tuple[float, Any, float] | None = None
+                      ) -> dict[str, float | None]:
     """`metrics.saturation_split` over a record's scored ticks (those `run_metrics` scores:
-    from the program's scored_from_s to its end, with a reference)."""
-    from vo2rig.experiments.metrics import saturation_split
-
+    from the program's scored_from_s to its end, with a reference); with `step` = (hold_s,
+    setpoints, settle_s) also `metrics.steady_state_unsaturated`."""
     t = np.asarray(data["t_s"], dtype=float)
     ref = np.asarray(data["reference"], dtype=float)
     t0 = float(getattr(program, "scored_from_s", 0.0))
     keep = (t >= t0 - 1e-9) & (t < program.duration_s) & np.isfinite(ref)
     e = ref[keep] - np.asarray(data["deflection_actual_um"], dtype=float)[keep]
     lo, hi = current_limits(rig)
-    return saturation_split(e, np.asarray(data["current_cmd_A"], dtype=float)[keep], lo, hi,
-                            rig.control.saturation.margin_A)
+    current = np.asarray(data["current_cmd_A"], dtype=float)[keep]
+    out = saturation_split(e, current, lo, hi, rig.control.saturation.margin_A)
+    if step is not None:
+        hold, setpoints, settle = step
+        out.update(steady_state_unsaturated(t[keep] - t0, e, current, hold, len(setpoints),
+                                            settle, lo, hi))
+    return out
 
 
 def predict_reach(rig: Any, models: Any, experiment: Any, delta: float | None = None
