@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -31,7 +29,7 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 
-from one_tick import export  # noqa: E402
+from _baseline import ab_best, baseline_rev  # noqa: E402
 
 
 def measure(repo: Path, experiment: str, seconds: float, sizes: list[int],
@@ -91,17 +89,6 @@ def measure(repo: Path, experiment: str, seconds: float, sizes: list[int],
     return out
 
 
-def child(tree: Path, args: argparse.Namespace, sizes: list[int]) -> dict[str, float]:
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    code = (f"import sys, json, pathlib; sys.path.insert(0, {str(tree)!r}); "
-            f"sys.path.insert(1, {str(REPO / 'bench')!r}); import cascade_batch; "
-            f"print(json.dumps(cascade_batch.measure(pathlib.Path({str(REPO)!r}), "
-            f"{args.experiment!r}, {args.seconds!r}, {sizes!r}, {args.scalar_points!r})))")
-    done = subprocess.run([sys.executable, "-c", code], env=env, check=True,
-                          capture_output=True, text=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline-rev", default=None,
@@ -117,18 +104,10 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=3, help="A/B rounds (the best taken)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args()
-    rev = args.baseline_rev or subprocess.run(
-        ["git", "-C", str(REPO), "merge-base", "HEAD", "main"], check=True,
-        capture_output=True, text=True).stdout.strip()
+    rev = baseline_rev(args.baseline_rev)
     sizes = [int(s) for s in args.sizes.split(",") if s]
-    runs: dict[str, list[dict[str, float]]] = {"baseline": [], "this": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        base = export(rev, Path(tmp))
-        for _ in range(args.rounds):
-            runs["baseline"].append(child(base, args, sizes))
-            runs["this"].append(child(REPO, args, sizes))
-    best: dict[str, dict[str, float]] = {
-        k: {m: min(r[m] for r in v) for m in v[0]} for k, v in runs.items()}
+    best = ab_best(rev, "cascade_batch",
+                   (args.experiment, args.seconds, sizes, args.scalar_points), args.rounds)
     if args.json:
         print(json.dumps({"baseline_rev": rev, **best}, indent=2))
         return 0

@@ -22,15 +22,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "bench"))
+
+from _baseline import ab_best, baseline_rev  # noqa: E402
 
 
 def measure(repo: Path, controllers: list[str], sizes: list[int], seconds: float
@@ -79,27 +79,6 @@ def measure(repo: Path, controllers: list[str], sizes: list[int], seconds: float
     return out
 
 
-def child(tree: Path, controllers: list[str], sizes: list[int], seconds: float
-          ) -> dict[str, float]:
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    code = (f"import sys, json; sys.path.insert(0, {str(tree)!r}); "
-            f"sys.path.insert(1, {str(REPO / 'bench')!r}); import one_tick; "
-            f"print(json.dumps(one_tick.measure(__import__('pathlib').Path({str(REPO)!r}), "
-            f"{controllers!r}, {sizes!r}, {seconds!r})))")
-    done = subprocess.run([sys.executable, "-c", code], env=env, check=True,
-                          capture_output=True, text=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
-def export(rev: str, into: Path) -> Path:
-    archive = into / "base.tar"
-    subprocess.run(["git", "-C", str(REPO), "archive", "-o", str(archive), rev, "vo2rig"],
-                   check=True)
-    with tarfile.open(archive) as tar:
-        tar.extractall(into / "tree", filter="data")
-    return into / "tree"
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline-rev", default=None,
@@ -113,19 +92,10 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=5, help="A/B rounds (the best taken)")
     parser.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args()
-    rev = args.baseline_rev or subprocess.run(
-        ["git", "-C", str(REPO), "merge-base", "HEAD", "main"], check=True,
-        capture_output=True, text=True).stdout.strip()
+    rev = baseline_rev(args.baseline_rev)
     controllers = args.controllers.split(",")
     sizes = [int(s) for s in args.sizes.split(",") if s]
-    runs: dict[str, list[dict[str, float]]] = {"baseline": [], "this": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        base = export(rev, Path(tmp))
-        for _ in range(args.rounds):
-            runs["baseline"].append(child(base, controllers, sizes, args.seconds))
-            runs["this"].append(child(REPO, controllers, sizes, args.seconds))
-    med: dict[str, dict[str, float]] = {
-        k: {m: min(r[m] for r in v) for m in v[0]} for k, v in runs.items()}
+    med = ab_best(rev, "one_tick", (controllers, sizes, args.seconds), args.rounds)
     if args.json:
         print(json.dumps({"baseline_rev": rev, **med}, indent=2))
         return 0
